@@ -1,0 +1,627 @@
+//! The closed loop `plant → detector → controller → plant` as three step
+//! functions, and the in-process simulators built from them.
+//!
+//! - [`PlantStep`] integrates the plant over one tick with the held input
+//!   (zero-order hold), RK4 with substeps, `w(t, x)` evaluated inside the
+//!   stages, `∫|z|²` and `∫|w|²` integrated alongside.
+//! - [`DetectorStep`] evaluates the triggering rule on each sample and emits
+//!   an [`Event`] when it fires (always at the first sample, `t_0`).
+//! - [`ControllerStep`] turns an event's `x(t_i)` into `u = k(x(t_i))`.
+//!
+//! [`simulate_grid`] runs them one tick at a time exactly as the three
+//! processes do in `lockstep` mode (so the two agree bit for bit), optionally
+//! localising each event inside its tick by bisection. [`simulate_adaptive`]
+//! integrates from event to event with an adaptive Dormand–Prince step and
+//! locates crossings on the dense output: it is what `reproduce` uses.
+
+use crate::controller::{Controller, ControllerModel};
+use crate::disturbance::Disturbance;
+use crate::ode::dopri5::{self, Tolerance};
+use crate::ode::rk4::{self, Rate};
+use crate::plant::{Plant, PlantModel};
+use crate::rule::{LastEvent, RuleModel, TriggerRule, deadline_reached};
+use crate::{Dist, Input, Output, State};
+
+/// Everything that defines a closed loop, independent of how it is run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LoopModel {
+    /// The plant.
+    pub plant: PlantModel,
+    /// The control law.
+    pub controller: ControllerModel,
+    /// The triggering rule.
+    pub rule: RuleModel,
+    /// The disturbance.
+    pub disturbance: Disturbance,
+}
+
+/// The closed-loop right-hand side with the input held at `u`:
+/// `ẋ = f(x, u, w(t, x))`, with `|z|²` and `|w|²` as quadrature integrands.
+#[inline]
+pub fn held_rate<'a>(
+    plant: &'a PlantModel,
+    disturbance: &'a Disturbance,
+    u: Input,
+) -> impl Fn(f64, &State) -> Rate<{ crate::MAX_STATE }, 2> + 'a {
+    move |t, x| {
+        let w = disturbance.eval(plant, t, x);
+        let z = plant.h(x, &w);
+        Rate { dx: plant.f(x, &u, &w), dq: [z.norm_squared(), w.norm_squared()] }
+    }
+}
+
+/// Plant side of the loop: state, held input and the master clock (ticks).
+#[derive(Clone, Debug)]
+pub struct PlantStep {
+    plant: PlantModel,
+    disturbance: Disturbance,
+    h: f64,
+    substeps: u32,
+    tick: u64,
+    x: State,
+    u: Input,
+    z_energy: f64,
+    w_energy: f64,
+}
+
+impl PlantStep {
+    /// A plant at tick 0 in state `x0` with `u = 0`, tick length `h`, RK4 `substeps` per tick.
+    pub fn new(plant: PlantModel, disturbance: Disturbance, x0: State, h: f64, substeps: u32) -> Self {
+        Self {
+            plant,
+            disturbance,
+            h,
+            substeps,
+            tick: 0,
+            x: x0,
+            u: Input::zeros(),
+            z_energy: 0.0,
+            w_energy: 0.0,
+        }
+    }
+
+    /// Current tick `k`.
+    pub fn tick(&self) -> u64 {
+        self.tick
+    }
+    /// Simulated time of tick `k`, `k·h` (computed, never accumulated).
+    pub fn time(&self) -> f64 {
+        self.tick as f64 * self.h
+    }
+    /// Tick length `h` in s.
+    pub fn h(&self) -> f64 {
+        self.h
+    }
+    /// Current state `x(t_k)`.
+    pub fn state(&self) -> &State {
+        &self.x
+    }
+    /// Input currently held.
+    pub fn input(&self) -> &Input {
+        &self.u
+    }
+    /// Disturbance `w(t_k, x(t_k))` at the current tick.
+    pub fn disturbance_now(&self) -> Dist {
+        self.disturbance.eval(&self.plant, self.time(), &self.x)
+    }
+    /// Output `z(t_k)` at the current tick.
+    pub fn output_now(&self) -> Output {
+        self.plant.h(&self.x, &self.disturbance_now())
+    }
+    /// `∫|z|²` and `∫|w|²` from 0 to the current tick.
+    pub fn energies(&self) -> (f64, f64) {
+        (self.z_energy, self.w_energy)
+    }
+    /// The plant model.
+    pub fn plant(&self) -> &PlantModel {
+        &self.plant
+    }
+
+    /// Replaces the held input from the current instant on (ZOH).
+    pub fn apply(&mut self, u: Input) {
+        self.u = u;
+    }
+
+    /// Integrates `[t_k, t_{k+1}]` with the held input and moves to tick `k + 1`.
+    #[inline]
+    pub fn advance(&mut self) {
+        let t = self.time();
+        let (x, dq) =
+            integrate_span(&self.plant, &self.disturbance, &self.u, t, &self.x, self.h, self.substeps);
+        self.finish_tick(x, dq);
+    }
+
+    /// Integrates `[t_k, t_{k+1}]` with the held input up to `t_k + fraction·h`
+    /// and `u_new` after it, then moves to tick `k + 1` holding `u_new`.
+    ///
+    /// This is how a control update that reached the plant in the middle of a
+    /// tick acts on it (realtime mode). Each part gets a share of the substeps
+    /// proportional to its length (at least one).
+    pub fn advance_with_switch(&mut self, fraction: f64, u_new: Input) {
+        let fraction = fraction.clamp(0.0, 1.0);
+        if fraction <= 0.0 {
+            self.u = u_new;
+            return self.advance();
+        }
+        if fraction >= 1.0 {
+            self.advance();
+            self.u = u_new;
+            return;
+        }
+        let t = self.time();
+        let first = fraction * self.h;
+        let n1 = ((self.substeps as f64 * fraction).round() as u32).clamp(1, self.substeps.max(1));
+        let n2 = self.substeps.saturating_sub(n1).max(1);
+        let (xm, dq1) = integrate_span(&self.plant, &self.disturbance, &self.u, t, &self.x, first, n1);
+        self.u = u_new;
+        let (x, dq2) =
+            integrate_span(&self.plant, &self.disturbance, &self.u, t + first, &xm, self.h - first, n2);
+        self.finish_tick(x, [dq1[0] + dq2[0], dq1[1] + dq2[1]]);
+    }
+
+    fn finish_tick(&mut self, x: State, dq: [f64; 2]) {
+        self.x = x;
+        self.z_energy += dq[0];
+        self.w_energy += dq[1];
+        self.tick += 1;
+    }
+
+    /// Overwrites the state and the integrals at the current tick (used by
+    /// event localisation in [`simulate_grid`]).
+    fn restore(&mut self, x: State, z_energy: f64, w_energy: f64) {
+        self.x = x;
+        self.z_energy = z_energy;
+        self.w_energy = w_energy;
+    }
+}
+
+/// Integrates the held-input loop over `[t0, t0 + span]` with `substeps` RK4 steps.
+#[inline]
+pub fn integrate_span(
+    plant: &PlantModel,
+    disturbance: &Disturbance,
+    u: &Input,
+    t0: f64,
+    x0: &State,
+    span: f64,
+    substeps: u32,
+) -> (State, [f64; 2]) {
+    let f = held_rate(plant, disturbance, *u);
+    rk4::integrate(&f, t0, x0, span, substeps.max(1))
+}
+
+/// An event: the detector decided to send `x(t_i)` to the controller.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Event {
+    /// Event index `i` (0 at `t_0`).
+    pub index: u64,
+    /// Tick at which it was detected.
+    pub tick: u64,
+    /// Event time `t_i` (the tick's time, or the localised instant).
+    pub t: f64,
+    /// Sampled state `x(t_i)`.
+    pub x: State,
+}
+
+/// Detector side: the triggering rule and the last event.
+#[derive(Clone, Debug)]
+pub struct DetectorStep {
+    rule: RuleModel,
+    last: Option<LastEvent>,
+}
+
+impl DetectorStep {
+    /// A detector that has not seen a sample yet.
+    pub fn new(rule: RuleModel) -> Self {
+        Self { rule, last: None }
+    }
+
+    /// The rule.
+    pub fn rule(&self) -> &RuleModel {
+        &self.rule
+    }
+
+    /// The last event, if any.
+    pub fn last(&self) -> Option<&LastEvent> {
+        self.last.as_ref()
+    }
+
+    /// Evaluates the rule on the sample `(tick, t, x)`. The first sample is
+    /// always an event (the paper's `t_0`).
+    #[inline]
+    pub fn observe(&mut self, tick: u64, t: f64, x: &State) -> Option<Event> {
+        let fire = match &self.last {
+            None => true,
+            Some(last) => self.rule.fires(t, x, last),
+        };
+        fire.then(|| self.record(tick, t, *x))
+    }
+
+    /// Whether the rule fires at `(t, x)` without changing the detector.
+    pub fn would_fire(&self, t: f64, x: &State) -> bool {
+        match &self.last {
+            None => true,
+            Some(last) => self.rule.fires(t, x, last),
+        }
+    }
+
+    /// Records an event at `(t, x)` detected at `tick` (used after localisation).
+    pub fn record(&mut self, tick: u64, t: f64, x: State) -> Event {
+        let index = self.last.map_or(0, |l| l.index + 1);
+        self.last = Some(LastEvent { t, x, index });
+        Event { index, tick, t, x }
+    }
+}
+
+/// Controller side: the control law.
+#[derive(Clone, Debug)]
+pub struct ControllerStep {
+    controller: ControllerModel,
+}
+
+impl ControllerStep {
+    /// Wraps a control law.
+    pub fn new(controller: ControllerModel) -> Self {
+        Self { controller }
+    }
+
+    /// `u = k(x(t_i))` for an event's sampled state.
+    #[inline]
+    pub fn on_event(&self, x_sampled: &State) -> Input {
+        self.controller.control(x_sampled)
+    }
+}
+
+/// How to run the tick-grid simulator.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GridOptions {
+    /// Tick length `h` in s.
+    pub h: f64,
+    /// RK4 substeps per tick.
+    pub substeps: u32,
+    /// Number of ticks (samples at `k·h`, `k = 0..ticks`).
+    pub ticks: u64,
+    /// Localise each event inside its tick by bisection.
+    pub localize: bool,
+    /// Keep every `trajectory_every`-th tick in the trajectory (0: none).
+    pub trajectory_every: u64,
+}
+
+/// One recorded event with the control it produced.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EventRecord {
+    /// The event.
+    pub event: Event,
+    /// The control `u = k(x(t_i))` sent to the plant.
+    pub u: Input,
+}
+
+/// One trajectory sample.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TrajectoryPoint {
+    /// Tick.
+    pub tick: u64,
+    /// Time in s.
+    pub t: f64,
+    /// State.
+    pub x: State,
+    /// Held input during the tick.
+    pub u: Input,
+    /// Output `z`.
+    pub z: Output,
+    /// Disturbance `w`.
+    pub w: Dist,
+    /// `∫|z|²` up to `t`.
+    pub z_energy: f64,
+    /// `∫|w|²` up to `t`.
+    pub w_energy: f64,
+}
+
+/// What a simulation produced.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SimOutcome {
+    /// Events in order.
+    pub events: Vec<EventRecord>,
+    /// Trajectory samples.
+    pub trajectory: Vec<TrajectoryPoint>,
+    /// `∫|z|²` over the whole run.
+    pub z_energy: f64,
+    /// `∫|w|²` over the whole run.
+    pub w_energy: f64,
+    /// Final time.
+    pub t_end: f64,
+    /// Final state.
+    pub x_end: State,
+    /// Tick at which the state stopped being finite, if it did.
+    pub diverged_at: Option<u64>,
+}
+
+/// Runs the loop on the tick grid, one tick at a time, exactly as the processes
+/// do in lockstep: sample `x(t_k)`, detector, on an event the controller and
+/// the new `u` held from `t_k` on, then integrate to `t_{k+1}`.
+///
+/// With `localize`, an event detected at tick `k` is moved back to the instant
+/// in `(t_{k−1}, t_k]` where the rule first holds (bisection to 1e-12 of a
+/// tick, re-integrating from `t_{k−1}`), and the new `u` is applied from there.
+pub fn simulate_grid(model: &LoopModel, x0: State, opts: &GridOptions) -> SimOutcome {
+    let mut plant = PlantStep::new(model.plant.clone(), model.disturbance.clone(), x0, opts.h, opts.substeps);
+    let mut detector = DetectorStep::new(model.rule.clone());
+    let controller = ControllerStep::new(model.controller.clone());
+    let mut out = SimOutcome::default();
+    // State at the previous tick, for localisation.
+    let mut prev: Option<(State, Input, f64, f64)> = None;
+
+    for k in 0..opts.ticks {
+        let t = plant.time();
+        let x = *plant.state();
+        if !x.iter().all(|v| v.is_finite()) {
+            out.diverged_at = Some(k);
+            break;
+        }
+        if detector.would_fire(t, &x) {
+            let event = match (opts.localize, prev, detector.last().copied()) {
+                (true, Some((x_prev, u_prev, ze, we)), Some(last)) => {
+                    // Move the event back to where the rule first held inside the
+                    // tick, and redo the rest of the tick with the new input.
+                    let t_prev = t - opts.h;
+                    let (t_star, x_star, dq) = localize_in_tick(model, &last, t_prev, &x_prev, &u_prev, opts);
+                    let event = detector.record(k, t_star, x_star);
+                    let u = controller.on_event(&event.x);
+                    let (x_k, dq2) = integrate_span(
+                        &model.plant,
+                        &model.disturbance,
+                        &u,
+                        t_star,
+                        &x_star,
+                        t - t_star,
+                        opts.substeps,
+                    );
+                    plant.restore(x_k, ze + dq[0] + dq2[0], we + dq[1] + dq2[1]);
+                    event
+                }
+                _ => detector.record(k, t, x),
+            };
+            let u = controller.on_event(&event.x);
+            plant.apply(u);
+            out.events.push(EventRecord { event, u });
+        }
+        if opts.trajectory_every > 0 && k % opts.trajectory_every == 0 {
+            out.trajectory.push(trajectory_point(&plant));
+        }
+        let (ze, we) = plant.energies();
+        prev = Some((*plant.state(), *plant.input(), ze, we));
+        plant.advance();
+    }
+    let (z, w) = plant.energies();
+    out.z_energy = z;
+    out.w_energy = w;
+    out.t_end = plant.time();
+    out.x_end = *plant.state();
+    if out.diverged_at.is_none() && !out.x_end.iter().all(|v| v.is_finite()) {
+        out.diverged_at = Some(plant.tick());
+    }
+    out
+}
+
+fn trajectory_point(plant: &PlantStep) -> TrajectoryPoint {
+    let (z_energy, w_energy) = plant.energies();
+    TrajectoryPoint {
+        tick: plant.tick(),
+        t: plant.time(),
+        x: *plant.state(),
+        u: *plant.input(),
+        z: plant.output_now(),
+        w: plant.disturbance_now(),
+        z_energy,
+        w_energy,
+    }
+}
+
+/// Bisection for the first instant in `(t_prev, t_prev + h]` where the rule fires.
+/// Returns the instant, the state there and the quadrature increments from `t_prev`.
+fn localize_in_tick(
+    model: &LoopModel,
+    last: &LastEvent,
+    t_prev: f64,
+    x_prev: &State,
+    u_prev: &Input,
+    opts: &GridOptions,
+) -> (f64, State, [f64; 2]) {
+    let fires_at = |s: f64| -> (bool, State, [f64; 2]) {
+        let (x, dq) =
+            integrate_span(&model.plant, &model.disturbance, u_prev, t_prev, x_prev, s, opts.substeps);
+        (model.rule.fires(t_prev + s, &x, last), x, dq)
+    };
+    let (mut lo, mut hi) = (0.0, opts.h);
+    let (_, mut x_hi, mut dq_hi) = fires_at(hi);
+    while hi - lo > 1e-12 * opts.h {
+        let mid = 0.5 * (lo + hi);
+        let (f, x, dq) = fires_at(mid);
+        if f {
+            hi = mid;
+            x_hi = x;
+            dq_hi = dq;
+        } else {
+            lo = mid;
+        }
+    }
+    (t_prev + hi, x_hi, dq_hi)
+}
+
+/// Options of the adaptive simulator.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AdaptiveOptions {
+    /// Final time in s.
+    pub horizon: f64,
+    /// Relative tolerance of the Dormand–Prince step.
+    pub rtol: f64,
+    /// Largest step in s.
+    pub h_max: f64,
+    /// Event times are located to this absolute accuracy in s.
+    pub time_tol: f64,
+}
+
+impl Default for AdaptiveOptions {
+    fn default() -> Self {
+        Self { horizon: 100.0, rtol: 1e-9, h_max: 0.05, time_tol: 1e-10 }
+    }
+}
+
+/// Result of an adaptive run: event times and the L2 integrals.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct AdaptiveOutcome {
+    /// Event times `t_0 = 0, t_1, …` within the horizon.
+    pub event_times: Vec<f64>,
+    /// `∫|z|²` over the horizon.
+    pub z_energy: f64,
+    /// `∫|w|²` over the horizon.
+    pub w_energy: f64,
+    /// Accepted steps.
+    pub steps: u64,
+    /// Whether the state stopped being finite.
+    pub diverged: bool,
+}
+
+/// Integrates the loop from event to event with an adaptive Dormand–Prince
+/// step, locating each crossing of the rule's margin on the dense output and
+/// landing exactly on deadlines (periodic `T`, discrete `Δ`).
+///
+/// Events are exact up to `time_tol` rather than rounded to a tick, so the
+/// results do not depend on a communication step.
+pub fn simulate_adaptive(model: &LoopModel, x0: State, opts: &AdaptiveOptions) -> AdaptiveOutcome {
+    let tol = Tolerance { rtol: opts.rtol, atol: 1e-300, h_max: opts.h_max };
+    let controller = ControllerStep::new(model.controller.clone());
+    let mut out = AdaptiveOutcome::default();
+    let mut last = LastEvent { t: 0.0, x: x0, index: 0 };
+    out.event_times.push(0.0);
+    let mut u = controller.on_event(&x0);
+    let (mut t, mut x) = (0.0_f64, x0);
+    let mut h = opts.h_max.min(1e-3);
+
+    'events: while t < opts.horizon {
+        let f = held_rate(&model.plant, &model.disturbance, u);
+        let mut k = f(t, &x);
+        let deadline = model.rule.deadline(&last).unwrap_or(f64::INFINITY).min(opts.horizon);
+        loop {
+            let to_deadline = deadline - t;
+            let landing = h >= to_deadline * (1.0 - 1e-12);
+            let step = if landing { to_deadline } else { h };
+            let a = dopri5::attempt(&f, t, &x, &k, step, &tol);
+            if !(a.err <= 1.0) {
+                if step < 1e-14 * t.abs().max(1.0) {
+                    out.diverged = true;
+                    break 'events;
+                }
+                h = if a.err.is_finite() { step * tol.factor(a.err).min(1.0) } else { step * 0.2 };
+                continue;
+            }
+            out.steps += 1;
+            let t_new = if landing { deadline } else { t + step };
+            // A crossing of the state condition inside this step?
+            if let Some(m) = model.rule.margin(t_new, &a.y, &last)
+                && m >= 0.0
+                && t_new > last.t
+            {
+                let (t_star, x_star, dq) =
+                    locate_crossing(&f, model, &last, t, &x, &k, &a, t_new, &tol, opts.time_tol);
+                out.z_energy += dq[0];
+                out.w_energy += dq[1];
+                t = t_star;
+                x = x_star;
+                if t >= opts.horizon {
+                    break 'events;
+                }
+                last = LastEvent { t, x, index: last.index + 1 };
+                out.event_times.push(t);
+                u = controller.on_event(&x);
+                h = h.max(1e-6);
+                continue 'events;
+            }
+            out.z_energy += a.dq[0];
+            out.w_energy += a.dq[1];
+            t = t_new;
+            x = a.y;
+            k = a.k_end;
+            h = (step * tol.factor(a.err)).min(opts.h_max);
+            if !x.iter().all(|v| v.is_finite()) {
+                out.diverged = true;
+                break 'events;
+            }
+            if landing {
+                if deadline >= opts.horizon && t >= opts.horizon {
+                    break 'events;
+                }
+                if deadline_reached(t, deadline) {
+                    last = LastEvent { t, x, index: last.index + 1 };
+                    out.event_times.push(t);
+                    u = controller.on_event(&x);
+                    continue 'events;
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Finds the first instant in `(t0, t1]` where the margin reaches zero, using
+/// the dense output to bracket and then one fresh step from `t0` to the found
+/// instant for a fifth-order state there.
+#[allow(clippy::too_many_arguments)]
+fn locate_crossing<F>(
+    f: &F,
+    model: &LoopModel,
+    last: &LastEvent,
+    t0: f64,
+    x0: &State,
+    k0: &Rate<{ crate::MAX_STATE }, 2>,
+    step: &dopri5::Attempt<{ crate::MAX_STATE }, 2>,
+    t1: f64,
+    tol: &Tolerance,
+    time_tol: f64,
+) -> (f64, State, [f64; 2])
+where
+    F: Fn(f64, &State) -> Rate<{ crate::MAX_STATE }, 2>,
+{
+    let margin = |t: f64| -> f64 {
+        let x = step.dense.eval(t);
+        model.rule.margin(t, &x, last).unwrap_or(-1.0)
+    };
+    let (mut a, mut b) = (t0, t1);
+    let (mut fa, mut fb) = (margin(a), margin(b));
+    if fa >= 0.0 || t0 <= last.t {
+        // The margin is already non-negative at the start of the step (only
+        // possible right after a reset at the origin); fall back to bisection
+        // on the right half-open interval.
+        fa = -1.0;
+    }
+    // Illinois false position, with bisection as a safeguard.
+    let mut side = 0i8;
+    for _ in 0..200 {
+        if b - a <= time_tol {
+            break;
+        }
+        let mut c = b - fb * (b - a) / (fb - fa);
+        if !(c > a && c < b && c.is_finite()) {
+            c = 0.5 * (a + b);
+        }
+        let fc = margin(c);
+        if fc >= 0.0 {
+            b = c;
+            fb = fc;
+            if side == 1 {
+                fa *= 0.5;
+            }
+            side = 1;
+        } else {
+            a = c;
+            fa = fc;
+            if side == -1 {
+                fb *= 0.5;
+            }
+            side = -1;
+        }
+    }
+    let t_star = b;
+    let fresh = dopri5::attempt(f, t0, x0, k0, t_star - t0, tol);
+    (t_star, fresh.y, fresh.dq)
+}

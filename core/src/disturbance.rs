@@ -1,0 +1,180 @@
+//! Exogenous disturbances `w(t, x)`.
+//!
+//! The paper's theory covers disturbances bounded by a function of the state,
+//! `|w(t)| ≤ γ3(|x(t)|)` (eq. (bound_on_w)). The `bound-*` and `noise` kinds are
+//! scaled by the plant's own `γ3`, so `amplitude = 1` puts them exactly at the
+//! admissible bound. The `pulse` is a finite-energy (L2) signal that does not
+//! depend on the state, for exercising the L2-gain inequality (eq_ex_gamma).
+//!
+//! Every disturbance is a deterministic function of `(t, x)` so the integrator
+//! can evaluate it inside its stages and two runs with the same seed agree.
+
+use crate::plant::Plant;
+use crate::rng::{splitmix64, unit_f64};
+use crate::{Dist, State};
+
+/// A disturbance signal `w(t, x)`.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Disturbance {
+    /// `w = 0`.
+    Zero,
+    /// `w = amplitude · γ3(|x|) · sin(ω t + φ)` along the plant's disturbance direction.
+    BoundSin {
+        /// Fraction of the admissible bound, in `[0, 1]` for the theory to apply.
+        amplitude: f64,
+        /// Angular frequency ω in rad/s.
+        omega: f64,
+        /// Phase φ in rad.
+        phase: f64,
+    },
+    /// `w = amplitude · γ3(|x|) · cos(ω t + φ)`.
+    BoundCos {
+        /// Fraction of the admissible bound.
+        amplitude: f64,
+        /// Angular frequency ω in rad/s.
+        omega: f64,
+        /// Phase φ in rad.
+        phase: f64,
+    },
+    /// Seeded, bounded noise: `w_j = amplitude · γ3(|x|) · n_j(t) / sqrt(q)` where
+    /// `n_j` interpolates linearly between independent uniform values on `[−1, 1]`
+    /// placed every `correlation_time` seconds. `|w| ≤ amplitude · γ3(|x|)`.
+    Noise {
+        /// Fraction of the admissible bound.
+        amplitude: f64,
+        /// Spacing of the noise knots in seconds.
+        correlation_time: f64,
+        /// Seed of the noise.
+        seed: u64,
+        /// Number of disturbance components `q`.
+        components: usize,
+    },
+    /// L2 pulse `w = amplitude · sin(π (t − start) / width)` on `[start, start + width]`,
+    /// zero elsewhere, along the plant's disturbance direction. Energy `amplitude²·width/2`.
+    Pulse {
+        /// Peak value.
+        amplitude: f64,
+        /// Start time in s.
+        start: f64,
+        /// Duration in s.
+        width: f64,
+    },
+}
+
+impl Disturbance {
+    /// Short name used in reports and scenario files.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Disturbance::Zero => "zero",
+            Disturbance::BoundSin { .. } => "bound-sin",
+            Disturbance::BoundCos { .. } => "bound-cos",
+            Disturbance::Noise { .. } => "noise",
+            Disturbance::Pulse { .. } => "pulse",
+        }
+    }
+
+    /// Evaluates `w(t, x)` for `plant`.
+    #[inline]
+    pub fn eval<P: Plant>(&self, plant: &P, t: f64, x: &State) -> Dist {
+        match *self {
+            Disturbance::Zero => Dist::zeros(),
+            Disturbance::BoundSin { amplitude, omega, phase } => {
+                plant.disturbance_direction()
+                    * (amplitude * plant.disturbance_bound(x) * (omega * t + phase).sin())
+            }
+            Disturbance::BoundCos { amplitude, omega, phase } => {
+                plant.disturbance_direction()
+                    * (amplitude * plant.disturbance_bound(x) * (omega * t + phase).cos())
+            }
+            Disturbance::Noise { amplitude, correlation_time, seed, components } => {
+                let scale = amplitude * plant.disturbance_bound(x) / (components as f64).sqrt();
+                let mut w = Dist::zeros();
+                if scale == 0.0 {
+                    return w;
+                }
+                let s = t.max(0.0) / correlation_time;
+                let k = s.floor();
+                let frac = s - k;
+                let k = k as u64;
+                for (j, wj) in w.iter_mut().enumerate().take(components) {
+                    let a = knot(seed, j as u64, k);
+                    let b = knot(seed, j as u64, k + 1);
+                    *wj = scale * (a + (b - a) * frac);
+                }
+                w
+            }
+            Disturbance::Pulse { amplitude, start, width } => {
+                if t < start || t > start + width {
+                    Dist::zeros()
+                } else {
+                    plant.disturbance_direction()
+                        * (amplitude * (std::f64::consts::PI * (t - start) / width).sin())
+                }
+            }
+        }
+    }
+}
+
+/// Noise knot value on `[−1, 1)` for component `j` at knot `k`.
+#[inline]
+fn knot(seed: u64, j: u64, k: u64) -> f64 {
+    let h = splitmix64(seed ^ splitmix64(j.wrapping_mul(0x9E37_79B9) ^ splitmix64(k)));
+    2.0 * unit_f64(h) - 1.0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::plant::{Example1, Example3};
+    use crate::state_from;
+
+    #[test]
+    fn bound_signals_never_exceed_the_admissible_bound() {
+        let p = Example3::default();
+        let kinds = [
+            Disturbance::BoundSin { amplitude: 1.0, omega: 3.0, phase: 0.2 },
+            Disturbance::BoundCos { amplitude: 1.0, omega: 3.0, phase: 0.0 },
+            Disturbance::Noise { amplitude: 1.0, correlation_time: 0.05, seed: 9, components: 1 },
+        ];
+        for d in &kinds {
+            for i in 0..2000 {
+                let t = i as f64 * 0.0137;
+                let x = state_from(&[(t * 1.3).sin(), (t * 0.7).cos()]);
+                let w = d.eval(&p, t, &x);
+                assert!(w.norm() <= p.disturbance_bound(&x) * (1.0 + 1e-12), "{d:?} at t={t}");
+            }
+        }
+    }
+
+    #[test]
+    fn sine_is_at_the_bound_at_its_peak() {
+        let p = Example1::default();
+        let x = state_from(&[0.5]);
+        let d = Disturbance::BoundSin { amplitude: 1.0, omega: 1.0, phase: 0.0 };
+        let w = d.eval(&p, std::f64::consts::FRAC_PI_2, &x);
+        assert!((w[0] - 2.0 * 0.45f64.sqrt() * 0.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn noise_is_seeded_and_continuous() {
+        let p = Example1::default();
+        let x = state_from(&[1.0]);
+        let a = Disturbance::Noise { amplitude: 1.0, correlation_time: 0.1, seed: 1, components: 1 };
+        let b = Disturbance::Noise { amplitude: 1.0, correlation_time: 0.1, seed: 2, components: 1 };
+        assert_eq!(a.eval(&p, 0.33, &x), a.eval(&p, 0.33, &x));
+        assert_ne!(a.eval(&p, 0.33, &x), b.eval(&p, 0.33, &x));
+        let jump = (a.eval(&p, 0.2 + 1e-9, &x) - a.eval(&p, 0.2 - 1e-9, &x)).norm();
+        assert!(jump < 1e-6);
+    }
+
+    #[test]
+    fn pulse_has_the_stated_energy() {
+        let p = Example1::default();
+        let x = State::zeros();
+        let d = Disturbance::Pulse { amplitude: 2.0, start: 1.0, width: 0.5 };
+        let n = 100_000;
+        let dt = 3.0 / n as f64;
+        let energy: f64 = (0..n).map(|i| d.eval(&p, (i as f64 + 0.5) * dt, &x).norm_squared() * dt).sum();
+        assert!((energy - 2.0 * 2.0 * 0.5 / 2.0).abs() < 1e-6);
+    }
+}

@@ -1,0 +1,14 @@
+//! Integrators.
+//!
+//! - [`rk4`]: classical fixed-step Runge–Kutta 4 with substeps. It is what the
+//!   tick grid uses (in `sim`, `lockstep` and `realtime` alike), so every mode
+//!   computes the same numbers. Extra scalar integrands (`∫|z|²`, `∫|w|²`) are
+//!   integrated in the same stages, so the L2 integrals are fourth-order too.
+//! - [`dopri5`]: the Dormand–Prince 5(4) pair with step-size control and a
+//!   fourth-order continuous extension, used by `reproduce` to integrate from
+//!   event to event and to locate events between steps.
+//!
+//! Both are allocation-free and work on fixed-size nalgebra vectors.
+
+pub mod dopri5;
+pub mod rk4;

@@ -1,0 +1,384 @@
+//! The paper's Tables 1–4 and the runner that reproduces them.
+//!
+//! Each table cell is the average, over 100 initial conditions, of the number
+//! of samples and of the minimum inter-event time up to 10, 30 and 100 s.
+//! We run each (example, rule, λ) for the longest horizon with the adaptive
+//! simulator ([`simulate_adaptive`]) and read all horizons off the same runs.
+//!
+//! **Table 4.** The paper says Table 4 (the λ sweep of Example 3) covers "the
+//! first 100 seconds", but its λ = 1 column equals Table 3's *10 s* row in
+//! every cell (420, 8, 10 samples; 0.007, 0.61 min) and differs from the
+//! 100 s row (3882, 75, 100). We therefore compare Table 4 at 10 s, and also
+//! report our 100 s values for it (with no paper numbers next to them).
+
+use crate::closed_loop::{AdaptiveOptions, simulate_adaptive};
+use crate::metrics::interval_stats;
+use crate::montecarlo::{par_map, uniform_ball};
+use crate::scenario::{DisturbanceSpec, Example, PaperKind, RuleSpec, Scenario};
+
+/// One cell pair of the paper: samples and minimum inter-event time.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PaperCell {
+    /// Example 1, 2 or 3.
+    pub example: u8,
+    /// Which rule.
+    pub rule: PaperKind,
+    /// λ for Table 4, `None` for Tables 1–3.
+    pub lambda: Option<f64>,
+    /// Horizon in s.
+    pub horizon_s: f64,
+    /// Average number of samples.
+    pub samples: f64,
+    /// Average minimum inter-event time in s.
+    pub min_inter_event_s: f64,
+}
+
+const fn cell(
+    example: u8,
+    rule: PaperKind,
+    lambda: Option<f64>,
+    horizon_s: f64,
+    samples: f64,
+    min: f64,
+) -> PaperCell {
+    PaperCell { example, rule, lambda, horizon_s, samples, min_inter_event_s: min }
+}
+
+use PaperKind::{Continuous as C, Discrete as D, Static as S};
+
+/// Tables 1–3 (Examples 1–3), as printed.
+pub const TABLES_1_TO_3: &[PaperCell] = &[
+    cell(1, S, None, 10.0, 40.0, 0.24),
+    cell(1, S, None, 30.0, 120.0, 0.24),
+    cell(1, S, None, 100.0, 400.0, 0.24),
+    cell(1, C, None, 10.0, 11.0, 0.66),
+    cell(1, C, None, 30.0, 48.0, 0.46),
+    cell(1, C, None, 100.0, 286.0, 0.25),
+    cell(1, D, None, 10.0, 10.0, 1.1),
+    cell(1, D, None, 30.0, 38.0, 0.27),
+    cell(1, D, None, 100.0, 318.0, 0.25),
+    cell(2, S, None, 10.0, 47.0, 0.09),
+    cell(2, S, None, 30.0, 139.0, 0.09),
+    cell(2, S, None, 100.0, 466.0, 0.09),
+    cell(2, C, None, 10.0, 6.0, 1.21),
+    cell(2, C, None, 30.0, 89.0, 0.1),
+    cell(2, C, None, 100.0, 415.0, 0.09),
+    cell(2, D, None, 10.0, 3.0, 4.0),
+    cell(2, D, None, 30.0, 8.0, 4.0),
+    cell(2, D, None, 100.0, 70.0, 0.49),
+    cell(3, S, None, 10.0, 420.0, 0.007),
+    cell(3, S, None, 30.0, 1190.0, 0.007),
+    cell(3, S, None, 100.0, 3882.0, 0.007),
+    cell(3, C, None, 10.0, 8.0, 0.61),
+    cell(3, C, None, 30.0, 23.0, 0.57),
+    cell(3, C, None, 100.0, 75.0, 0.53),
+    cell(3, D, None, 10.0, 10.0, 1.0),
+    cell(3, D, None, 30.0, 30.0, 1.0),
+    cell(3, D, None, 100.0, 100.0, 1.0),
+];
+
+/// Table 4 (Example 3, λ sweep), as printed; compared at 10 s (see module docs).
+pub const TABLE_4: &[PaperCell] = &[
+    cell(3, S, Some(1e-3), 10.0, 149.0, 0.023),
+    cell(3, S, Some(1e-2), 10.0, 152.0, 0.022),
+    cell(3, S, Some(1e-1), 10.0, 176.0, 0.019),
+    cell(3, S, Some(1.0), 10.0, 420.0, 0.007),
+    cell(3, C, Some(1e-3), 10.0, 8.0, 0.670),
+    cell(3, C, Some(1e-2), 10.0, 8.0, 0.669),
+    cell(3, C, Some(1e-1), 10.0, 8.0, 0.680),
+    cell(3, C, Some(1.0), 10.0, 8.0, 0.610),
+    cell(3, D, Some(1e-3), 10.0, 10.0, 0.999),
+    cell(3, D, Some(1e-2), 10.0, 10.0, 0.999),
+    cell(3, D, Some(1e-1), 10.0, 10.0, 0.999),
+    cell(3, D, Some(1.0), 10.0, 10.0, 0.999),
+];
+
+/// The λ values of Table 4.
+pub const TABLE_4_LAMBDAS: [f64; 4] = [1e-3, 1e-2, 1e-1, 1.0];
+
+/// The horizons of Tables 1–3.
+pub const HORIZONS: [f64; 3] = [10.0, 30.0, 100.0];
+
+/// How to reproduce the tables.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ReproduceOptions {
+    /// Initial conditions per cell (paper: 100).
+    pub initial_conditions: usize,
+    /// Seed of the initial conditions.
+    pub seed: u64,
+    /// Relative tolerance of the adaptive integrator.
+    pub rtol: f64,
+    /// The disturbance (the paper does not say which it used).
+    pub disturbance: DisturbanceSpec,
+    /// Longest horizon in s.
+    pub horizon_s: f64,
+}
+
+impl Default for ReproduceOptions {
+    fn default() -> Self {
+        Self {
+            initial_conditions: 100,
+            seed: 1,
+            rtol: 1e-8,
+            disturbance: DisturbanceSpec::BoundSin { amplitude: 1.0, omega: 1.0, phase: 0.0 },
+            horizon_s: 100.0,
+        }
+    }
+}
+
+/// One reproduced cell pair, with the paper's numbers where it has them.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Row {
+    /// Example 1, 2 or 3.
+    pub example: u8,
+    /// Which rule.
+    pub rule: PaperKind,
+    /// λ (Table 4 rows), or `None`.
+    pub lambda: Option<f64>,
+    /// Horizon in s.
+    pub horizon_s: f64,
+    /// Mean number of samples over the initial conditions.
+    pub samples: f64,
+    /// Mean minimum inter-event time (over runs with at least two events).
+    pub min_inter_event_s: Option<f64>,
+    /// The paper's number of samples.
+    pub paper_samples: Option<f64>,
+    /// The paper's minimum inter-event time.
+    pub paper_min_inter_event_s: Option<f64>,
+    /// Runs that had fewer than two events before the horizon.
+    pub runs_without_interval: usize,
+}
+
+impl Row {
+    /// Whether both numbers agree with the paper within 10 % (or half a unit
+    /// of the last digit the paper prints), `None` without paper numbers.
+    pub fn agrees(&self) -> Option<bool> {
+        let ps = self.paper_samples?;
+        let pm = self.paper_min_inter_event_s?;
+        let ok_samples = close(self.samples, ps, 0.5);
+        let ok_min = self.min_inter_event_s.is_some_and(|m| close(m, pm, half_last_digit(pm)));
+        Some(ok_samples && ok_min)
+    }
+}
+
+fn close(ours: f64, paper: f64, abs: f64) -> bool {
+    (ours - paper).abs() <= (0.10 * paper.abs()).max(abs)
+}
+
+fn half_last_digit(x: f64) -> f64 {
+    // 0.24 → 0.005, 0.007 → 0.0005, 1.1 → 0.05, 4 → 0.5
+    let s = format!("{x}");
+    let decimals = s.split_once('.').map_or(0, |(_, d)| d.len()) as i32;
+    0.5 * 10f64.powi(-decimals)
+}
+
+/// One batch: an (example, rule, λ) run over all initial conditions.
+#[derive(Clone, Debug)]
+struct Batch {
+    example: Example,
+    rule: PaperKind,
+    lambda: Option<f64>,
+    scenario: Scenario,
+}
+
+fn batch_scenario(
+    example: Example,
+    rule: PaperKind,
+    lambda: Option<f64>,
+    opts: &ReproduceOptions,
+) -> Scenario {
+    let name = format!("example{}-{}", example.number(), rule.name());
+    let mut s = Scenario::builtin(&name).expect("built-in paper scenario");
+    s.disturbance = opts.disturbance.clone();
+    if let (Some(l), RuleSpec::Paper { params, .. }) = (lambda, &mut s.rule) {
+        params.lambda = l;
+    }
+    s
+}
+
+/// The result of [`reproduce`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Reproduction {
+    /// Tables 1–3, then Table 4 at 10 s, then Table 4 at the longest horizon.
+    pub rows: Vec<Row>,
+    /// Total accepted integrator steps (a measure of the work done).
+    pub steps: u64,
+    /// Runs in total.
+    pub runs: usize,
+}
+
+/// Number of simulations [`reproduce`] runs for `opts`.
+pub fn run_count(opts: &ReproduceOptions) -> usize {
+    // 9 batches for Tables 1–3, plus 3 rules × 3 new λ values for Table 4.
+    (9 + 9) * opts.initial_conditions
+}
+
+/// Reproduces Tables 1–4. `progress` is called once per finished simulation.
+pub fn reproduce(opts: &ReproduceOptions, progress: &(dyn Fn() + Sync)) -> Reproduction {
+    let mut batches = Vec::new();
+    for example in [Example::One, Example::Two, Example::Three] {
+        for rule in PaperKind::ALL {
+            batches.push(Batch {
+                example,
+                rule,
+                lambda: None,
+                scenario: batch_scenario(example, rule, None, opts),
+            });
+        }
+    }
+    for &lambda in &TABLE_4_LAMBDAS[..3] {
+        for rule in PaperKind::ALL {
+            let scenario = batch_scenario(Example::Three, rule, Some(lambda), opts);
+            batches.push(Batch { example: Example::Three, rule, lambda: Some(lambda), scenario });
+        }
+    }
+
+    let models: Vec<_> = batches.iter().map(|b| b.scenario.loop_model()).collect();
+    let mut jobs = Vec::new();
+    for (bi, b) in batches.iter().enumerate() {
+        let n = b.scenario.plant.n();
+        for x0 in uniform_ball(n, opts.initial_conditions, b.scenario.initial_conditions.radius, opts.seed) {
+            jobs.push((bi, x0));
+        }
+    }
+    let adaptive = AdaptiveOptions { horizon: opts.horizon_s, rtol: opts.rtol, ..AdaptiveOptions::default() };
+    let outcomes = par_map(&jobs, |(bi, x0)| {
+        let out = simulate_adaptive(&models[*bi], *x0, &adaptive);
+        progress();
+        out
+    });
+
+    let steps = outcomes.iter().map(|o| o.steps).sum();
+    let summarise = |bi: usize, horizon: f64| -> (f64, Option<f64>, usize) {
+        let mut samples = 0.0;
+        let mut min_sum = 0.0;
+        let mut with_interval = 0usize;
+        let mut total = 0usize;
+        for ((b, _), out) in jobs.iter().zip(&outcomes) {
+            if *b != bi {
+                continue;
+            }
+            total += 1;
+            let s = interval_stats(&out.event_times, horizon);
+            samples += s.count as f64;
+            if let Some(m) = s.min_interval {
+                min_sum += m;
+                with_interval += 1;
+            }
+        }
+        let mean_min = (with_interval > 0).then(|| min_sum / with_interval as f64);
+        (samples / total.max(1) as f64, mean_min, total - with_interval)
+    };
+    let find_batch = |example: u8, rule: PaperKind, lambda: Option<f64>| -> usize {
+        batches
+            .iter()
+            .position(|b| {
+                b.example.number() == example
+                    && b.rule == rule
+                    && (b.lambda == lambda || (b.lambda.is_none() && lambda == Some(1.0)))
+            })
+            .expect("batch for every cell")
+    };
+    let row_for =
+        |paper: Option<&PaperCell>, example: u8, rule: PaperKind, lambda: Option<f64>, horizon: f64| {
+            let bi = find_batch(example, rule, lambda);
+            let (samples, min, without) = summarise(bi, horizon);
+            Row {
+                example,
+                rule,
+                lambda,
+                horizon_s: horizon,
+                samples,
+                min_inter_event_s: min,
+                paper_samples: paper.map(|p| p.samples),
+                paper_min_inter_event_s: paper.map(|p| p.min_inter_event_s),
+                runs_without_interval: without,
+            }
+        };
+
+    let mut rows = Vec::new();
+    for c in TABLES_1_TO_3.iter().filter(|c| c.horizon_s <= opts.horizon_s) {
+        rows.push(row_for(Some(c), c.example, c.rule, None, c.horizon_s));
+    }
+    for c in TABLE_4.iter().filter(|c| c.horizon_s <= opts.horizon_s) {
+        rows.push(row_for(Some(c), 3, c.rule, c.lambda, c.horizon_s));
+    }
+    if opts.horizon_s > 10.0 {
+        for c in TABLE_4 {
+            rows.push(row_for(None, 3, c.rule, c.lambda, opts.horizon_s));
+        }
+    }
+    Reproduction { rows, steps, runs: jobs.len() }
+}
+
+/// Largest relative change of any cell between two reproductions of the same
+/// table (used to check that halving the tolerance changes nothing).
+pub fn max_relative_change(a: &[Row], b: &[Row]) -> f64 {
+    let rel = |x: f64, y: f64| {
+        if x == y { 0.0 } else { (x - y).abs() / x.abs().max(y.abs()) }
+    };
+    a.iter()
+        .zip(b)
+        .map(|(ra, rb)| {
+            let s = rel(ra.samples, rb.samples);
+            let m = match (ra.min_inter_event_s, rb.min_inter_event_s) {
+                (Some(x), Some(y)) => rel(x, y),
+                (None, None) => 0.0,
+                _ => 1.0,
+            };
+            s.max(m)
+        })
+        .fold(0.0, f64::max)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_tables_are_complete() {
+        assert_eq!(TABLES_1_TO_3.len(), 27);
+        assert_eq!(TABLE_4.len(), 12);
+        // Table 4's λ = 1 column is Table 3's 10 s row.
+        for c in TABLE_4.iter().filter(|c| c.lambda == Some(1.0)) {
+            let t3 = TABLES_1_TO_3
+                .iter()
+                .find(|t| t.example == 3 && t.rule == c.rule && t.horizon_s == 10.0)
+                .unwrap();
+            assert_eq!(c.samples, t3.samples);
+            assert!((c.min_inter_event_s - t3.min_inter_event_s).abs() <= 0.0011);
+        }
+    }
+
+    #[test]
+    fn agreement_uses_ten_percent_or_the_printed_precision() {
+        let mut r = Row {
+            example: 1,
+            rule: PaperKind::Static,
+            lambda: None,
+            horizon_s: 10.0,
+            samples: 41.0,
+            min_inter_event_s: Some(0.244),
+            paper_samples: Some(40.0),
+            paper_min_inter_event_s: Some(0.24),
+            runs_without_interval: 0,
+        };
+        assert_eq!(r.agrees(), Some(true));
+        r.samples = 50.0;
+        assert_eq!(r.agrees(), Some(false));
+        assert_eq!(half_last_digit(0.007), 0.0005);
+        assert_eq!(half_last_digit(4.0), 0.5);
+    }
+
+    #[test]
+    fn a_small_reproduction_runs_and_has_every_row() {
+        let opts = ReproduceOptions { initial_conditions: 2, horizon_s: 10.0, ..Default::default() };
+        let out = reproduce(&opts, &|| {});
+        // 9 cells at 10 s of Tables 1–3 and the 12 of Table 4.
+        assert_eq!(out.rows.len(), 9 + 12);
+        assert_eq!(out.runs, run_count(&opts));
+        for r in &out.rows {
+            assert!(r.samples >= 1.0, "{r:?}");
+        }
+    }
+}

@@ -1,0 +1,57 @@
+//! Paper Example 3: `ẋ1 = x2 − b·x1`, `ẋ2 = −a·x1³ + u + w`, `z = x2` (eq. (ex2)).
+
+use super::{Plant, norm_inf};
+use crate::{Dims, Dist, Input, Output, State};
+
+/// Example 3 of the paper, analysed in the infinity norm.
+///
+/// Admissible disturbance bound `γ3(r) = c̄·min{b·r + a·b·r³, r/4}` with
+/// `r = |x|∞` (paper: `a = 1`, `b = 10`, `c̄ = 0.45`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Example3 {
+    /// Cubic stiffness `a`.
+    pub a: f64,
+    /// Damping `b` of `x1`.
+    pub b: f64,
+    /// Design constant `c̄` of the disturbance bound.
+    pub c_bar: f64,
+}
+
+impl Default for Example3 {
+    fn default() -> Self {
+        Self { a: 1.0, b: 10.0, c_bar: 0.45 }
+    }
+}
+
+impl Plant for Example3 {
+    fn dims(&self) -> Dims {
+        Dims { n: 2, m: 1, q: 1, p: 1 }
+    }
+
+    #[inline]
+    fn f(&self, x: &State, u: &Input, w: &Dist) -> State {
+        let mut dx = State::zeros();
+        dx[0] = x[1] - self.b * x[0];
+        dx[1] = -self.a * x[0] * x[0] * x[0] + u[0] + w[0];
+        dx
+    }
+
+    #[inline]
+    fn h(&self, x: &State, _w: &Dist) -> Output {
+        let mut z = Output::zeros();
+        z[0] = x[1];
+        z
+    }
+
+    #[inline]
+    fn disturbance_bound(&self, x: &State) -> f64 {
+        let r = norm_inf(x);
+        self.c_bar * (self.b * r + self.a * self.b * r * r * r).min(r / 4.0)
+    }
+
+    fn disturbance_direction(&self) -> Dist {
+        let mut d = Dist::zeros();
+        d[0] = 1.0;
+        d
+    }
+}

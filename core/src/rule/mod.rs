@@ -1,0 +1,118 @@
+//! Triggering rules: when does the detector send a new sample?
+//!
+//! A rule is evaluated at each sample with the current time `t`, state `x`
+//! and the last event ([`LastEvent`]: `t_i`, `x(t_i)` and its index `i`). The
+//! measurement error is `e = x(t_i) − x(t)` (paper eq. (error)).
+//!
+//! A rule has up to two parts:
+//! - a state condition, expressed as a *margin* that is negative while the
+//!   rule is quiet and reaches zero when its inequality first holds (so the
+//!   adaptive simulator can locate the crossing between steps);
+//! - a *deadline*, an absolute time at which it fires whatever the state
+//!   (the period `T` of the periodic rule, the maximum interval `Δ` of the
+//!   discrete rule, paper eq. (2 time)).
+//!
+//! A rule never fires at the instant it was reset (`t > t_i` is required, as
+//! in the paper's `inf{t > t_i | …}`), and a state condition never fires while
+//! the error it looks at is exactly zero: when `x(t) = x(t_i)` there is nothing
+//! new to send (this only matters at the origin, where `0 ≥ c·ψ(0) = 0`).
+
+mod baseline;
+mod paper;
+
+pub use baseline::{Periodic, Relative};
+pub use paper::{Example1Form, PaperDesign, PaperRule, Perturbation, discrete_weights};
+
+use crate::State;
+
+/// Two times closer than this (relative to `max(1, |t|)`) count as equal when a
+/// deadline is checked, so that `k·h` on the tick grid meets `t_i + Δ`.
+pub const TIME_EPS: f64 = 1e-9;
+
+/// The most recent event: `t_i`, `x(t_i)` and its index `i` (`0` at `t_0`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LastEvent {
+    /// Time of the event, `t_i`.
+    pub t: f64,
+    /// Sampled state `x(t_i)`.
+    pub x: State,
+    /// Event index `i` (the initial sample at `t_0` is event 0).
+    pub index: u64,
+}
+
+/// A triggering rule, evaluated at each sample.
+pub trait TriggerRule {
+    /// The state condition's margin at `(t, x)`: `≥ 0` when the inequality holds.
+    /// `None` for rules that have no state condition (periodic).
+    fn margin(&self, t: f64, x: &State, last: &LastEvent) -> Option<f64>;
+
+    /// Absolute time at which the rule fires regardless of the state, if any.
+    fn deadline(&self, last: &LastEvent) -> Option<f64>;
+
+    /// Whether the rule fires at `(t, x)`.
+    #[inline]
+    fn fires(&self, t: f64, x: &State, last: &LastEvent) -> bool {
+        if t <= last.t {
+            return false;
+        }
+        if let Some(d) = self.deadline(last)
+            && deadline_reached(t, d)
+        {
+            return true;
+        }
+        matches!(self.margin(t, x, last), Some(m) if m >= 0.0)
+    }
+}
+
+/// Whether time `t` has reached deadline `d` (within [`TIME_EPS`]).
+#[inline]
+pub fn deadline_reached(t: f64, d: f64) -> bool {
+    t >= d - TIME_EPS * d.abs().max(1.0)
+}
+
+/// The built-in rules, dispatched statically.
+#[derive(Clone, Debug, PartialEq)]
+pub enum RuleModel {
+    /// Every `T` seconds.
+    Periodic(Periodic),
+    /// Tabuada's relative threshold `|e| ≥ σ|x|`.
+    Relative(Relative),
+    /// One of the paper's rules (Section 3, 4.1 or 4.2).
+    Paper(PaperRule),
+}
+
+impl RuleModel {
+    /// Scenario name of the rule kind.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            RuleModel::Periodic(_) => "periodic",
+            RuleModel::Relative(_) => "relative",
+            RuleModel::Paper(p) => p.perturbation.kind(),
+        }
+    }
+
+    /// Whether the paper's L2-gain guarantee applies to this rule.
+    pub fn has_l2_guarantee(&self) -> bool {
+        matches!(self, RuleModel::Paper(_))
+    }
+}
+
+impl TriggerRule for RuleModel {
+    #[inline]
+    fn margin(&self, t: f64, x: &State, last: &LastEvent) -> Option<f64> {
+        match self {
+            RuleModel::Periodic(r) => r.margin(t, x, last),
+            RuleModel::Relative(r) => r.margin(t, x, last),
+            RuleModel::Paper(r) => r.margin(t, x, last),
+        }
+    }
+
+    #[inline]
+    fn deadline(&self, last: &LastEvent) -> Option<f64> {
+        match self {
+            RuleModel::Periodic(r) => r.deadline(last),
+            RuleModel::Relative(r) => r.deadline(last),
+            RuleModel::Paper(r) => r.deadline(last),
+        }
+    }
+}

@@ -1,0 +1,366 @@
+//! The paper's triggering rules.
+//!
+//! All three share the structure of rule (execution rule):
+//! fire when `β̄1(|e|) ≥ c·ψ(|x|)` with `ψ = σ̄/(1 + σ0)` (eq. (key_eq)). The
+//! Section 4 rules perturb `σ̄` by a decaying term `p ≥ 0` such that
+//! `c·σ̃ = c·σ̄ + p`:
+//!
+//! - Section 3, *static* (eq. (execution rule)): `p = 0`;
+//! - Section 4.1, *continuous* (eqs. (new execution), (cont_perturbation)):
+//!   `p = κ·e^{−ζt}`;
+//! - Section 4.2, *discrete* (eqs. (discrete execution), (disc_perturbation),
+//!   (2 time)): `p = κ̂·θ^i/i!`, `i` the number of the upcoming event (1 right
+//!   after `t_0`), plus a forced event when `Δ` has passed since the last one.
+//!
+//! **On `θ^i/i!`.** Eq. (disc_perturbation) is typeset once as
+//! `κ̂·e^{θ^i}/(c·i!)`; everywhere else the paper uses `κ̂·θ^i/i!`: in the
+//! more conservative condition before (disc analysis 3), in the proof of
+//! Theorem 4.3 (`U̇ ≤ −(1−c)σ̄ + κ̂θ^i/i! + …`, summed to the bias
+//! `κ̂·Δ·e^θ` because `Σ θ^i/i! ≤ e^θ`), in `κ̂_θ = κ̂θ^⌊θ⌋/⌊θ⌋!` of Theorem 4.4
+//! (the maximum of `θ^i/i!`), and in the design formulas for `κ̂`. With
+//! `e^{θ^i}` none of these would hold (`e^{θ^i}/i!` is not summable to `e^θ`
+//! for `θ > 1`), so we read `e^{θ^i}` as a typo for `θ^i` and keep the `1/c`,
+//! which mirrors `κ/c` of eq. (cont_perturbation): `c·σ̌ = c·σ̄ + κ̂·θ^i/i!`.
+//!
+//! Each example instantiates `σ̄`, `σ0`, `β̄1` and the norms as the paper does
+//! (see [`PaperDesign`]). Margins are written in a division-free form so that
+//! they stay finite at `x = 0`.
+
+use super::{LastEvent, TriggerRule};
+use crate::State;
+use crate::plant::norm_inf;
+
+/// How the Section 4 perturbation enters the Example 1 rule.
+///
+/// Example 1 is not written in the `σ̄`/`β̄1` form: the paper derives
+/// `U̇ ≤ … − k·x² + (1+λ)·k·|x|·|e|` and arrives at `|e| ≥ c|x|/(1+λ)`.
+/// Two readings of `c·σ̃ = c·σ̄ + p` are possible:
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Example1Form {
+    /// `ψ(r) = r/(1+λ)`, `β̄1(r) = r`: `|e| ≥ (c·|x| + p)/(1+λ)`. The perturbation
+    /// is an absolute allowance on `|e|` and fades away as `t` grows.
+    Additive,
+    /// `σ̄(r) = k·r²` and `(1+λ)·k·|x|·|e|` on the other side:
+    /// `(1+λ)·k·|x|·|e| ≥ c·k·x² + p`. The allowance on `|e|` grows like `p/|x|`
+    /// as the state shrinks.
+    Lyapunov,
+}
+
+/// One example's instantiation of `σ̄`, `σ0`, `β̄1` and the norms.
+#[derive(Clone, Debug, PartialEq)]
+pub enum PaperDesign {
+    /// Example 1 (scalar): static rule `|e| ≥ c|x|/(1+λ)` (`= |x|/3` for the
+    /// paper's `c = λ = 0.5`).
+    Example1 {
+        /// `c ∈ (0, 1)`.
+        c: f64,
+        /// `λ > 0` of `W = λV`.
+        lambda: f64,
+        /// Controller gain `k`.
+        k: f64,
+        /// How the Section 4 perturbation enters.
+        form: Example1Form,
+    },
+    /// Example 2: `√5·|e| ≥ sqrt(c·σ̄(|x|) + p + a(|x|)²) − a(|x|)` with
+    /// `σ̄(r) = r²/2`, `a(r) = L_f·L_k·σ3(r)/(2√5)`, `σ3(r) = λ(‖P‖ + 2c2)·r`;
+    /// `e` is the error in `x2`, the only state the controller uses.
+    ///
+    /// The paper typesets the rule once with `L_f·L_k²/20` under the root; the
+    /// definition of `ψ` just above it, obtained by completing the square, has
+    /// `L_f²·L_k²/20`, which is what we use.
+    Example2 {
+        /// `c ∈ (0, 1 − c0)`, `c0 = 5c̄`.
+        c: f64,
+        /// `λ > 0` of `W = λV`.
+        lambda: f64,
+        /// Lipschitz constant `L_f` of `f` with respect to `u`.
+        l_f: f64,
+        /// Lipschitz constant `L_k` of `k` (`= k`).
+        l_k: f64,
+        /// Upper sector bound `c2` of `h`.
+        c2: f64,
+    },
+    /// Example 3: rule (ex3_tc), `|e| ≥ c·σ̄(r)/(√2·r·(1 + 2λL_f(1 + a·r²)))` with
+    /// `r = |x|∞` and `σ̄(r) = min{b·r² + a·b·r⁴, r²/4}`. Multiplied out:
+    /// `√2·r·(1 + 2λL_f(1 + a r²))·|e| ≥ c·σ̄(r) + p`.
+    Example3 {
+        /// `c ∈ (0, 1 − c̄)`.
+        c: f64,
+        /// `λ > 0` of `W = λV` (the parameter of Table 4).
+        lambda: f64,
+        /// Lipschitz constant `L_f`.
+        l_f: f64,
+        /// Plant parameter `a`.
+        a: f64,
+        /// Plant parameter `b`.
+        b: f64,
+    },
+}
+
+/// `‖P‖` for Example 2's `P = [1 1; 1 2]`: its largest eigenvalue `(3 + √5)/2`.
+pub const EXAMPLE2_P_NORM: f64 = 2.618_033_988_749_895;
+
+impl PaperDesign {
+    /// Margin of `β̄1(|e|) ≥ c·ψ(|x|) + (perturbation)` for perturbation `p ≥ 0`.
+    #[inline]
+    pub fn margin(&self, x: &State, x_last: &State, p: f64) -> f64 {
+        match *self {
+            PaperDesign::Example1 { c, lambda, k, form } => {
+                let e = (x_last[0] - x[0]).abs();
+                if e == 0.0 {
+                    return -1.0;
+                }
+                let r = x[0].abs();
+                match form {
+                    Example1Form::Additive => e - (c * r + p) / (1.0 + lambda),
+                    Example1Form::Lyapunov => (1.0 + lambda) * k * r * e - (c * k * r * r + p),
+                }
+            }
+            PaperDesign::Example2 { c, lambda, l_f, l_k, c2 } => {
+                let e = (x_last[1] - x[1]).abs();
+                if e == 0.0 {
+                    return -1.0;
+                }
+                let r = x.norm();
+                let sigma3 = lambda * (EXAMPLE2_P_NORM + 2.0 * c2) * r;
+                let a = l_f * l_k * sigma3 / (2.0 * 5f64.sqrt());
+                5f64.sqrt() * e - ((c * r * r / 2.0 + p + a * a).sqrt() - a)
+            }
+            PaperDesign::Example3 { c, lambda, l_f, a, b } => {
+                let e = (x_last - x).norm();
+                if e == 0.0 {
+                    return -1.0;
+                }
+                let r = norm_inf(x);
+                let r2 = r * r;
+                let sigma_bar = (b * r2 + a * b * r2 * r2).min(r2 / 4.0);
+                let lhs = 2f64.sqrt() * r * (1.0 + 2.0 * lambda * l_f * (1.0 + a * r2)) * e;
+                lhs - (c * sigma_bar + p)
+            }
+        }
+    }
+
+    /// The design constant `c`.
+    pub fn c(&self) -> f64 {
+        match *self {
+            PaperDesign::Example1 { c, .. }
+            | PaperDesign::Example2 { c, .. }
+            | PaperDesign::Example3 { c, .. } => c,
+        }
+    }
+
+    /// The design constant `λ` of `W = λV`.
+    pub fn lambda(&self) -> f64 {
+        match *self {
+            PaperDesign::Example1 { lambda, .. }
+            | PaperDesign::Example2 { lambda, .. }
+            | PaperDesign::Example3 { lambda, .. } => lambda,
+        }
+    }
+}
+
+/// The Section 4 perturbation schedule.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Perturbation {
+    /// Section 3: no perturbation.
+    Static,
+    /// Section 4.1: `p = κ·e^{−ζt}`.
+    Continuous {
+        /// κ ≥ 0.
+        kappa: f64,
+        /// ζ > 0 in 1/s.
+        zeta: f64,
+    },
+    /// Section 4.2: `p = κ̂·θ^i/i!` and at most `Δ` between events.
+    Discrete {
+        /// κ̂ ≥ 0.
+        kappa_hat: f64,
+        /// θ > 0.
+        theta: f64,
+        /// Maximum inter-event interval Δ > 0 in s.
+        delta: f64,
+        /// `κ̂·θ^i/i!` for `i = 0, 1, …` until it underflows to zero.
+        weights: Box<[f64]>,
+    },
+}
+
+impl Perturbation {
+    /// Builds the discrete schedule, tabulating `κ̂·θ^i/i!`.
+    pub fn discrete(kappa_hat: f64, theta: f64, delta: f64) -> Self {
+        Perturbation::Discrete { kappa_hat, theta, delta, weights: discrete_weights(kappa_hat, theta) }
+    }
+
+    /// Scenario name of the rule this schedule makes.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Perturbation::Static => "static",
+            Perturbation::Continuous { .. } => "continuous",
+            Perturbation::Discrete { .. } => "discrete",
+        }
+    }
+
+    /// The perturbation `p(t, i)` for the interval after event `last_index`.
+    #[inline]
+    pub fn value(&self, t: f64, last_index: u64) -> f64 {
+        match self {
+            Perturbation::Static => 0.0,
+            Perturbation::Continuous { kappa, zeta } => kappa * (-zeta * t).exp(),
+            Perturbation::Discrete { weights, .. } => {
+                // Between t_{i-1} and t_i the paper uses index i = last + 1.
+                let i = last_index.saturating_add(1);
+                usize::try_from(i).ok().and_then(|i| weights.get(i)).copied().unwrap_or(0.0)
+            }
+        }
+    }
+}
+
+/// `κ̂·θ^i/i!` for `i = 0, 1, …`, computed as a running product (no overflow of
+/// `θ^i` or `i!` separately), up to the first index where it underflows to zero.
+pub fn discrete_weights(kappa_hat: f64, theta: f64) -> Box<[f64]> {
+    let mut w = vec![kappa_hat];
+    let mut v = kappa_hat;
+    let mut i = 1.0;
+    while v > 0.0 && w.len() < 100_000 {
+        v *= theta / i;
+        w.push(v);
+        i += 1.0;
+    }
+    w.into_boxed_slice()
+}
+
+/// One of the paper's rules: an example's design plus a perturbation schedule.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PaperRule {
+    /// The example's `σ̄`, `σ0`, `β̄1` and norms.
+    pub design: PaperDesign,
+    /// Static, continuous or discrete.
+    pub perturbation: Perturbation,
+}
+
+impl TriggerRule for PaperRule {
+    #[inline]
+    fn margin(&self, t: f64, x: &State, last: &LastEvent) -> Option<f64> {
+        let p = self.perturbation.value(t, last.index);
+        Some(self.design.margin(x, &last.x, p))
+    }
+
+    #[inline]
+    fn deadline(&self, last: &LastEvent) -> Option<f64> {
+        match self.perturbation {
+            Perturbation::Discrete { delta, .. } => Some(last.t + delta),
+            _ => None,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::state_from;
+
+    fn last(t: f64, x: &[f64], index: u64) -> LastEvent {
+        LastEvent { t, x: state_from(x), index }
+    }
+
+    fn ex1(perturbation: Perturbation) -> PaperRule {
+        PaperRule {
+            design: PaperDesign::Example1 { c: 0.5, lambda: 0.5, k: 1.0, form: Example1Form::Additive },
+            perturbation,
+        }
+    }
+
+    #[test]
+    fn example1_static_is_e_geq_x_over_3() {
+        let r = ex1(Perturbation::Static);
+        let l = last(0.0, &[0.8], 0);
+        // x = 0.6: |e| = 0.2 = |x|/3 exactly → fires; x = 0.61: |e| = 0.19 < 0.2033 → quiet.
+        assert!(r.fires(0.1, &state_from(&[0.6]), &l));
+        assert!(!r.fires(0.1, &state_from(&[0.61]), &l));
+        assert!(!r.fires(0.0, &state_from(&[0.0]), &l), "never at the reset instant");
+    }
+
+    #[test]
+    fn example1_continuous_adds_a_decaying_allowance() {
+        let r = ex1(Perturbation::Continuous { kappa: 15.0, zeta: 1.6 });
+        let l = last(0.0, &[1.0], 0);
+        let x = state_from(&[0.0]); // |e| = 1, |x|/3 = 0
+        // allowance 15 e^{-1.6 t}/1.5 = 10 e^{-1.6t}: equals 1 at t = ln(10)/1.6
+        let t_star = 10f64.ln() / 1.6;
+        assert!(!r.fires(t_star - 1e-6, &x, &l));
+        assert!(r.fires(t_star + 1e-6, &x, &l));
+    }
+
+    #[test]
+    fn discrete_uses_theta_to_the_i_over_i_factorial() {
+        let w = discrete_weights(2.0, 3.0);
+        assert_eq!(w[0], 2.0);
+        assert!((w[1] - 6.0).abs() < 1e-12);
+        assert!((w[2] - 9.0).abs() < 1e-12);
+        assert!((w[3] - 9.0).abs() < 1e-12);
+        assert!((w[4] - 6.75).abs() < 1e-12);
+        assert_eq!(*w.last().unwrap(), 0.0);
+        let p = Perturbation::discrete(2.0, 3.0, 1.0);
+        // After event 0 (t0) the upcoming event is i = 1.
+        assert!((p.value(123.0, 0) - 6.0).abs() < 1e-12);
+        assert_eq!(p.value(0.0, u64::MAX), 0.0);
+    }
+
+    #[test]
+    fn discrete_fires_at_delta_whatever_the_state() {
+        let r = ex1(Perturbation::discrete(1.5, 1.0, 1.1));
+        let l = last(2.0, &[0.5], 3);
+        let x = state_from(&[0.5]); // e = 0: the state condition is quiet
+        assert!(!r.fires(3.0, &x, &l));
+        assert!(r.fires(3.1, &x, &l));
+        assert!(r.fires(3100.0 * 0.001, &x, &l), "tick-grid time meets t_i + Δ");
+    }
+
+    #[test]
+    fn example2_reduces_to_the_paper_inequality() {
+        let (c, lambda, l_f, l_k, c2) = (0.7, 1e-3, 1.0, 1.0, 2.0);
+        let rule = PaperRule {
+            design: PaperDesign::Example2 { c, lambda, l_f, l_k, c2 },
+            perturbation: Perturbation::Static,
+        };
+        let x = state_from(&[0.3, 0.4]); // |x| = 0.5
+        let sigma3 = lambda * (EXAMPLE2_P_NORM + 2.0 * c2) * 0.5;
+        let a = l_f * l_k * sigma3 / (2.0 * 5f64.sqrt());
+        let threshold = ((c * 0.25 / 2.0 + a * a).sqrt() - a) / 5f64.sqrt();
+        let l_at = last(0.0, &[0.3, 0.4 + threshold], 0);
+        let l_below = last(0.0, &[0.3, 0.4 + threshold * 0.999], 0);
+        assert!(rule.fires(0.5, &x, &l_at));
+        assert!(!rule.fires(0.5, &x, &l_below));
+        // Only the error in x2 counts.
+        let l_x1 = last(0.0, &[5.0, 0.4], 0);
+        assert!(!rule.fires(0.5, &x, &l_x1));
+    }
+
+    #[test]
+    fn example3_matches_rule_ex3_tc() {
+        let (c, lambda, l_f, a, b) = (0.5, 1.0, 1.0, 1.0, 10.0);
+        let rule = PaperRule {
+            design: PaperDesign::Example3 { c, lambda, l_f, a, b },
+            perturbation: Perturbation::Static,
+        };
+        let x = state_from(&[0.2, -0.5]); // |x|∞ = 0.5
+        let r: f64 = 0.5;
+        let threshold = c * r * (b + a * b * r * r).min(0.25)
+            / (2f64.sqrt() * (1.0 + 2.0 * lambda * l_f * (1.0 + a * r * r)));
+        let dir = nalgebra::Vector2::new(0.6, 0.8); // unit vector
+        let at = last(0.0, &[0.2 + dir[0] * threshold, -0.5 + dir[1] * threshold], 0);
+        let below = last(0.0, &[0.2 + dir[0] * threshold * 0.999, -0.5 + dir[1] * threshold * 0.999], 0);
+        assert!(rule.fires(1.0, &x, &at));
+        assert!(!rule.fires(1.0, &x, &below));
+    }
+
+    #[test]
+    fn example3_continuous_cannot_fire_at_the_origin_before_the_allowance_fades() {
+        let rule = PaperRule {
+            design: PaperDesign::Example3 { c: 0.5, lambda: 1.0, l_f: 1.0, a: 1.0, b: 10.0 },
+            perturbation: Perturbation::Continuous { kappa: 10.0, zeta: 1.0 },
+        };
+        let l = last(0.0, &[0.1, 0.1], 0);
+        assert!(!rule.fires(5.0, &State::zeros(), &l));
+        assert!(rule.margin(5.0, &State::zeros(), &l).unwrap().is_finite());
+    }
+}

@@ -1,0 +1,203 @@
+//! The `#[repr(C)]` messages exchanged by the three processes.
+//!
+//! Messages are fixed-size and pointer-free (so iceoryx2 can hand them over
+//! zero-copy): vectors are arrays of the maximum dimension with a length
+//! field. Every message carries the run id (a hash of the run-id string, so a
+//! stray process of another run is noticed), a per-channel sequence number
+//! (so every loss is visible), the tick and simulated time, and the
+//! CLOCK_MONOTONIC stamps of every hop it has passed ([`HopStamps`]), so any
+//! process can compute any hop's latency.
+//!
+//! Direction is in the name: [`StateSample`] plant → detector (every tick),
+//! [`EventSample`] detector → controller (each event), [`ControlUpdate`]
+//! controller → plant, and in lockstep mode [`Verdict`] detector → plant
+//! (every tick, event or not, so the plant knows when to go on).
+
+use crate::{MAX_DIST, MAX_INPUT, MAX_OUTPUT, MAX_STATE};
+use iceoryx2_bb_derive_macros::ZeroCopySend;
+use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
+
+/// Header flag: this is the last message of the run; drain and stop.
+pub const FLAG_LAST: u32 = 1;
+/// Header flag (on a [`Verdict`]): the detector fired on this tick.
+pub const FLAG_EVENT: u32 = 2;
+
+/// Fields every message starts with.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+pub struct Header {
+    /// Hash of the run id ([`run_id_hash`]).
+    pub run_id: u64,
+    /// Sequence number on this channel, from 0, no gaps.
+    pub seq: u64,
+    /// Plant tick the message refers to.
+    pub tick: u64,
+    /// Simulated time of that tick in s.
+    pub t: f64,
+    /// [`FLAG_LAST`], [`FLAG_EVENT`].
+    pub flags: u32,
+    /// Explicit padding (keeps the layout identical everywhere).
+    pub reserved: u32,
+}
+
+/// CLOCK_MONOTONIC nanosecond stamps of each hop (0 = not passed yet).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+pub struct HopStamps {
+    /// Plant published the state sample.
+    pub state_sent_ns: u64,
+    /// Detector received it.
+    pub state_received_ns: u64,
+    /// Detector published the event.
+    pub event_sent_ns: u64,
+    /// Controller received it.
+    pub event_received_ns: u64,
+    /// Controller published the control update.
+    pub control_sent_ns: u64,
+    /// Plant received it.
+    pub control_received_ns: u64,
+}
+
+/// Plant → detector, every tick: the state and what the plant knows of the tick.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("etcosim::StateSample/1")]
+pub struct StateSample {
+    /// Header (`seq` counts state samples).
+    pub header: Header,
+    /// State dimension `n`.
+    pub n: u32,
+    /// Input dimension `m`.
+    pub m: u32,
+    /// Disturbance dimension `q`.
+    pub q: u32,
+    /// Output dimension `p`.
+    pub p: u32,
+    /// `x(t_k)`.
+    pub x: [f64; MAX_STATE],
+    /// `z(t_k)`.
+    pub z: [f64; MAX_OUTPUT],
+    /// `w(t_k)`.
+    pub w: [f64; MAX_DIST],
+    /// Input held going into the tick.
+    pub u: [f64; MAX_INPUT],
+    /// Event index of the control update the plant is holding (`u64::MAX`: none yet).
+    pub applied_event: u64,
+    /// Hop stamps (only `state_sent_ns` is set).
+    pub stamps: HopStamps,
+}
+
+/// Detector → controller, at each event `i`: the sampled state `x(t_i)`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("etcosim::EventSample/1")]
+pub struct EventSample {
+    /// Header (`seq` counts events; `tick`, `t` are the triggering sample's).
+    pub header: Header,
+    /// Event index `i`.
+    pub event_index: u64,
+    /// Sequence number of the state sample that triggered it.
+    pub state_seq: u64,
+    /// State dimension `n`.
+    pub n: u32,
+    /// Padding.
+    pub reserved: u32,
+    /// `x(t_i)`.
+    pub x: [f64; MAX_STATE],
+    /// Hop stamps up to `event_sent_ns`.
+    pub stamps: HopStamps,
+}
+
+/// Controller → plant: `u = k(x(t_i))` for event `i`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("etcosim::ControlUpdate/1")]
+pub struct ControlUpdate {
+    /// Header (`seq` counts control updates; `tick`, `t` of the triggering sample).
+    pub header: Header,
+    /// Event index `i` this update answers.
+    pub event_index: u64,
+    /// Sequence number of the state sample that triggered it.
+    pub state_seq: u64,
+    /// Input dimension `m`.
+    pub m: u32,
+    /// Padding.
+    pub reserved: u32,
+    /// `u`.
+    pub u: [f64; MAX_INPUT],
+    /// Hop stamps up to `control_sent_ns`.
+    pub stamps: HopStamps,
+}
+
+/// Detector → plant, lockstep only: the verdict on one state sample.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[type_name("etcosim::Verdict/1")]
+pub struct Verdict {
+    /// Header (`seq` counts verdicts; `flags` has [`FLAG_EVENT`] on an event).
+    pub header: Header,
+    /// Sequence number of the state sample judged.
+    pub state_seq: u64,
+    /// Event index when it is an event.
+    pub event_index: u64,
+}
+
+/// A stable 64-bit hash (FNV-1a) of a run-id string, carried in every header.
+pub fn run_id_hash(run_id: &str) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in run_id.as_bytes() {
+        h ^= *b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01B3);
+    }
+    h
+}
+
+/// Copies the first `n` entries of `src` into a zeroed array.
+pub fn pack<const N: usize>(src: &[f64], n: usize) -> [f64; N] {
+    let mut out = [0.0; N];
+    let n = n.min(N).min(src.len());
+    out[..n].copy_from_slice(&src[..n]);
+    out
+}
+
+fn assert_zero_copy<T: ZeroCopySend>() {}
+
+/// Compile-time proof that every message can be sent zero-copy.
+#[allow(dead_code)]
+fn messages_are_zero_copy() {
+    assert_zero_copy::<StateSample>();
+    assert_zero_copy::<EventSample>();
+    assert_zero_copy::<ControlUpdate>();
+    assert_zero_copy::<Verdict>();
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn layouts_have_no_implicit_padding() {
+        // Sizes are sums of their fields: any implicit padding would change them.
+        assert_eq!(std::mem::size_of::<Header>(), 8 * 4 + 4 * 2);
+        assert_eq!(std::mem::size_of::<HopStamps>(), 6 * 8);
+        assert_eq!(
+            std::mem::size_of::<StateSample>(),
+            40 + 16 + 8 * (MAX_STATE + MAX_OUTPUT + MAX_DIST + MAX_INPUT) + 8 + 48
+        );
+        assert_eq!(std::mem::size_of::<EventSample>(), 40 + 16 + 8 + 8 * MAX_STATE + 48);
+        assert_eq!(std::mem::size_of::<ControlUpdate>(), 40 + 16 + 8 + 8 * MAX_INPUT + 48);
+        assert_eq!(std::mem::size_of::<Verdict>(), 40 + 16);
+    }
+
+    #[test]
+    fn run_ids_hash_apart() {
+        assert_ne!(run_id_hash("a"), run_id_hash("b"));
+        assert_eq!(run_id_hash("run-1"), run_id_hash("run-1"));
+    }
+
+    #[test]
+    fn pack_pads_with_zeros() {
+        let a: [f64; 4] = pack(&[1.0, 2.0, 3.0], 2);
+        assert_eq!(a, [1.0, 2.0, 0.0, 0.0]);
+    }
+}
