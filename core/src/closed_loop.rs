@@ -463,7 +463,7 @@ pub struct AdaptiveOptions {
 
 impl Default for AdaptiveOptions {
     fn default() -> Self {
-        Self { horizon: 100.0, rtol: 1e-9, h_max: 0.05, time_tol: 1e-10 }
+        Self { horizon: 100.0, rtol: 1e-9, h_max: 0.2, time_tol: 1e-10 }
     }
 }
 
@@ -517,13 +517,13 @@ pub fn simulate_adaptive(model: &LoopModel, x0: State, opts: &AdaptiveOptions) -
             }
             out.steps += 1;
             let t_new = if landing { deadline } else { t + step };
-            // A crossing of the state condition inside this step?
-            if let Some(m) = model.rule.margin(t_new, &a.y, &last)
-                && m >= 0.0
-                && t_new > last.t
-            {
+            // A crossing of the state condition inside this step? The margin is
+            // scanned at interior points of the dense output too: thresholds
+            // like |x|/3 dip to zero when a component passes through zero, and
+            // a crossing that opens and closes within one step must not be missed.
+            if let Some((lo, hi)) = scan_for_crossing(model, &last, &a.dense, t, t_new) {
                 let (t_star, x_star, dq) =
-                    locate_crossing(&f, model, &last, t, &x, &k, &a, t_new, &tol, opts.time_tol);
+                    locate_crossing(&f, model, &last, (t, &x, &k), &a, (lo, hi), &tol, opts.time_tol);
                 out.z_energy += dq[0];
                 out.w_energy += dq[1];
                 t = t_star;
@@ -563,19 +563,43 @@ pub fn simulate_adaptive(model: &LoopModel, x0: State, opts: &AdaptiveOptions) -
     out
 }
 
-/// Finds the first instant in `(t0, t1]` where the margin reaches zero, using
-/// the dense output to bracket and then one fresh step from `t0` to the found
-/// instant for a fifth-order state there.
+/// Points per step at which the margin is checked on the dense output.
+const SCAN_POINTS: u32 = 4;
+
+/// The first sub-interval `[lo, hi]` of the step `[t0, t1]` at whose right end
+/// the rule's state condition holds, if any.
+fn scan_for_crossing(
+    model: &LoopModel,
+    last: &LastEvent,
+    dense: &dopri5::Dense<{ crate::MAX_STATE }>,
+    t0: f64,
+    t1: f64,
+) -> Option<(f64, f64)> {
+    let mut lo = t0;
+    for j in 1..=SCAN_POINTS {
+        let tj = if j == SCAN_POINTS { t1 } else { t0 + (t1 - t0) * (j as f64 / SCAN_POINTS as f64) };
+        if tj > last.t {
+            let m = model.rule.margin(tj, &dense.eval(tj), last)?;
+            if m >= 0.0 {
+                return Some((lo, tj));
+            }
+        }
+        lo = tj;
+    }
+    None
+}
+
+/// Finds the first instant in the bracket `(lo, hi]` of the step from
+/// `(t0, x0)` where the margin reaches zero, on the dense output, then takes
+/// one fresh step from `t0` to that instant for a fifth-order state there.
 #[allow(clippy::too_many_arguments)]
 fn locate_crossing<F>(
     f: &F,
     model: &LoopModel,
     last: &LastEvent,
-    t0: f64,
-    x0: &State,
-    k0: &Rate<{ crate::MAX_STATE }, 2>,
+    (t0, x0, k0): (f64, &State, &Rate<{ crate::MAX_STATE }, 2>),
     step: &dopri5::Attempt<{ crate::MAX_STATE }, 2>,
-    t1: f64,
+    (lo, hi): (f64, f64),
     tol: &Tolerance,
     time_tol: f64,
 ) -> (f64, State, [f64; 2])
@@ -586,9 +610,9 @@ where
         let x = step.dense.eval(t);
         model.rule.margin(t, &x, last).unwrap_or(-1.0)
     };
-    let (mut a, mut b) = (t0, t1);
+    let (mut a, mut b) = (lo, hi);
     let (mut fa, mut fb) = (margin(a), margin(b));
-    if fa >= 0.0 || t0 <= last.t {
+    if fa >= 0.0 || lo <= last.t {
         // The margin is already non-negative at the start of the step (only
         // possible right after a reset at the origin); fall back to bisection
         // on the right half-open interval.

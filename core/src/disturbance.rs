@@ -49,6 +49,18 @@ pub enum Disturbance {
         /// Number of disturbance components `q`.
         components: usize,
     },
+    /// `w = amplitude · sin(ω t + φ)` along the plant's disturbance direction,
+    /// independent of the state. It does not satisfy (bound_on_w) near the
+    /// origin, so the paper's guarantees do not apply; it is the persistent
+    /// excitation the paper's Example 2 mentions (`|w| ≤ 1`).
+    Sin {
+        /// Amplitude.
+        amplitude: f64,
+        /// Angular frequency ω in rad/s.
+        omega: f64,
+        /// Phase φ in rad.
+        phase: f64,
+    },
     /// L2 pulse `w = amplitude · sin(π (t − start) / width)` on `[start, start + width]`,
     /// zero elsewhere, along the plant's disturbance direction. Energy `amplitude²·width/2`.
     Pulse {
@@ -69,6 +81,7 @@ impl Disturbance {
             Disturbance::BoundSin { .. } => "bound-sin",
             Disturbance::BoundCos { .. } => "bound-cos",
             Disturbance::Noise { .. } => "noise",
+            Disturbance::Sin { .. } => "sin",
             Disturbance::Pulse { .. } => "pulse",
         }
     }
@@ -102,6 +115,9 @@ impl Disturbance {
                     *wj = scale * (a + (b - a) * frac);
                 }
                 w
+            }
+            Disturbance::Sin { amplitude, omega, phase } => {
+                plant.disturbance_direction() * (amplitude * (omega * t + phase).sin())
             }
             Disturbance::Pulse { amplitude, start, width } => {
                 if t < start || t > start + width {

@@ -120,7 +120,7 @@ impl Default for ReproduceOptions {
             initial_conditions: 100,
             seed: 1,
             rtol: 1e-8,
-            disturbance: DisturbanceSpec::BoundSin { amplitude: 1.0, omega: 1.0, phase: 0.0 },
+            disturbance: DisturbanceSpec::BoundCos { amplitude: 1.0, omega: 1.0, phase: 0.0 },
             horizon_s: 100.0,
         }
     }
@@ -311,12 +311,11 @@ pub fn reproduce(opts: &ReproduceOptions, progress: &(dyn Fn() + Sync)) -> Repro
     Reproduction { rows, steps, runs: jobs.len() }
 }
 
-/// Largest relative change of any cell between two reproductions of the same
-/// table (used to check that halving the tolerance changes nothing).
-pub fn max_relative_change(a: &[Row], b: &[Row]) -> f64 {
-    let rel = |x: f64, y: f64| {
-        if x == y { 0.0 } else { (x - y).abs() / x.abs().max(y.abs()) }
-    };
+/// Relative change of each row (the larger of its two cells) between two
+/// reproductions of the same tables, used to check that halving the
+/// tolerance changes nothing.
+pub fn relative_changes(a: &[Row], b: &[Row]) -> Vec<f64> {
+    let rel = |x: f64, y: f64| if x == y { 0.0 } else { (x - y).abs() / x.abs().max(y.abs()) };
     a.iter()
         .zip(b)
         .map(|(ra, rb)| {
@@ -328,7 +327,7 @@ pub fn max_relative_change(a: &[Row], b: &[Row]) -> f64 {
             };
             s.max(m)
         })
-        .fold(0.0, f64::max)
+        .collect()
 }
 
 #[cfg(test)]

@@ -104,7 +104,7 @@ pub(crate) fn lookup(name: &str) -> Option<Scenario> {
         plant,
         x0,
         rule,
-        disturbance: DisturbanceSpec::BoundSin { amplitude: 1.0, omega: 1.0, phase: 0.0 },
+        disturbance: DisturbanceSpec::BoundCos { amplitude: 1.0, omega: 1.0, phase: 0.0 },
         timing: Timing::default(),
         initial_conditions: IcSpec::default(),
     })

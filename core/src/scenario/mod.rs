@@ -346,6 +346,15 @@ pub enum DisturbanceSpec {
         /// Seed.
         seed: u64,
     },
+    /// `amplitude·sin(ω t + φ)`, not scaled by the state (outside the theory).
+    Sin {
+        /// Amplitude.
+        amplitude: f64,
+        /// ω in rad/s.
+        omega: f64,
+        /// φ in rad.
+        phase: f64,
+    },
     /// Finite-energy half-sine pulse.
     Pulse {
         /// Peak value.
@@ -365,6 +374,7 @@ impl DisturbanceSpec {
             DisturbanceSpec::BoundSin { .. } => "bound-sin",
             DisturbanceSpec::BoundCos { .. } => "bound-cos",
             DisturbanceSpec::Noise { .. } => "noise",
+            DisturbanceSpec::Sin { .. } => "sin",
             DisturbanceSpec::Pulse { .. } => "pulse",
         }
     }
@@ -376,13 +386,14 @@ impl DisturbanceSpec {
             "bound-sin" => DisturbanceSpec::BoundSin { amplitude: 1.0, omega: 1.0, phase: 0.0 },
             "bound-cos" => DisturbanceSpec::BoundCos { amplitude: 1.0, omega: 1.0, phase: 0.0 },
             "noise" => DisturbanceSpec::Noise { amplitude: 1.0, correlation_time_s: 0.05, seed: 1 },
+            "sin" => DisturbanceSpec::Sin { amplitude: 0.1, omega: 1.0, phase: 0.0 },
             "pulse" => DisturbanceSpec::Pulse { amplitude: 0.5, start_s: 1.0, width_s: 2.0 },
             _ => return None,
         })
     }
 
     /// All kind names.
-    pub const KINDS: [&'static str; 5] = ["zero", "bound-sin", "bound-cos", "noise", "pulse"];
+    pub const KINDS: [&'static str; 6] = ["zero", "bound-sin", "bound-cos", "noise", "sin", "pulse"];
 }
 
 /// Timing of the tick grid (and of realtime runs).
@@ -615,6 +626,9 @@ impl Scenario {
                 seed: *seed,
                 components: if matches!(self.plant, PlantSpec::Linear { .. }) { q } else { 1 },
             },
+            DisturbanceSpec::Sin { amplitude, omega, phase } => {
+                Disturbance::Sin { amplitude: *amplitude, omega: *omega, phase: *phase }
+            }
             DisturbanceSpec::Pulse { amplitude, start_s, width_s } => {
                 Disturbance::Pulse { amplitude: *amplitude, start: *start_s, width: *width_s }
             }
@@ -1023,12 +1037,12 @@ fn parse_rule(root: &toml::Table, plant: &PlantSpec) -> Result<RuleSpec, Scenari
 
 fn parse_disturbance(root: &toml::Table) -> Result<DisturbanceSpec, ScenarioError> {
     let mut s = Section::of(root, "disturbance")?;
-    let kind = s.string("kind")?.unwrap_or_else(|| "bound-sin".to_string());
+    let kind = s.string("kind")?.unwrap_or_else(|| "bound-cos".to_string());
     let Some(default) = DisturbanceSpec::default_of(&kind) else {
         return Err(s.err(
             "kind",
             format!("{kind:?}"),
-            "one of \"zero\", \"bound-sin\", \"bound-cos\", \"noise\", \"pulse\"",
+            "one of \"zero\", \"bound-sin\", \"bound-cos\", \"noise\", \"sin\", \"pulse\"",
         ));
     };
     let fraction = "a fraction of the admissible bound γ3 in [0, 1]";
@@ -1052,6 +1066,13 @@ fn parse_disturbance(root: &toml::Table) -> Result<DisturbanceSpec, ScenarioErro
                 .number_in("correlation_time_s", |v| v >= 1e-6, "a knot spacing ≥ 1e-6 s")?
                 .unwrap_or(correlation_time_s),
             seed: s.integer("seed", 0, i64::MAX)?.map_or(seed, |v| v as u64),
+        },
+        DisturbanceSpec::Sin { amplitude, omega, phase } => DisturbanceSpec::Sin {
+            amplitude: s
+                .number_in("amplitude", |v| v.abs() <= 1e6, "|amplitude| ≤ 1e6")?
+                .unwrap_or(amplitude),
+            omega: s.number_in("omega", |v| v >= 0.0, "ω ≥ 0 rad/s")?.unwrap_or(omega),
+            phase: s.number("phase")?.unwrap_or(phase),
         },
         DisturbanceSpec::Pulse { amplitude, start_s, width_s } => DisturbanceSpec::Pulse {
             amplitude: s

@@ -159,7 +159,7 @@ pub(crate) fn write(s: &Scenario) -> String {
     let _ = writeln!(w);
 
     let _ = writeln!(w, "[disturbance]");
-    let _ = writeln!(w, "# zero | bound-sin | bound-cos | noise | pulse");
+    let _ = writeln!(w, "# zero | bound-sin | bound-cos | noise | sin | pulse");
     let _ = writeln!(w, "kind = {:?}", s.disturbance.kind());
     match &s.disturbance {
         DisturbanceSpec::Zero => {}
@@ -181,6 +181,15 @@ pub(crate) fn write(s: &Scenario) -> String {
             let _ = writeln!(w, "# spacing of the random knots (linear in between), s");
             let _ = writeln!(w, "correlation_time_s = {}", num(*correlation_time_s));
             let _ = writeln!(w, "seed = {seed}");
+        }
+        DisturbanceSpec::Sin { amplitude, omega, phase } => {
+            let _ = writeln!(
+                w,
+                "# w = amplitude·sin(omega·t + phase), independent of x (outside the theory's bound)"
+            );
+            let _ = writeln!(w, "amplitude = {}", num(*amplitude));
+            let _ = writeln!(w, "omega = {}", num(*omega));
+            let _ = writeln!(w, "phase = {}", num(*phase));
         }
         DisturbanceSpec::Pulse { amplitude, start_s, width_s } => {
             let _ = writeln!(

@@ -1,0 +1,184 @@
+//! `etcosim sim`: the loop in-process on the tick grid, same run folder as `run`.
+
+use crate::duration::{Seconds, parse_duration};
+use crate::output::{self, fmt_s};
+use crate::{CmdResult, Failure, bad_input};
+use anyhow::anyhow;
+use clap::Args;
+use etcosim_core::closed_loop::{GridOptions, SimOutcome, simulate_grid};
+use etcosim_core::metrics::{L2Check, interval_stats, l2_certificate, tau_bound};
+use etcosim_core::report::{Divergence, L2Summary, Report};
+use etcosim_core::scenario::{DEFAULT_SCENARIO, Scenario};
+use std::path::{Path, PathBuf};
+
+/// Arguments of `etcosim sim`.
+#[derive(Args, Debug)]
+pub struct SimArgs {
+    /// Built-in scenario name or TOML file (default: example1-static).
+    pub scenario: Option<String>,
+    /// Simulated duration, e.g. 10s, 500ms, 2m (default: the scenario's).
+    #[arg(long, value_parser = parse_duration)]
+    pub duration: Option<Seconds>,
+    /// Tick rate in Hz (default: the scenario's, usually 1000).
+    #[arg(long)]
+    pub rate: Option<f64>,
+    /// Localise each event inside its tick by bisection, so results converge as h shrinks.
+    #[arg(long)]
+    pub localize: bool,
+    /// Run folder (default runs/<scenario>-sim-<timestamp>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Do not write plots.
+    #[arg(long)]
+    pub no_plots: bool,
+    /// Print report.json to stdout instead of the summary.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Loads a scenario by name or path and applies `--duration` / `--rate`.
+pub fn load_scenario(
+    name: Option<&str>,
+    duration: Option<Seconds>,
+    rate: Option<f64>,
+) -> Result<Scenario, Failure> {
+    let mut s = Scenario::load(name.unwrap_or(DEFAULT_SCENARIO)).map_err(bad_input)?;
+    if let Some(d) = duration {
+        s.set_duration(d.0).map_err(bad_input)?;
+    }
+    if let Some(r) = rate {
+        s.set_rate(r).map_err(bad_input)?;
+    }
+    s.validate().map_err(bad_input)?;
+    Ok(s)
+}
+
+/// Runs the scenario on the tick grid (what `sim` does, and the ideal of `run`).
+pub fn simulate(s: &Scenario, localize: bool, trajectory: bool) -> SimOutcome {
+    let ticks = s.timing.ticks();
+    let opts = GridOptions {
+        h: s.timing.h(),
+        substeps: s.timing.substeps,
+        ticks,
+        localize,
+        trajectory_every: if trajectory { (ticks / 20_000).max(1) } else { 0 },
+    };
+    simulate_grid(&s.loop_model(), s.x0_state(), &opts)
+}
+
+/// The report fields every mode shares, from a scenario and the events it produced.
+pub fn base_report(s: &Scenario, mode: &str, event_times: &[f64], ticks: u64) -> Report {
+    Report {
+        etcosim_version: env!("CARGO_PKG_VERSION").to_string(),
+        mode: mode.to_string(),
+        status: "ok".to_string(),
+        scenario: s.name.clone(),
+        plant: s.plant.model().to_string(),
+        rule: s.rule.kind().to_string(),
+        disturbance: s.disturbance.kind().to_string(),
+        rate_hz: s.timing.rate_hz,
+        duration_s: s.timing.duration_s,
+        ticks,
+        events: interval_stats(event_times, f64::MAX).into(),
+        x0: s.x0.clone(),
+        tau_bound_s: tau_bound(s, &s.loop_model().plant),
+        ..Report::default()
+    }
+}
+
+/// Adds the L2 check to a report, for the paper's example plants.
+pub fn add_l2(report: &mut Report, s: &Scenario, z_energy: f64, w_energy: f64) {
+    if let Some(cert) = l2_certificate(s, &s.x0_state()) {
+        let guaranteed = s.loop_model().rule.has_l2_guarantee();
+        report.l2 = Some(L2Summary::new(&L2Check::new(cert, z_energy, w_energy), guaranteed));
+    }
+}
+
+/// Runs `etcosim sim`.
+pub fn run(args: SimArgs) -> CmdResult {
+    let s = load_scenario(args.scenario.as_deref(), args.duration, args.rate)?;
+    let out = simulate(&s, args.localize, true);
+    let times: Vec<f64> = out.events.iter().map(|e| e.event.t).collect();
+    let ticks = out.diverged_at.unwrap_or(s.timing.ticks());
+    let mut report = base_report(&s, "sim", &times, ticks);
+    let n = s.plant.n();
+    report.x_end = out.x_end.as_slice()[..n].to_vec();
+    add_l2(&mut report, &s, out.z_energy, out.w_energy);
+    if args.localize {
+        report.extra.insert("localized".into(), serde_json::Value::Bool(true));
+    }
+    if let Some(tick) = out.diverged_at {
+        let t = tick as f64 * s.timing.h();
+        report.status = "failed".into();
+        report.error = Some(format!("the plant state stopped being finite at tick {tick} (t = {t} s)"));
+        report.diverged = Some(Divergence { tick, t });
+    }
+    let dir = output::run_dir(args.out.as_deref(), &s.name, "sim")?;
+    write_run_folder(&dir, &s, &out, &report, !args.no_plots)?;
+
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print_summary(&report, &dir);
+    }
+    if let Some(e) = &report.error {
+        return Err(Failure::RunFailed(anyhow!("{e}; report up to that tick in {}", dir.display())));
+    }
+    Ok(())
+}
+
+/// Writes report.json, events.csv, trajectory.csv and the plots of a sim run.
+pub fn write_run_folder(
+    dir: &Path,
+    s: &Scenario,
+    out: &SimOutcome,
+    report: &Report,
+    plots: bool,
+) -> anyhow::Result<()> {
+    let (n, m) = (s.plant.n(), s.plant.m());
+    let dims = s.loop_model().plant;
+    let d = etcosim_core::plant::Plant::dims(&dims);
+    let mut events = Vec::new();
+    etcosim_core::report::write_events_header(&mut events, n, m, &[])?;
+    events.push(b'\n');
+    for e in &out.events {
+        etcosim_core::report::write_event_row(&mut events, e, n, m)?;
+        events.push(b'\n');
+    }
+    output::write_atomic(&dir.join("events.csv"), &events)?;
+    let mut traj = Vec::new();
+    etcosim_core::report::write_trajectory(&mut traj, &out.trajectory, n, m, d.p, d.q)?;
+    output::write_atomic(&dir.join("trajectory.csv"), &traj)?;
+    output::write_json(&dir.join("report.json"), report)?;
+    if plots {
+        crate::cmd::plots::run_plots(dir, s, &out.events, &out.trajectory, &[])?;
+    }
+    Ok(())
+}
+
+fn print_summary(r: &Report, dir: &Path) {
+    println!(
+        "{} ({} rule, {} disturbance), mode {}: {} ticks at {} Hz",
+        r.scenario, r.rule, r.disturbance, r.mode, r.ticks, r.rate_hz
+    );
+    println!(
+        "events: {}   inter-event min {}  mean {}  max {}",
+        r.events.count,
+        fmt_s(r.events.min_interval_s),
+        fmt_s(r.events.mean_interval_s),
+        fmt_s(r.events.max_interval_s)
+    );
+    if let Some(tau) = r.tau_bound_s {
+        println!("paper's lower bound on inter-event times τ = {}", fmt_s(Some(tau)));
+    }
+    if let Some(l2) = &r.l2 {
+        println!(
+            "L2 check: ∫|z|² = {:.4e} ≤ Γ²∫|w|² + μ(x0) = {:.4e}: {}{}",
+            l2.z_energy,
+            l2.gamma_sq * l2.w_energy + l2.mu,
+            if l2.holds { "holds" } else { "VIOLATED" },
+            if l2.guaranteed { "" } else { " (not guaranteed by the paper for this rule)" }
+        );
+    }
+    println!("wrote {}", dir.display());
+}

@@ -1,0 +1,80 @@
+//! `etcosim`: event-triggered control loops for real.
+//!
+//! One binary for users: `run` launches the plant, detector and controller as
+//! three processes over iceoryx2 and hands back a report; `sim` runs the same
+//! loop in-process; `reproduce` reproduces the paper's tables; `check`
+//! validates a scenario file; `scenarios` lists and prints the built-ins.
+//!
+//! Exit codes: 0 success, 1 the run failed, 2 bad input.
+
+mod cmd;
+mod duration;
+mod output;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+/// Command-line interface of etcosim.
+#[derive(Parser, Debug)]
+#[command(name = "etcosim", version, about = "Event-triggered control loops: three processes over iceoryx2, an in-process simulator, and the paper's tables.", long_about = None)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run a scenario in-process on the tick grid and write a run folder.
+    Sim(cmd::sim::SimArgs),
+    /// Reproduce the paper's Tables 1–4 (Monte Carlo over initial conditions, all cores).
+    Reproduce(cmd::reproduce::ReproduceArgs),
+    /// Validate a scenario file and exit (0 valid, 2 invalid).
+    Check(cmd::check::CheckArgs),
+    /// List the built-in scenarios, or print one as TOML (`scenarios show NAME`).
+    Scenarios(cmd::scenarios::ScenariosArgs),
+}
+
+/// How a command failed, which decides the exit code.
+#[derive(Debug)]
+pub enum Failure {
+    /// The user's input was wrong (exit 2).
+    BadInput(anyhow::Error),
+    /// The run itself failed (exit 1).
+    RunFailed(anyhow::Error),
+}
+
+impl<E: Into<anyhow::Error>> From<E> for Failure {
+    fn from(e: E) -> Self {
+        Failure::RunFailed(e.into())
+    }
+}
+
+/// Result of a command.
+pub type CmdResult = Result<(), Failure>;
+
+/// Marks an error as bad input (exit code 2).
+pub fn bad_input(e: impl Into<anyhow::Error>) -> Failure {
+    Failure::BadInput(e.into())
+}
+
+fn main() -> ExitCode {
+    output::init_logging();
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Sim(a) => cmd::sim::run(a),
+        Command::Reproduce(a) => cmd::reproduce::run(a),
+        Command::Check(a) => cmd::check::run(a),
+        Command::Scenarios(a) => cmd::scenarios::run(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(Failure::BadInput(e)) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+        Err(Failure::RunFailed(e)) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}
