@@ -58,6 +58,12 @@ pub fn bad_input(e: impl Into<anyhow::Error>) -> Failure {
 }
 
 fn main() -> ExitCode {
+    // Like any Unix tool, die quietly when the reader of our output goes away
+    // (`etcosim scenarios | head`) instead of panicking on a broken pipe.
+    // SAFETY: called first thing in main, before any thread exists.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     output::init_logging();
     let cli = Cli::parse();
     let result = match cli.command {

@@ -131,32 +131,44 @@ impl PlantStep {
         self.finish_tick(x, dq);
     }
 
-    /// Integrates `[t_k, t_{k+1}]` with the held input up to `t_k + fraction·h`
-    /// and `u_new` after it, then moves to tick `k + 1` holding `u_new`.
+    /// Integrates `[t_k, t_{k+1}]` switching the held input at the given
+    /// instants: `(fraction, u)` means `u` is held from `t_k + fraction·h` on
+    /// (fractions in `[0, 1]`, in order). Moves to tick `k + 1` holding the last `u`.
     ///
-    /// This is how a control update that reached the plant in the middle of a
-    /// tick acts on it (realtime mode). Each part gets a share of the substeps
-    /// proportional to its length (at least one).
-    pub fn advance_with_switch(&mut self, fraction: f64, u_new: Input) {
-        let fraction = fraction.clamp(0.0, 1.0);
-        if fraction <= 0.0 {
-            self.u = u_new;
+    /// This is how control updates that reached the plant in the middle of a
+    /// tick act on it (realtime mode: exact zero-order hold with the measured
+    /// actuation delay). Each piece gets a share of the substeps proportional
+    /// to its length, at least one. With no switches this is [`PlantStep::advance`].
+    pub fn advance_with_switches(&mut self, switches: &[(f64, Input)]) {
+        if switches.is_empty() {
             return self.advance();
         }
-        if fraction >= 1.0 {
-            self.advance();
-            self.u = u_new;
-            return;
-        }
         let t = self.time();
-        let first = fraction * self.h;
-        let n1 = ((self.substeps as f64 * fraction).round() as u32).clamp(1, self.substeps.max(1));
-        let n2 = self.substeps.saturating_sub(n1).max(1);
-        let (xm, dq1) = integrate_span(&self.plant, &self.disturbance, &self.u, t, &self.x, first, n1);
-        self.u = u_new;
-        let (x, dq2) =
-            integrate_span(&self.plant, &self.disturbance, &self.u, t + first, &xm, self.h - first, n2);
-        self.finish_tick(x, [dq1[0] + dq2[0], dq1[1] + dq2[1]]);
+        let (h, n) = (self.h, self.substeps as f64);
+        let mut x = self.x;
+        let mut dq = [0.0; 2];
+        let mut from = 0.0_f64;
+        let mut u = self.u;
+        let mut piece = |x: &mut State, u: &Input, a: f64, b: f64| {
+            let steps = ((n * (b - a)).round() as u32).max(1);
+            let (xn, q) = integrate_span(&self.plant, &self.disturbance, u, t + a * h, x, (b - a) * h, steps);
+            *x = xn;
+            dq[0] += q[0];
+            dq[1] += q[1];
+        };
+        for (fraction, u_new) in switches {
+            let f = fraction.clamp(from, 1.0);
+            if f > from {
+                piece(&mut x, &u, from, f);
+            }
+            u = *u_new;
+            from = f;
+        }
+        if from < 1.0 {
+            piece(&mut x, &u, from, 1.0);
+        }
+        self.u = u;
+        self.finish_tick(x, dq);
     }
 
     fn finish_tick(&mut self, x: State, dq: [f64; 2]) {
@@ -648,4 +660,101 @@ where
     let t_star = b;
     let fresh = dopri5::attempt(f, t0, x0, k0, t_star - t0, tol);
     (t_star, fresh.y, fresh.dq)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::Scenario;
+
+    fn plant(name: &str) -> (PlantStep, LoopModel) {
+        let s = Scenario::builtin(name).unwrap();
+        let m = s.loop_model();
+        (PlantStep::new(m.plant.clone(), m.disturbance.clone(), s.x0_state(), 1e-3, 10), m)
+    }
+
+    #[test]
+    fn a_switch_at_zero_is_apply_then_advance_bit_for_bit() {
+        let (mut a, _) = plant("example2-static");
+        let (mut b, _) = plant("example2-static");
+        let mut u = Input::zeros();
+        u[0] = -0.4;
+        a.apply(u);
+        a.advance();
+        b.advance_with_switches(&[(0.0, u)]);
+        assert_eq!(a.state(), b.state());
+        assert_eq!(a.energies(), b.energies());
+        assert_eq!(b.input(), &u);
+    }
+
+    #[test]
+    fn a_switch_mid_tick_splits_the_integration() {
+        let (mut p, m) = plant("example3-static");
+        let x0 = *p.state();
+        let mut u = Input::zeros();
+        u[0] = 0.7;
+        p.advance_with_switches(&[(0.3, u)]);
+        let (xm, q1) = integrate_span(&m.plant, &m.disturbance, &Input::zeros(), 0.0, &x0, 0.3e-3, 3);
+        let (x1, q2) = integrate_span(&m.plant, &m.disturbance, &u, 0.3e-3, &xm, 0.7e-3, 7);
+        assert_eq!(p.state(), &x1);
+        assert_eq!(p.energies(), (q1[0] + q2[0], q1[1] + q2[1]));
+        assert_eq!(p.tick(), 1);
+        // A switch moves the state: the update acted inside the tick.
+        let (mut q, _) = plant("example3-static");
+        q.advance();
+        assert_ne!(q.state(), p.state());
+    }
+
+    #[test]
+    fn time_is_computed_not_accumulated() {
+        let (mut p, _) = plant("example1-static");
+        for _ in 0..1000 {
+            p.advance();
+        }
+        assert_eq!(p.time(), 1000.0 * 1e-3);
+    }
+
+    #[test]
+    fn detector_fires_first_at_t0_and_counts_events() {
+        let s = Scenario::builtin("example1-periodic").unwrap();
+        let mut d = DetectorStep::new(s.loop_model().rule);
+        let x = s.x0_state();
+        let e0 = d.observe(0, 0.0, &x).unwrap();
+        assert_eq!((e0.index, e0.tick), (0, 0));
+        assert!(d.observe(1, 0.001, &x).is_none());
+        let e1 = d.observe(250, 0.25, &x).unwrap();
+        assert_eq!(e1.index, 1);
+    }
+
+    #[test]
+    fn grid_and_adaptive_simulators_agree_as_the_step_shrinks() {
+        let s = Scenario::builtin("example2-static").unwrap();
+        let m = s.loop_model();
+        let adaptive =
+            simulate_adaptive(&m, s.x0_state(), &AdaptiveOptions { horizon: 10.0, ..Default::default() });
+        let grid = |h: f64, localize: bool| {
+            let opts = GridOptions {
+                h,
+                substeps: 4,
+                ticks: (10.0 / h).round() as u64,
+                localize,
+                trajectory_every: 0,
+            };
+            simulate_grid(&m, s.x0_state(), &opts)
+        };
+        let coarse = grid(1e-3, true);
+        let fine = grid(1e-4, true);
+        let first = |o: &SimOutcome, i: usize| o.events[i].event.t;
+        for i in 1..6 {
+            let a = adaptive.event_times[i];
+            assert!((first(&fine, i) - a).abs() < (first(&coarse, i) - a).abs() + 1e-6, "event {i}");
+            assert!((first(&fine, i) - a).abs() < 1e-5, "event {i}: {} vs {a}", first(&fine, i));
+        }
+        // Without localisation the first event lands on the grid at most one
+        // tick late (later events then start from a slightly different state).
+        let plain = grid(1e-3, false);
+        let d = first(&plain, 1) - adaptive.event_times[1];
+        assert!((-1e-9..1.0e-3 + 1e-9).contains(&d), "{d}");
+        assert!(plain.events.iter().all(|e| (e.event.t - e.event.tick as f64 * 1e-3).abs() < 1e-12));
+    }
 }

@@ -89,3 +89,76 @@ impl Plant for PlantModel {
 pub fn norm_inf(x: &State) -> f64 {
     x.iter().fold(0.0_f64, |m, v| m.max(v.abs()))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{MAX_INPUT, MAX_STATE, state_from};
+    use nalgebra::SMatrix;
+
+    fn u(v: f64) -> Input {
+        let mut u = Input::zeros();
+        u[0] = v;
+        u
+    }
+    fn w(v: f64) -> Dist {
+        let mut w = Dist::zeros();
+        w[0] = v;
+        w
+    }
+
+    #[test]
+    fn example1_vector_field_by_hand() {
+        let p = Example1::default();
+        // −x³ + x·w + u at x = 2, w = 0.5, u = −1: −8 + 1 − 1 = −8
+        assert_eq!(p.f(&state_from(&[2.0]), &u(-1.0), &w(0.5))[0], -8.0);
+        assert_eq!(p.h(&state_from(&[2.0]), &w(0.5))[0], 2.0);
+        // γ3 = 2·sqrt(0.45)·|x|
+        assert!((p.disturbance_bound(&state_from(&[-2.0])) - 4.0 * 0.45f64.sqrt()).abs() < 1e-15);
+    }
+
+    #[test]
+    fn example2_vector_field_by_hand() {
+        let p = Example2::default();
+        let x = state_from(&[std::f64::consts::FRAC_PI_2, 3.0]);
+        let dx = p.f(&x, &u(0.5), &w(0.25));
+        // ẋ1 = x2 = 3; ẋ2 = −(1.5·π/2 + 0.5·sin(π/2)) + 0.5 + 0.25
+        assert_eq!(dx[0], 3.0);
+        assert!((dx[1] - (-(1.5 * std::f64::consts::FRAC_PI_2 + 0.5) + 0.75)).abs() < 1e-15);
+        assert_eq!(p.h(&x, &w(0.0))[0], 3.0);
+        assert_eq!((p.h.c1(), p.h.c2()), (1.0, 2.0));
+        // h stays in the sector [1, 2]
+        for i in -200..=200 {
+            let r = i as f64 * 0.05;
+            let rh = r * p.h.eval(r);
+            assert!(rh >= r * r - 1e-12 && rh <= 2.0 * r * r + 1e-12, "r = {r}");
+        }
+    }
+
+    #[test]
+    fn example3_vector_field_by_hand() {
+        let p = Example3::default();
+        let x = state_from(&[0.5, -1.0]);
+        let dx = p.f(&x, &u(0.2), &w(-0.1));
+        // ẋ1 = x2 − b x1 = −1 − 5 = −6; ẋ2 = −a x1³ + u + w = −0.125 + 0.1
+        assert_eq!(dx[0], -6.0);
+        assert!((dx[1] - (-0.125 + 0.1)).abs() < 1e-15);
+        // γ3(r) = c̄·min(b r + a b r³, r/4), r = |x|∞ = 1: 0.45·min(20, 0.25)
+        assert!((p.disturbance_bound(&x) - 0.45 * 0.25).abs() < 1e-15);
+    }
+
+    #[test]
+    fn linear_vector_field_is_ax_plus_bu_plus_w() {
+        let mut a = SMatrix::<f64, MAX_STATE, MAX_STATE>::zeros();
+        a[(0, 1)] = 1.0;
+        a[(1, 0)] = -2.0;
+        a[(1, 1)] = 3.0;
+        let mut b = SMatrix::<f64, MAX_STATE, MAX_INPUT>::zeros();
+        b[(1, 0)] = 1.0;
+        let p = Linear { n: 2, m: 1, a, b, disturbance_gain: 0.1, direction: Dist::zeros() };
+        let dx = p.f(&state_from(&[1.0, 2.0]), &u(4.0), &w(0.5));
+        assert_eq!(dx[0], 2.0 + 0.5);
+        assert_eq!(dx[1], -2.0 + 6.0 + 4.0);
+        assert!(dx.iter().skip(2).all(|v| *v == 0.0), "padding stays zero");
+    }
+}

@@ -12,7 +12,7 @@ pub const DEFAULT_SCENARIO: &str = "example1-static";
 pub const BUILTINS: &[(&str, &str)] = &[
     (
         "example1-static",
-        "Example 1 (ẋ = −x³ + xw + u), Section 3 rule |e| ≥ |x|/3, w at the admissible bound",
+        "Example 1 (ẋ = −x³ + xw + u), Section 3 rule |e| ≥ |x|/3, w = γ3(|x|)·cos t at the admissible bound",
     ),
     ("example1-continuous", "Example 1, Section 4.1 time-decaying rule (κ = 15, ζ = 1.6)"),
     ("example1-discrete", "Example 1, Section 4.2 event-count-decaying rule (κ̂ = 1.5, θ = 1, Δ = 1.1 s)"),

@@ -1,0 +1,107 @@
+//! Micro-benchmarks of the pure core: one closed-loop tick per example (plant
+//! RK4 step with 10 substeps + detector + controller), one RK4 step, one rule
+//! evaluation per rule, and postcard encode/decode of a report record.
+//!
+//! `cargo bench -p bench --bench core` prints the time per iteration; the
+//! "tick" group is the ns per closed-loop tick quoted in the README.
+
+use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use etcosim_core::closed_loop::{ControllerStep, DetectorStep, PlantStep, integrate_span};
+use etcosim_core::rule::{LastEvent, TriggerRule};
+use etcosim_core::scenario::Scenario;
+use etcosim_core::{Input, state_from};
+use etcosim_runtime::latency::LatencyHistogram;
+use etcosim_runtime::part::ProcessPart;
+use std::hint::black_box;
+
+const EXAMPLES: [&str; 4] = ["example1-static", "example2-static", "example3-static", "linear-relative"];
+
+fn tick(c: &mut Criterion) {
+    let mut g = c.benchmark_group("tick");
+    for name in EXAMPLES {
+        let s = Scenario::builtin(name).unwrap();
+        let m = s.loop_model();
+        g.bench_function(BenchmarkId::from_parameter(name), |b| {
+            let mut plant =
+                PlantStep::new(m.plant.clone(), m.disturbance.clone(), s.x0_state(), s.timing.h(), 10);
+            let mut det = DetectorStep::new(m.rule.clone());
+            let ctl = ControllerStep::new(m.controller.clone());
+            b.iter(|| {
+                let (t, x) = (plant.time(), *plant.state());
+                if let Some(e) = det.observe(plant.tick(), t, &x) {
+                    plant.apply(ctl.on_event(&e.x));
+                }
+                plant.advance();
+                // Keep the state O(1) so the benchmark measures a steady loop.
+                if plant.tick() % 5000 == 0 {
+                    plant = PlantStep::new(
+                        m.plant.clone(),
+                        m.disturbance.clone(),
+                        s.x0_state(),
+                        s.timing.h(),
+                        10,
+                    );
+                    det = DetectorStep::new(m.rule.clone());
+                }
+            })
+        });
+    }
+    g.finish();
+}
+
+fn rk4_step(c: &mut Criterion) {
+    let mut g = c.benchmark_group("rk4_step");
+    for name in EXAMPLES {
+        let s = Scenario::builtin(name).unwrap();
+        let m = s.loop_model();
+        let x0 = s.x0_state();
+        let mut u = Input::zeros();
+        u[0] = -0.5;
+        g.bench_function(BenchmarkId::from_parameter(name), |b| {
+            b.iter(|| integrate_span(&m.plant, &m.disturbance, black_box(&u), 0.0, black_box(&x0), 1e-4, 1))
+        });
+    }
+    g.finish();
+}
+
+fn rule_evaluation(c: &mut Criterion) {
+    let mut g = c.benchmark_group("rule");
+    for name in [
+        "example1-periodic",
+        "example1-relative",
+        "example1-static",
+        "example2-static",
+        "example3-static",
+        "example3-continuous",
+        "example3-discrete",
+    ] {
+        let s = Scenario::builtin(name).unwrap();
+        let rule = s.loop_model().rule;
+        let last = LastEvent { t: 1.0, x: state_from(&[0.8, 0.3]), index: 7 };
+        let x = state_from(&[0.7, 0.35]);
+        g.bench_function(BenchmarkId::from_parameter(name), |b| {
+            b.iter(|| rule.fires(black_box(1.2), black_box(&x), black_box(&last)))
+        });
+    }
+    g.finish();
+}
+
+fn report_record(c: &mut Criterion) {
+    let mut part = ProcessPart::new("plant", 0);
+    for (k, v) in [("ticks", 60_000u64), ("overruns", 12), ("stale_ticks", 0)] {
+        part.counters.insert(k.into(), v);
+    }
+    let mut h = LatencyHistogram::new();
+    for i in 0..10_000u64 {
+        h.record(5_000 + (i * 7919) % 50_000);
+    }
+    part.put_histogram("loop", &h);
+    let bytes = part.to_bytes();
+    let mut g = c.benchmark_group("postcard");
+    g.bench_function("encode_part", |b| b.iter(|| black_box(&part).to_bytes()));
+    g.bench_function("decode_part", |b| b.iter(|| ProcessPart::from_bytes(black_box(&bytes)).unwrap()));
+    g.finish();
+}
+
+criterion_group!(benches, tick, rk4_step, rule_evaluation, report_record);
+criterion_main!(benches);

@@ -1,0 +1,17 @@
+//! # etcosim-runtime
+//!
+//! The parts of a process that are the same for the plant, the detector and
+//! the controller, kept out of the three process crates so that each of them
+//! reads as its main loop and nothing else:
+//!
+//! - [`latency`]: HdrHistogram wrappers, percentile summaries and `.hgrm` files;
+//! - [`part`]: the per-process share of the run report, written at exit
+//!   (postcard) and merged by the launcher;
+//! - [`usage`]: CPU time and resident memory of the current process;
+//! - [`records`]: per-event records streamed to CSV during the run, so memory
+//!   stays flat however long a soak runs.
+
+pub mod latency;
+pub mod part;
+pub mod records;
+pub mod usage;

@@ -1,0 +1,94 @@
+//! Per-event records streamed to CSV while the run goes on.
+//!
+//! The detector writes one row per event it sent, the plant one row per
+//! control update it applied; the launcher joins them by event index into
+//! `events.csv`. Rows go through a buffered file, not a growing vector, so
+//! a process's memory does not depend on how long it runs.
+
+use std::fs::File;
+use std::io::{self, BufWriter, Write};
+use std::path::Path;
+
+/// A CSV file written row by row.
+pub struct RecordWriter {
+    out: BufWriter<File>,
+}
+
+impl RecordWriter {
+    /// Creates (or, for a restarted process, appends to) `path`, writing
+    /// `header` if the file is new.
+    pub fn open(path: &Path, header: &str) -> io::Result<Self> {
+        let existed = path.exists() && std::fs::metadata(path).map(|m| m.len() > 0).unwrap_or(false);
+        let file = std::fs::OpenOptions::new().create(true).append(true).open(path)?;
+        let mut out = BufWriter::with_capacity(64 * 1024, file);
+        if !existed {
+            writeln!(out, "{header}")?;
+        }
+        Ok(Self { out })
+    }
+
+    /// The underlying writer (write one row, ending in a newline).
+    pub fn row(&mut self) -> &mut impl Write {
+        &mut self.out
+    }
+
+    /// Flushes buffered rows to the file.
+    pub fn flush(&mut self) -> io::Result<()> {
+        self.out.flush()
+    }
+}
+
+/// Header of the detector's event records.
+pub const DETECTOR_EVENTS_HEADER: &str =
+    "index,tick,t,state_seq,state_sent_ns,state_received_ns,event_sent_ns,x";
+
+/// Header of the plant's control records.
+pub const PLANT_CONTROLS_HEADER: &str = "index,state_tick,applied_tick,fraction,state_sent_ns,state_received_ns,event_sent_ns,event_received_ns,control_sent_ns,control_received_ns,u";
+
+/// Writes a vector as `;`-separated shortest round-trip floats (one CSV field).
+pub fn write_vector<W: Write>(w: &mut W, v: &[f64]) -> io::Result<()> {
+    for (i, x) in v.iter().enumerate() {
+        if i > 0 {
+            write!(w, ";")?;
+        }
+        write!(w, "{x:?}")?;
+    }
+    Ok(())
+}
+
+/// Parses a vector written by [`write_vector`].
+pub fn parse_vector(field: &str) -> Option<Vec<f64>> {
+    if field.is_empty() {
+        return Some(Vec::new());
+    }
+    field.split(';').map(|s| s.parse().ok()).collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn vectors_round_trip_bit_for_bit() {
+        let v = vec![0.1 + 0.2, -1e-300, 1.0 / 3.0];
+        let mut out = Vec::new();
+        write_vector(&mut out, &v).unwrap();
+        let back = parse_vector(std::str::from_utf8(&out).unwrap()).unwrap();
+        assert_eq!(back, v);
+    }
+
+    #[test]
+    fn a_reopened_file_keeps_one_header() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("r.csv");
+        {
+            let mut w = RecordWriter::open(&p, "a,b").unwrap();
+            writeln!(w.row(), "1,2").unwrap();
+        }
+        {
+            let mut w = RecordWriter::open(&p, "a,b").unwrap();
+            writeln!(w.row(), "3,4").unwrap();
+        }
+        assert_eq!(std::fs::read_to_string(&p).unwrap(), "a,b\n1,2\n3,4\n");
+    }
+}

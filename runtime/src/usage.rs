@@ -1,0 +1,78 @@
+//! CPU time and resident memory of the current process (getrusage, /proc).
+
+use serde::{Deserialize, Serialize};
+
+/// Resource usage of one process.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Usage {
+    /// User CPU time in s.
+    pub user_s: f64,
+    /// System CPU time in s.
+    pub system_s: f64,
+    /// Peak resident set size in KiB.
+    pub max_rss_kib: u64,
+    /// Current resident set size in KiB.
+    pub rss_kib: u64,
+}
+
+impl Usage {
+    /// CPU time (user + system) in s.
+    pub fn cpu_s(&self) -> f64 {
+        self.user_s + self.system_s
+    }
+}
+
+/// Reads the current process's usage.
+pub fn current() -> Usage {
+    // SAFETY: getrusage writes into the zeroed struct we pass; RUSAGE_SELF is valid.
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    let ok = unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) } == 0;
+    let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    Usage {
+        user_s: if ok { tv(ru.ru_utime) } else { 0.0 },
+        system_s: if ok { tv(ru.ru_stime) } else { 0.0 },
+        max_rss_kib: if ok { ru.ru_maxrss.max(0) as u64 } else { 0 },
+        rss_kib: rss_kib().unwrap_or(0),
+    }
+}
+
+/// Current resident set size in KiB, from `/proc/self/statm`.
+pub fn rss_kib() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/self/statm").ok()?;
+    parse_statm_rss_pages(&text).map(|pages| pages * page_size_kib())
+}
+
+/// Resident pages (second field) of a `statm` line.
+pub fn parse_statm_rss_pages(text: &str) -> Option<u64> {
+    text.split_whitespace().nth(1)?.parse().ok()
+}
+
+fn page_size_kib() -> u64 {
+    // SAFETY: sysconf has no preconditions.
+    let p = unsafe { libc::sysconf(libc::_SC_PAGESIZE) };
+    if p > 0 { p as u64 / 1024 } else { 4 }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn statm_parsing() {
+        assert_eq!(parse_statm_rss_pages("1000 250 30 1 0 100 0\n"), Some(250));
+        assert_eq!(parse_statm_rss_pages(""), None);
+    }
+
+    #[test]
+    fn this_process_uses_some_memory_and_time() {
+        let mut x = 0u64;
+        for i in 0..2_000_000u64 {
+            x = x.wrapping_add(i * i);
+        }
+        std::hint::black_box(x);
+        let u = current();
+        assert!(u.rss_kib > 100, "{u:?}");
+        assert!(u.max_rss_kib >= u.rss_kib / 2);
+        assert!(u.cpu_s() >= 0.0);
+    }
+}
