@@ -5,6 +5,9 @@
 //! `cargo bench -p bench --bench core` prints the time per iteration; the
 //! "tick" group is the ns per closed-loop tick quoted in the README.
 
+// criterion_group! generates an undocumented public function.
+#![allow(missing_docs)]
+
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use etcosim_core::closed_loop::{ControllerStep, DetectorStep, PlantStep, integrate_span};
 use etcosim_core::rule::{LastEvent, TriggerRule};
@@ -33,7 +36,7 @@ fn tick(c: &mut Criterion) {
                 }
                 plant.advance();
                 // Keep the state O(1) so the benchmark measures a steady loop.
-                if plant.tick() % 5000 == 0 {
+                if plant.tick().is_multiple_of(5000) {
                     plant = PlantStep::new(
                         m.plant.clone(),
                         m.disturbance.clone(),
