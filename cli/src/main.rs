@@ -8,7 +8,8 @@
 //! Exit codes: 0 success, 1 the run failed, 2 bad input.
 
 mod cmd;
-mod duration;
+mod launcher;
+mod merge;
 mod output;
 
 use clap::{Parser, Subcommand};
@@ -24,6 +25,8 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// Run the loop as three processes (plant, detector, controller) over iceoryx2 and write a report.
+    Run(cmd::run::RunArgs),
     /// Run a scenario in-process on the tick grid and write a run folder.
     Sim(cmd::sim::SimArgs),
     /// Reproduce the paper's Tables 1–4 (Monte Carlo over initial conditions, all cores).
@@ -32,6 +35,9 @@ enum Command {
     Check(cmd::check::CheckArgs),
     /// List the built-in scenarios, or print one as TOML (`scenarios show NAME`).
     Scenarios(cmd::scenarios::ScenariosArgs),
+    /// Internal: run as one of the three processes (the launcher re-executes itself with this).
+    #[command(name = "__role", hide = true)]
+    Role(cmd::role::RoleArgs),
 }
 
 /// How a command failed, which decides the exit code.
@@ -67,6 +73,8 @@ fn main() -> ExitCode {
     output::init_logging();
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Role(a) => return cmd::role::run(a),
+        Command::Run(a) => cmd::run::run(a),
         Command::Sim(a) => cmd::sim::run(a),
         Command::Reproduce(a) => cmd::reproduce::run(a),
         Command::Check(a) => cmd::check::run(a),

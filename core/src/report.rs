@@ -214,10 +214,10 @@ pub fn write_event_row<W: Write>(w: &mut W, r: &EventRecord, n: usize, m: usize)
     Ok(())
 }
 
-/// Writes `trajectory.csv`: `tick,t,x…,u…,z…,w…,z_energy,w_energy`.
-pub fn write_trajectory<W: Write>(
+/// Writes the header line of `trajectory.csv`:
+/// `tick,t,x…,u…,z…,w…,z_energy,w_energy`.
+pub fn write_trajectory_header<W: Write>(
     w: &mut W,
-    points: &[TrajectoryPoint],
     n: usize,
     m: usize,
     p: usize,
@@ -229,22 +229,47 @@ pub fn write_trajectory<W: Write>(
             write!(w, ",{prefix}{i}")?;
         }
     }
-    writeln!(w, ",z_energy,w_energy")?;
+    write!(w, ",z_energy,w_energy")
+}
+
+/// Writes one `trajectory.csv` row (with its newline).
+pub fn write_trajectory_row<W: Write>(
+    w: &mut W,
+    pt: &TrajectoryPoint,
+    n: usize,
+    m: usize,
+    p: usize,
+    q: usize,
+) -> io::Result<()> {
+    write!(w, "{},{:?}", pt.tick, pt.t)?;
+    for i in 0..n {
+        write!(w, ",{:?}", pt.x[i])?;
+    }
+    for i in 0..m {
+        write!(w, ",{:?}", pt.u[i])?;
+    }
+    for i in 0..p {
+        write!(w, ",{:?}", pt.z[i])?;
+    }
+    for i in 0..q {
+        write!(w, ",{:?}", pt.w[i])?;
+    }
+    writeln!(w, ",{:?},{:?}", pt.z_energy, pt.w_energy)
+}
+
+/// Writes `trajectory.csv`: header and one row per point.
+pub fn write_trajectory<W: Write>(
+    w: &mut W,
+    points: &[TrajectoryPoint],
+    n: usize,
+    m: usize,
+    p: usize,
+    q: usize,
+) -> io::Result<()> {
+    write_trajectory_header(w, n, m, p, q)?;
+    writeln!(w)?;
     for pt in points {
-        write!(w, "{},{:?}", pt.tick, pt.t)?;
-        for i in 0..n {
-            write!(w, ",{:?}", pt.x[i])?;
-        }
-        for i in 0..m {
-            write!(w, ",{:?}", pt.u[i])?;
-        }
-        for i in 0..p {
-            write!(w, ",{:?}", pt.z[i])?;
-        }
-        for i in 0..q {
-            write!(w, ",{:?}", pt.w[i])?;
-        }
-        writeln!(w, ",{:?},{:?}", pt.z_energy, pt.w_energy)?;
+        write_trajectory_row(w, pt, n, m, p, q)?;
     }
     Ok(())
 }

@@ -17,10 +17,15 @@ use crate::{MAX_DIST, MAX_INPUT, MAX_OUTPUT, MAX_STATE};
 use iceoryx2_bb_derive_macros::ZeroCopySend;
 use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 
-/// Header flag: this is the last message of the run; drain and stop.
+/// Header flag: the end-of-run marker, sent after the last data message; the
+/// receiver forwards it down the loop and stops. Not counted as data.
 pub const FLAG_LAST: u32 = 1;
 /// Header flag (on a [`Verdict`]): the detector fired on this tick.
 pub const FLAG_EVENT: u32 = 2;
+/// Header flag: a greeting sent once a sender sees its receiver connected
+/// (the start-up handshake; also sent again by a restarted process). Not a
+/// data message: it carries no sequence number and is not counted.
+pub const FLAG_HELLO: u32 = 4;
 
 /// Fields every message starts with.
 #[repr(C)]
@@ -34,10 +39,11 @@ pub struct Header {
     pub tick: u64,
     /// Simulated time of that tick in s.
     pub t: f64,
-    /// [`FLAG_LAST`], [`FLAG_EVENT`].
+    /// [`FLAG_LAST`], [`FLAG_EVENT`], [`FLAG_HELLO`].
     pub flags: u32,
-    /// Explicit padding (keeps the layout identical everywhere).
-    pub reserved: u32,
+    /// Restart count of the sending process: sequence numbers start again at
+    /// 0 in each incarnation, so a receiver tracks them per incarnation.
+    pub incarnation: u32,
 }
 
 /// CLOCK_MONOTONIC nanosecond stamps of each hop (0 = not passed yet).
@@ -121,8 +127,9 @@ pub struct ControlUpdate {
     pub state_seq: u64,
     /// Input dimension `m`.
     pub m: u32,
-    /// Padding.
-    pub reserved: u32,
+    /// Incarnation of the detector that raised the event (event indices
+    /// start again at 0 when a detector is restarted).
+    pub detector_incarnation: u32,
     /// `u`.
     pub u: [f64; MAX_INPUT],
     /// Hop stamps up to `control_sent_ns`.
@@ -141,6 +148,32 @@ pub struct Verdict {
     /// Event index when it is an event.
     pub event_index: u64,
 }
+
+/// Access to the header every message starts with.
+pub trait Message {
+    /// The header.
+    fn header(&self) -> &Header;
+    /// The header, mutably.
+    fn header_mut(&mut self) -> &mut Header;
+    /// Whether this is a data message (not a hello or end-of-run marker).
+    fn is_data(&self) -> bool {
+        self.header().flags & (FLAG_HELLO | FLAG_LAST) == 0
+    }
+}
+
+macro_rules! impl_message {
+    ($($t:ty),*) => {$(
+        impl Message for $t {
+            fn header(&self) -> &Header {
+                &self.header
+            }
+            fn header_mut(&mut self) -> &mut Header {
+                &mut self.header
+            }
+        }
+    )*};
+}
+impl_message!(StateSample, EventSample, ControlUpdate, Verdict);
 
 /// A stable 64-bit hash (FNV-1a) of a run-id string, carried in every header.
 pub fn run_id_hash(run_id: &str) -> u64 {

@@ -5,9 +5,10 @@
 //! Values above the range saturate (and are counted as such) rather than being
 //! dropped, so a stall is never hidden.
 
+use base64::Engine;
 use etcosim_core::report::LatencySummary;
 use hdrhistogram::Histogram;
-use hdrhistogram::serialization::{Deserializer, Serializer, V2Serializer};
+use hdrhistogram::serialization::{Deserializer, Serializer, V2DeflateSerializer, V2Serializer};
 use std::io::{self, Write};
 
 /// Largest trackable latency: 60 s in ns.
@@ -110,6 +111,23 @@ impl LatencyHistogram {
         Ok(Self { hist, saturated: 0 })
     }
 
+    /// Serialises to the compressed V2 format used in `.hlog` interval logs,
+    /// base64-encoded.
+    pub fn to_hlog_base64(&self) -> String {
+        let mut out = Vec::new();
+        V2DeflateSerializer::new()
+            .serialize(&self.hist, &mut out)
+            .expect("serialising into a Vec cannot fail");
+        base64::engine::general_purpose::STANDARD.encode(out)
+    }
+
+    /// Reads a histogram from an `.hlog` line's last field.
+    pub fn from_hlog_base64(text: &str) -> Result<Self, String> {
+        let bytes =
+            base64::engine::general_purpose::STANDARD.decode(text.trim()).map_err(|e| e.to_string())?;
+        Self::from_bytes(&bytes)
+    }
+
     /// Percentile curve `(percentile in %, value in ns)` for plots, five points
     /// per halving of the distance to 100 %.
     pub fn percentile_curve(&self) -> Vec<(f64, f64)> {
@@ -161,9 +179,121 @@ impl LatencyHistogram {
     }
 }
 
+/// Exact counts of small non-negative integers (such as actuation delays in
+/// ticks): `0..BUCKETS-1` exactly, larger values in the last bucket, the
+/// largest value kept. Fixed size, allocation-free.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SmallCounts {
+    counts: Vec<u64>,
+    max: u64,
+    total: u64,
+}
+
+impl SmallCounts {
+    /// Exact buckets.
+    pub const BUCKETS: usize = 65;
+
+    /// An empty counter.
+    pub fn new() -> Self {
+        Self { counts: vec![0; Self::BUCKETS], max: 0, total: 0 }
+    }
+
+    /// Counts one value.
+    #[inline]
+    pub fn record(&mut self, v: u64) {
+        let i = (v as usize).min(Self::BUCKETS - 1);
+        self.counts[i] += 1;
+        self.max = self.max.max(v);
+        self.total += 1;
+    }
+
+    /// Number of values.
+    pub fn len(&self) -> u64 {
+        self.total
+    }
+
+    /// Whether empty.
+    pub fn is_empty(&self) -> bool {
+        self.total == 0
+    }
+
+    /// Largest value.
+    pub fn max(&self) -> u64 {
+        self.max
+    }
+
+    /// Value at quantile `q` (the last bucket stands for "64 or more").
+    pub fn quantile(&self, q: f64) -> u64 {
+        if self.total == 0 {
+            return 0;
+        }
+        let rank = ((q.clamp(0.0, 1.0) * self.total as f64).ceil() as u64).max(1);
+        let mut seen = 0;
+        for (i, c) in self.counts.iter().enumerate() {
+            seen += c;
+            if seen >= rank {
+                return if i == Self::BUCKETS - 1 { self.max } else { i as u64 };
+            }
+        }
+        self.max
+    }
+
+    /// Adds another counter.
+    pub fn add(&mut self, other: &SmallCounts) {
+        if self.counts.is_empty() {
+            self.counts = vec![0; Self::BUCKETS];
+        }
+        for (a, b) in self.counts.iter_mut().zip(&other.counts) {
+            *a += b;
+        }
+        self.max = self.max.max(other.max);
+        self.total += other.total;
+    }
+
+    /// The raw buckets (for storing in a report part).
+    pub fn buckets(&self) -> Vec<u64> {
+        let mut b = self.counts.clone();
+        b.push(self.max);
+        b
+    }
+
+    /// From [`SmallCounts::buckets`].
+    pub fn from_buckets(b: &[u64]) -> Self {
+        if b.len() != Self::BUCKETS + 1 {
+            return Self::new();
+        }
+        let counts = b[..Self::BUCKETS].to_vec();
+        let total = counts.iter().sum();
+        Self { counts, max: b[Self::BUCKETS], total }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn small_counts_give_exact_quantiles() {
+        let mut c = SmallCounts::new();
+        for v in [0, 0, 0, 1, 1, 2, 200] {
+            c.record(v);
+        }
+        assert_eq!(c.quantile(0.5), 1);
+        assert_eq!(c.quantile(0.4), 0);
+        assert_eq!(c.quantile(1.0), 200);
+        assert_eq!(c.max(), 200);
+        let back = SmallCounts::from_buckets(&c.buckets());
+        assert_eq!(back, c);
+    }
+
+    #[test]
+    fn hlog_encoding_round_trips() {
+        let mut h = LatencyHistogram::new();
+        h.record(12_000);
+        h.record(40_000);
+        let back = LatencyHistogram::from_hlog_base64(&h.to_hlog_base64()).unwrap();
+        assert_eq!(back.summary(), h.summary());
+    }
 
     #[test]
     fn percentiles_of_a_known_distribution() {

@@ -4,6 +4,9 @@
 //! the controller, kept out of the three process crates so that each of them
 //! reads as its main loop and nothing else:
 //!
+//! - [`config`]: the command-line arguments every process takes, and the
+//!   real-time set-up they ask for (pinning, SCHED_FIFO, timer slack);
+//! - [`duration`]: durations as users type them (`10s`, `500ms`);
 //! - [`latency`]: HdrHistogram wrappers, percentile summaries and `.hgrm` files;
 //! - [`part`]: the per-process share of the run report, written at exit
 //!   (postcard) and merged by the launcher;
@@ -11,7 +14,11 @@
 //! - [`records`]: per-event records streamed to CSV during the run, so memory
 //!   stays flat however long a soak runs.
 
+pub mod config;
+pub mod duration;
+pub mod exit;
 pub mod latency;
 pub mod part;
 pub mod records;
+pub mod session;
 pub mod usage;

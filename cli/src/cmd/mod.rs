@@ -3,5 +3,7 @@
 pub mod check;
 pub mod plots;
 pub mod reproduce;
+pub mod role;
+pub mod run;
 pub mod scenarios;
 pub mod sim;

@@ -1,6 +1,5 @@
 //! `etcosim sim`: the loop in-process on the tick grid, same run folder as `run`.
 
-use crate::duration::{Seconds, parse_duration};
 use crate::output::{self, fmt_s};
 use crate::{CmdResult, Failure, bad_input};
 use anyhow::anyhow;
@@ -9,6 +8,7 @@ use etcosim_core::closed_loop::{GridOptions, SimOutcome, simulate_grid};
 use etcosim_core::metrics::{L2Check, interval_stats, l2_certificate, tau_bound};
 use etcosim_core::report::{Divergence, L2Summary, Report};
 use etcosim_core::scenario::{DEFAULT_SCENARIO, Scenario};
+use etcosim_runtime::duration::{Seconds, parse_duration};
 use std::path::{Path, PathBuf};
 
 /// Arguments of `etcosim sim`.
@@ -151,7 +151,8 @@ pub fn write_run_folder(
     output::write_atomic(&dir.join("trajectory.csv"), &traj)?;
     output::write_json(&dir.join("report.json"), report)?;
     if plots {
-        crate::cmd::plots::run_plots(dir, s, &out.events, &out.trajectory, &[])?;
+        let series = crate::cmd::plots::read_series(dir, n, m)?;
+        crate::cmd::plots::run_plots(dir, s, &series, &[])?;
     }
     Ok(())
 }

@@ -1,0 +1,355 @@
+//! `etcosim run`: the loop as three processes over iceoryx2, with a report.
+
+use crate::cmd::plots::{self, LatencySeries};
+use crate::cmd::sim::{add_l2, base_report, load_scenario, simulate};
+use crate::launcher::{ChildSpec, Ending, RestartPolicy, Supervisor};
+use crate::merge::{self, Parts};
+use crate::output::{self, fmt_s};
+use crate::{CmdResult, Failure, bad_input};
+use anyhow::{Context, anyhow};
+use clap::Args;
+use etcosim_core::metrics::interval_stats;
+use etcosim_core::report::{Ideal, Report};
+use etcosim_core::scenario::Scenario;
+use etcosim_ipc::RunId;
+use etcosim_runtime::config::{Mode, ProcessArgs};
+use etcosim_runtime::duration::{Seconds, parse_duration};
+use serde_json::json;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Arguments of `etcosim run`.
+#[derive(Args, Debug, Clone)]
+pub struct RunArgs {
+    /// Built-in scenario name or TOML file (default: example1-static).
+    pub scenario: Option<String>,
+    /// Duration, e.g. 10s, 2m (default: the scenario's).
+    #[arg(long, value_parser = parse_duration)]
+    pub duration: Option<Seconds>,
+    /// Tick rate in Hz (default: the scenario's, usually 1000).
+    #[arg(long)]
+    pub rate: Option<f64>,
+    /// realtime (paced by CLOCK_MONOTONIC) or lockstep (as fast as possible, equal to `sim` bit for bit).
+    #[arg(long, value_enum, default_value = "realtime")]
+    pub mode: Mode,
+    /// Run folder (default runs/<scenario>-<mode>-<timestamp>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Pin the processes: "same" (all three on one core: fastest here), "0", "0,1", "0-1".
+    #[arg(long)]
+    pub pin: Option<String>,
+    /// SCHED_FIFO priority base N (plant N, detector N+1, controller N+2); falls back with a warning.
+    #[arg(long)]
+    pub rt_priority: Option<i32>,
+    /// How the processes wait: block, spin-then-block[:ns] or busy-poll.
+    #[arg(long, default_value = "block")]
+    pub wait: String,
+    /// Transport between the processes: iceoryx2 or uds.
+    #[arg(long, default_value = "iceoryx2")]
+    pub transport: String,
+    /// Run id (default: a fresh unique one); names the services etcosim/<run-id>/<channel>.
+    #[arg(long)]
+    pub run_id: Option<String>,
+    /// What to do when a process dies: never (stop and report) or on-failure (restart it).
+    #[arg(long, value_enum, default_value = "never")]
+    pub restart: RestartPolicy,
+    /// How long the processes wait for each other at start-up.
+    #[arg(long, value_parser = parse_duration, default_value = "10s")]
+    pub connect_timeout: Seconds,
+    /// Write a loop-latency interval log (loop.hlog), one interval per this long.
+    #[arg(long, value_parser = parse_duration)]
+    pub hlog_interval: Option<Seconds>,
+    /// Do not write plots.
+    #[arg(long)]
+    pub no_plots: bool,
+    /// Print report.json to stdout instead of the summary.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// What a finished run left behind.
+pub struct RunOutcome {
+    /// The report as written.
+    pub report: Report,
+    /// The run folder.
+    pub dir: PathBuf,
+}
+
+/// Runs `etcosim run`.
+pub fn run(args: RunArgs) -> CmdResult {
+    let outcome = launch(&args, |_| {})?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&outcome.report)?);
+    } else {
+        print_summary(&outcome.report, &outcome.dir);
+    }
+    match &outcome.report.error {
+        None => Ok(()),
+        Some(e) => Err(Failure::RunFailed(anyhow!("{e}; report in {}", outcome.dir.display()))),
+    }
+}
+
+/// Launches, supervises and reports a run. `during` is called with the
+/// supervisor right after start (soak tests use it to kill processes).
+pub fn launch(args: &RunArgs, during: impl FnOnce(&mut Supervisor)) -> Result<RunOutcome, Failure> {
+    let scenario = load_scenario(args.scenario.as_deref(), args.duration, args.rate)?;
+    let run_id = match &args.run_id {
+        Some(r) => RunId::new(r).map_err(|e| bad_input(anyhow!("--run-id: {e}")))?,
+        None => RunId::unique("run").map_err(|e| anyhow!("making a run id: {e}"))?,
+    };
+    let dir = output::run_dir(args.out.as_deref(), &scenario.name, args.mode.name())?;
+    let scenario_file = dir.join("scenario.toml");
+    output::write_atomic(&scenario_file, scenario.to_toml().as_bytes())?;
+    let common = child_args(args, &scenario_file, &run_id, &dir);
+    // Check every argument the children will get before starting any of them.
+    validate_child_args(&common)?;
+
+    // A crashed launcher may have left dead nodes behind: clean them up first.
+    let _ = etcosim_ipc::cleanup::cleanup_dead_nodes();
+    let _ = etcosim_ipc::shutdown::install_shutdown_handlers();
+
+    let exe = std::env::current_exe().context("locating the etcosim executable")?;
+    let started = Instant::now();
+    let mut sup = Supervisor::start(ChildSpec { exe, common, dir: dir.clone() }, args.restart)?;
+    during(&mut sup);
+    let ending = sup.supervise(etcosim_ipc::shutdown::shutdown_signal);
+    let wall_s = started.elapsed().as_secs_f64();
+
+    let report = assemble(&scenario, args, &run_id, &dir, &ending, &sup, wall_s)?;
+    Ok(RunOutcome { report, dir })
+}
+
+fn child_args(args: &RunArgs, scenario_file: &Path, run_id: &RunId, dir: &Path) -> Vec<String> {
+    let mut v = vec![
+        "--scenario".to_string(),
+        scenario_file.display().to_string(),
+        "--run-id".into(),
+        run_id.as_str().to_string(),
+        "--mode".into(),
+        args.mode.name().into(),
+        "--out".into(),
+        dir.display().to_string(),
+        "--wait".into(),
+        args.wait.clone(),
+        "--transport".into(),
+        args.transport.clone(),
+        "--connect-timeout".into(),
+        format!("{}s", args.connect_timeout.0),
+    ];
+    if let Some(p) = &args.pin {
+        v.extend(["--pin".into(), p.clone()]);
+    }
+    if let Some(p) = args.rt_priority {
+        v.extend(["--rt-priority".into(), p.to_string()]);
+    }
+    if let Some(h) = args.hlog_interval {
+        v.extend(["--hlog-interval".into(), format!("{}s", h.0)]);
+    }
+    v
+}
+
+fn validate_child_args(common: &[String]) -> Result<(), Failure> {
+    use clap::Parser;
+    #[derive(clap::Parser)]
+    struct Probe {
+        #[command(flatten)]
+        p: ProcessArgs,
+    }
+    let argv = std::iter::once("etcosim".to_string()).chain(common.iter().cloned());
+    let probe = Probe::try_parse_from(argv).map_err(|e| bad_input(anyhow!("{}", e.to_string().trim())))?;
+    probe.p.into_config().map_err(bad_input)?;
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn assemble(
+    scenario: &Scenario,
+    args: &RunArgs,
+    run_id: &RunId,
+    dir: &Path,
+    ending: &Ending,
+    sup: &Supervisor,
+    wall_s: f64,
+) -> Result<Report, Failure> {
+    let parts = Parts::read(dir);
+    let rows = merge::read_events(dir)?;
+    let (n, m) = (scenario.plant.n(), scenario.plant.m());
+    merge::write_events_csv(dir, &rows, n, m)?;
+    let hists = merge::write_hgrms(dir, &parts)?;
+
+    let times: Vec<f64> = rows.iter().map(|r| r.t).collect();
+    let mut report = base_report(scenario, args.mode.name(), &times, 0);
+    report.run_id = Some(run_id.as_str().to_string());
+    report.realtime_factor = Some(scenario.timing.realtime_factor);
+    merge::fill_report(&mut report, &parts, &rows, &hists, &sup.gaps, wall_s);
+    if let Some(p) = parts.plant() {
+        let (z, w) = (p.values.get("z_energy").copied(), p.values.get("w_energy").copied());
+        if let (Some(z), Some(w)) = (z, w) {
+            add_l2(&mut report, scenario, z, w);
+        }
+        if let (Some(tick), Some(t)) = (p.counters.get("diverged_tick"), p.values.get("diverged_t")) {
+            report.diverged = Some(etcosim_core::report::Divergence { tick: *tick, t: *t });
+        }
+    }
+    let ideal = simulate(scenario, false, false);
+    let ideal_times: Vec<f64> = ideal.events.iter().map(|e| e.event.t).collect();
+    report.ideal = Some(Ideal { events: interval_stats(&ideal_times, f64::MAX).into() });
+    report.extra.insert(
+        "setup".into(),
+        json!({
+            "transport": args.transport,
+            "wait": args.wait,
+            "pin": args.pin,
+            "rt_priority": args.rt_priority,
+            "restart": format!("{:?}", args.restart).to_lowercase(),
+            "cpus": std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
+        }),
+    );
+
+    let error = match ending {
+        Ending::Completed => parts.plant().and_then(|p| p.error.clone()),
+        Ending::ChildFailed { role, pid, cause } => {
+            let own = parts.of(role.name()).last().and_then(|p| p.error.clone());
+            Some(match own {
+                Some(e) if *role == etcosim_runtime::config::Role::Plant => e,
+                _ => format!("the {} process (pid {pid}) {cause}", role.name()),
+            })
+        }
+        Ending::Interrupted { signal } => Some(format!("interrupted by signal {signal}")),
+    };
+    if parts.plant().is_none() {
+        report.extra.insert("missing_parts".into(), json!("the plant wrote no part of the report"));
+    }
+    if let Some(e) = &error {
+        report.status = "failed".into();
+        report.error = Some(e.clone());
+    }
+
+    // Everything of this run must be gone from /dev/shm and /tmp/iceoryx2.
+    let _ = etcosim_ipc::cleanup::remove_run(run_id);
+    let left: Vec<String> =
+        etcosim_ipc::cleanup::leftover_files(Some(run_id)).iter().map(|p| p.display().to_string()).collect();
+    report.extra.insert("leftover_files".into(), json!(left));
+
+    output::write_json(&dir.join("report.json"), &report)?;
+    if !args.no_plots {
+        let series = plots::read_series(dir, n, m)?;
+        let latency: Vec<LatencySeries> = merge::HOPS
+            .iter()
+            .filter_map(|(hop, _)| hists.get(*hop).filter(|h| !h.is_empty()).map(|h| (hop, h)))
+            .map(|(hop, h)| (hop.to_string(), h.percentile_curve(), buckets(h)))
+            .collect();
+        plots::run_plots(dir, scenario, &series, &latency)?;
+    }
+    Ok(report)
+}
+
+/// Log-spaced buckets of a histogram for the log-count plot.
+fn buckets(h: &etcosim_runtime::latency::LatencyHistogram) -> Vec<(f64, f64, u64)> {
+    h.inner()
+        .iter_log(1000, 1.25)
+        .filter(|v| v.count_since_last_iteration() > 0)
+        .map(|v| {
+            let hi = v.value_iterated_to() as f64;
+            (hi / 1.25, hi, v.count_since_last_iteration())
+        })
+        .collect()
+}
+
+/// Prints the human summary of a process run.
+pub fn print_summary(r: &Report, dir: &Path) {
+    println!(
+        "{} ({} rule, {} disturbance), {} mode: {} ticks at {} Hz, run {}",
+        r.scenario,
+        r.rule,
+        r.disturbance,
+        r.mode,
+        r.ticks,
+        r.rate_hz,
+        r.run_id.as_deref().unwrap_or("?")
+    );
+    let ideal = r.ideal.as_ref().map(|i| &i.events);
+    println!(
+        "events: {} (ideal sim {})   inter-event min {} (ideal {})   mean {} (ideal {})",
+        r.events.count,
+        ideal.map_or("–".into(), |e| e.count.to_string()),
+        fmt_s(r.events.min_interval_s),
+        fmt_s(ideal.and_then(|e| e.min_interval_s)),
+        fmt_s(r.events.mean_interval_s),
+        fmt_s(ideal.and_then(|e| e.mean_interval_s)),
+    );
+    println!(
+        "  {:<24} {:>8} {:>9} {:>9} {:>9} {:>10}",
+        "latency (µs)", "count", "p50", "p99", "p99.9", "max"
+    );
+    for (hop, _) in merge::HOPS {
+        if let Some(s) = r.latency_ns.get(hop) {
+            println!("{}", merge::summary_row(hop, s));
+        }
+    }
+    if let Some(v) = r.extra.get("timer_lateness_ns")
+        && let Ok(s) = serde_json::from_value::<etcosim_core::report::LatencySummary>(v.clone())
+        && s.count > 0
+    {
+        println!("{}", merge::summary_row("timer lateness", &s));
+    }
+    if let Some(a) = &r.actuation_delay_ticks {
+        println!(
+            "actuation delay: p50 {} ticks, max {} ticks",
+            a.get("p50").copied().unwrap_or(0.0),
+            a.get("max").copied().unwrap_or(0.0)
+        );
+    }
+    let pct = if r.ticks > 0 { 100.0 * r.overruns as f64 / r.ticks as f64 } else { 0.0 };
+    println!("overruns: {} of {} ticks ({pct:.2} %)", r.overruns, r.ticks);
+    let msgs: Vec<String> = ["state", "event", "control"]
+        .iter()
+        .filter_map(|c| {
+            r.messages.get(*c).map(|m| format!("{c} {}/{} ({} lost)", m.received, m.sent, m.lost))
+        })
+        .collect();
+    println!(
+        "messages received/sent: {}{}",
+        msgs.join(", "),
+        if merge::lossless(r) { "" } else { "  ← LOSSES" }
+    );
+    if let Some(procs) = r.extra.get("processes").and_then(|p| p.as_object()) {
+        let line: Vec<String> = procs
+            .iter()
+            .map(|(role, p)| {
+                format!(
+                    "{role} {:.1} % CPU, {:.1} MB",
+                    p["cpu_percent"].as_f64().unwrap_or(0.0),
+                    p["max_rss_kib"].as_f64().unwrap_or(0.0) / 1024.0
+                )
+            })
+            .collect();
+        println!("processes: {}", line.join("; "));
+        for (role, p) in procs {
+            for w in p["warnings"].as_array().into_iter().flatten() {
+                println!("{role}: {}", w.as_str().unwrap_or_default());
+            }
+        }
+    }
+    if let Some(gaps) = r.extra.get("gaps").and_then(|g| g.as_array()) {
+        for g in gaps {
+            println!(
+                "gap: {} {} at {:.2} s, down {} s{}",
+                g["process"].as_str().unwrap_or("?"),
+                g["cause"].as_str().unwrap_or(""),
+                g["at_s"].as_f64().unwrap_or(0.0),
+                g["duration_s"].as_f64().map_or("?".into(), |d| format!("{d:.2}")),
+                if g["restarted"].as_bool() == Some(true) { ", restarted" } else { "" }
+            );
+        }
+    }
+    if let Some(left) = r.extra.get("leftover_files").and_then(|l| l.as_array())
+        && !left.is_empty()
+    {
+        println!("leftover iceoryx2 files: {}", left.len());
+    }
+    if let Some(e) = &r.error {
+        println!("FAILED: {e}");
+    }
+    println!("wrote {}", dir.display());
+}

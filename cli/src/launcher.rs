@@ -1,0 +1,261 @@
+//! The launcher: starts the plant, detector and controller as child
+//! processes (the `etcosim` binary re-executed with a hidden `__role`
+//! sub-command), watches them, and stops them all when one of them fails or
+//! the user interrupts.
+//!
+//! Children die with the launcher (`PR_SET_PDEATHSIG`), notice its death at
+//! their next wait (at most 200 ms), and each writes its part of the report
+//! whatever made it stop.
+
+use anyhow::{Context, Result};
+use etcosim_ipc::clock::now_ns;
+use etcosim_runtime::config::Role;
+use std::path::PathBuf;
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+/// How often the launcher looks at its children.
+const POLL: Duration = Duration::from_millis(10);
+/// How long stopped children get to write their parts before SIGKILL.
+const GRACE: Duration = Duration::from_millis(900);
+
+/// What to do when a child dies during the run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum RestartPolicy {
+    /// Stop the run and report which process died.
+    Never,
+    /// Start the dead process again; it reattaches to the same services.
+    OnFailure,
+}
+
+/// Everything needed to start one child.
+#[derive(Clone, Debug)]
+pub struct ChildSpec {
+    /// The executable (the running `etcosim` binary).
+    pub exe: PathBuf,
+    /// Arguments common to all three roles (scenario file, run id, mode, …).
+    pub common: Vec<String>,
+    /// The run folder (children's stderr goes to `<role>.log` there).
+    pub dir: PathBuf,
+}
+
+/// A period during which one process was down.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Gap {
+    /// The process.
+    pub role: Role,
+    /// CLOCK_MONOTONIC ns when the launcher noticed the death.
+    pub noticed_ns: u64,
+    /// CLOCK_MONOTONIC ns when the replacement was started.
+    pub restarted_ns: Option<u64>,
+    /// The incarnation that died.
+    pub incarnation: u32,
+    /// How it died.
+    pub cause: String,
+}
+
+/// How the run ended, as seen by the launcher.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Ending {
+    /// The plant finished its ticks and the others drained.
+    Completed,
+    /// A process died (and was not restarted): which, and how.
+    ChildFailed {
+        /// The process.
+        role: Role,
+        /// Its pid.
+        pid: u32,
+        /// Exit status or signal.
+        cause: String,
+    },
+    /// SIGINT/SIGTERM to the launcher.
+    Interrupted {
+        /// The signal number.
+        signal: i32,
+    },
+}
+
+/// The three children and what happened to them.
+pub struct Supervisor {
+    spec: ChildSpec,
+    children: Vec<(Role, Child, u32)>,
+    /// Down periods (restarts).
+    pub gaps: Vec<Gap>,
+    /// Pids per role and incarnation, in start order.
+    pub pids: Vec<(Role, u32, u32)>,
+    restart: RestartPolicy,
+}
+
+impl Supervisor {
+    /// Starts controller, detector and plant (in that order: the plant waits for the others).
+    pub fn start(spec: ChildSpec, restart: RestartPolicy) -> Result<Self> {
+        let mut s = Supervisor { spec, children: Vec::new(), gaps: Vec::new(), pids: Vec::new(), restart };
+        for role in [Role::Controller, Role::Detector, Role::Plant] {
+            let child = s.spawn(role, 0)?;
+            s.children.push((role, child, 0));
+        }
+        Ok(s)
+    }
+
+    fn spawn(&mut self, role: Role, incarnation: u32) -> Result<Child> {
+        let log = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(self.spec.dir.join(format!("{}.log", role.name())))
+            .with_context(|| format!("creating {}.log", role.name()))?;
+        let child = Command::new(&self.spec.exe)
+            .arg("__role")
+            .arg(role.name())
+            .args(&self.spec.common)
+            .arg("--incarnation")
+            .arg(incarnation.to_string())
+            .arg("--parent-pid")
+            .arg(std::process::id().to_string())
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::from(log))
+            .spawn()
+            .with_context(|| format!("starting the {} process ({})", role.name(), self.spec.exe.display()))?;
+        self.pids.push((role, incarnation, child.id()));
+        Ok(child)
+    }
+
+    /// Watches the children until the run ends; `interrupted()` is polled for
+    /// SIGINT/SIGTERM to the launcher.
+    pub fn supervise(&mut self, interrupted: impl Fn() -> Option<i32>) -> Ending {
+        loop {
+            if let Some(signal) = interrupted() {
+                self.stop_all();
+                return Ending::Interrupted { signal };
+            }
+            // The plant first: when it ends, the end marker travels round the
+            // loop and the others stop after it; their exits are expected then.
+            let plant = self.children.iter_mut().find(|(r, _, _)| *r == Role::Plant);
+            if let Some((_, child, _)) = plant
+                && let Ok(Some(status)) = child.try_wait()
+            {
+                let pid = child.id();
+                self.wait_for_drain();
+                return if status.success() {
+                    Ending::Completed
+                } else {
+                    Ending::ChildFailed { role: Role::Plant, pid, cause: describe(status) }
+                };
+            }
+            // A detector or controller exits successfully only once the plant's
+            // end marker reached it (the plant is then about to exit too);
+            // anything else is a death.
+            let mut dead = None;
+            for (i, (role, child, _)) in self.children.iter_mut().enumerate() {
+                if *role != Role::Plant
+                    && let Ok(Some(status)) = child.try_wait()
+                    && !status.success()
+                {
+                    dead = Some((i, status));
+                    break;
+                }
+            }
+            if let Some((i, status)) = dead {
+                let (role, pid, incarnation) =
+                    (self.children[i].0, self.children[i].1.id(), self.children[i].2);
+                let cause = describe(status);
+                let noticed_ns = now_ns();
+                // Let the survivors notice at once that the dead node's ports are gone.
+                let _ = etcosim_ipc::cleanup::cleanup_dead_nodes();
+                let can_restart = self.restart == RestartPolicy::OnFailure && role != Role::Plant;
+                if can_restart {
+                    match self.spawn(role, incarnation + 1) {
+                        Ok(child) => {
+                            self.children[i] = (role, child, incarnation + 1);
+                            self.gaps.push(Gap {
+                                role,
+                                noticed_ns,
+                                restarted_ns: Some(now_ns()),
+                                incarnation,
+                                cause,
+                            });
+                            continue;
+                        }
+                        Err(e) => {
+                            self.stop_all();
+                            return Ending::ChildFailed {
+                                role,
+                                pid,
+                                cause: format!("{cause}; restart failed: {e:#}"),
+                            };
+                        }
+                    }
+                }
+                self.gaps.push(Gap {
+                    role,
+                    noticed_ns,
+                    restarted_ns: None,
+                    incarnation,
+                    cause: cause.clone(),
+                });
+                self.stop_all();
+                return Ending::ChildFailed { role, pid, cause };
+            }
+            std::thread::sleep(POLL);
+        }
+    }
+
+    /// The plant has finished: the end marker is travelling round the loop and
+    /// the detector and controller stop when it reaches them.
+    fn wait_for_drain(&mut self) {
+        let deadline = Instant::now() + Duration::from_secs(3);
+        while Instant::now() < deadline {
+            if self.children.iter_mut().all(|(_, c, _)| matches!(c.try_wait(), Ok(Some(_)))) {
+                return;
+            }
+            std::thread::sleep(POLL);
+        }
+        self.stop_all();
+    }
+
+    /// SIGTERM to every live child, SIGKILL to what is left after the grace period.
+    pub fn stop_all(&mut self) {
+        for (_, c, _) in &mut self.children {
+            if matches!(c.try_wait(), Ok(None)) {
+                // SAFETY: kill with a valid pid of our own child and a valid signal.
+                unsafe {
+                    libc::kill(c.id() as libc::pid_t, libc::SIGTERM);
+                }
+            }
+        }
+        let deadline = Instant::now() + GRACE;
+        while Instant::now() < deadline {
+            if self.children.iter_mut().all(|(_, c, _)| matches!(c.try_wait(), Ok(Some(_)))) {
+                return;
+            }
+            std::thread::sleep(POLL);
+        }
+        for (_, c, _) in &mut self.children {
+            if matches!(c.try_wait(), Ok(None)) {
+                let _ = c.kill();
+                let _ = c.wait();
+            }
+        }
+    }
+}
+
+fn describe(status: ExitStatus) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    match (status.code(), status.signal()) {
+        (Some(c), _) => format!("exited with status {c}"),
+        (None, Some(s)) => format!("killed by signal {s} ({})", signal_name(s)),
+        _ => "ended".to_string(),
+    }
+}
+
+fn signal_name(s: i32) -> &'static str {
+    match s {
+        libc::SIGKILL => "SIGKILL",
+        libc::SIGTERM => "SIGTERM",
+        libc::SIGINT => "SIGINT",
+        libc::SIGSEGV => "SIGSEGV",
+        libc::SIGABRT => "SIGABRT",
+        libc::SIGBUS => "SIGBUS",
+        _ => "signal",
+    }
+}

@@ -1,0 +1,374 @@
+//! Merges the three processes' parts and records into the run folder:
+//! `report.json`, `events.csv` (detector events joined with the plant's
+//! control records) and one `.hgrm` per latency histogram.
+//!
+//! Message accounting is done from both ends of each channel: `sent` is what
+//! the sender published (over all its incarnations), `received` what the
+//! receiver took, and `lost` the difference. Nothing is estimated.
+
+use crate::launcher::Gap;
+use crate::output;
+use anyhow::{Context, Result};
+use etcosim_core::metrics::interval_stats;
+use etcosim_core::report::{LatencySummary, MessageCounts, Report};
+use etcosim_runtime::latency::{LatencyHistogram, SmallCounts};
+use etcosim_runtime::part::{ProcessPart, read_parts};
+use etcosim_runtime::records::parse_vector;
+use serde_json::json;
+use std::collections::{BTreeMap, HashMap};
+use std::path::Path;
+
+/// Hops whose latency is reported, with the role that measures each.
+pub const HOPS: [(&str, &str); 4] = [
+    ("plant_to_detector", "detector"),
+    ("detector_to_controller", "controller"),
+    ("controller_to_plant", "plant"),
+    ("loop", "plant"),
+];
+
+/// The parts of a run, by role.
+#[derive(Debug, Default)]
+pub struct Parts {
+    /// All parts read.
+    pub all: Vec<ProcessPart>,
+    /// Parts that could not be read.
+    pub unreadable: Vec<String>,
+}
+
+impl Parts {
+    /// Reads every part in `dir`.
+    pub fn read(dir: &Path) -> Self {
+        let (all, unreadable) = read_parts(dir);
+        Parts { all, unreadable }
+    }
+
+    /// The parts of one role, in incarnation order.
+    pub fn of<'a>(&'a self, role: &'a str) -> impl Iterator<Item = &'a ProcessPart> + 'a {
+        self.all.iter().filter(move |p| p.role == role)
+    }
+
+    /// Sum of a counter over a role's incarnations.
+    pub fn counter(&self, role: &str, name: &str) -> u64 {
+        self.of(role).map(|p| p.counter(name)).sum()
+    }
+
+    /// A role's histogram merged over its incarnations.
+    pub fn histogram(&self, role: &str, name: &str) -> LatencyHistogram {
+        let mut h = LatencyHistogram::new();
+        for p in self.of(role) {
+            if let Some(x) = p.histogram(name) {
+                h.add(&x);
+            }
+        }
+        h
+    }
+
+    /// Messages sent on `channel` by `sender` and received by `receiver`.
+    pub fn channel(&self, channel: &str, sender: &str, receiver: &str) -> MessageCounts {
+        let sent: u64 = self.of(sender).map(|p| p.channel(channel).sent).sum();
+        let received: u64 = self.of(receiver).map(|p| p.channel(channel).received).sum();
+        MessageCounts { sent, received, lost: sent.saturating_sub(received) }
+    }
+
+    /// The latest plant part (the one that finished the run).
+    pub fn plant(&self) -> Option<&ProcessPart> {
+        self.of("plant").last()
+    }
+}
+
+/// One joined row of `events.csv`.
+#[derive(Clone, Debug)]
+pub struct EventRow {
+    /// Detector incarnation.
+    pub incarnation: u32,
+    /// Event index.
+    pub index: u64,
+    /// Tick.
+    pub tick: u64,
+    /// Time in s.
+    pub t: f64,
+    /// `x(t_i)`.
+    pub x: Vec<f64>,
+    /// Stamps known to the detector: state sent, state received, event sent.
+    pub detector_stamps: [u64; 3],
+    /// The plant's record of the update, if it arrived.
+    pub control: Option<ControlRow>,
+}
+
+/// The plant's record of one control update.
+#[derive(Clone, Debug)]
+pub struct ControlRow {
+    /// Tick in which it acted.
+    pub applied_tick: u64,
+    /// Where in that tick (0..1).
+    pub fraction: f64,
+    /// All six hop stamps.
+    pub stamps: [u64; 6],
+    /// `u`.
+    pub u: Vec<f64>,
+}
+
+/// Reads and joins the detector's event records and the plant's control records.
+pub fn read_events(dir: &Path) -> Result<Vec<EventRow>> {
+    let mut controls: HashMap<(u32, u64), ControlRow> = HashMap::new();
+    if let Ok(text) = std::fs::read_to_string(dir.join("plant-controls.csv")) {
+        for line in text.lines().skip(1) {
+            let f: Vec<&str> = line.split(',').collect();
+            if f.len() < 12 {
+                continue;
+            }
+            let n = |i: usize| f[i].parse::<u64>().unwrap_or(0);
+            let key = (f[0].parse().unwrap_or(0), n(1));
+            controls.entry(key).or_insert(ControlRow {
+                applied_tick: n(3),
+                fraction: f[4].parse().unwrap_or(f64::NAN),
+                stamps: [n(5), n(6), n(7), n(8), n(9), n(10)],
+                u: parse_vector(f[11]).unwrap_or_default(),
+            });
+        }
+    }
+    let mut rows = Vec::new();
+    let mut files: Vec<_> = std::fs::read_dir(dir)
+        .with_context(|| format!("reading {}", dir.display()))?
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.file_name().is_some_and(|n| n.to_string_lossy().starts_with("detector-events-")))
+        .collect();
+    files.sort();
+    for path in files {
+        let incarnation: u32 = path
+            .file_stem()
+            .and_then(|s| s.to_string_lossy().rsplit('-').next().and_then(|v| v.parse().ok()))
+            .unwrap_or(0);
+        let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+        for line in text.lines().skip(1) {
+            let f: Vec<&str> = line.split(',').collect();
+            if f.len() < 8 {
+                continue;
+            }
+            let n = |i: usize| f[i].parse::<u64>().unwrap_or(0);
+            let index = n(0);
+            rows.push(EventRow {
+                incarnation,
+                index,
+                tick: n(1),
+                t: f[2].parse().unwrap_or(f64::NAN),
+                x: parse_vector(f[7]).unwrap_or_default(),
+                detector_stamps: [n(4), n(5), n(6)],
+                control: controls.remove(&(incarnation, index)),
+            });
+        }
+    }
+    rows.sort_by(|a, b| a.t.total_cmp(&b.t).then(a.incarnation.cmp(&b.incarnation)));
+    Ok(rows)
+}
+
+/// Writes `events.csv`: the same leading columns as `etcosim sim`, then the
+/// per-hop latencies (ns) and where the update acted.
+pub fn write_events_csv(dir: &Path, rows: &[EventRow], n: usize, m: usize) -> Result<()> {
+    use std::io::Write;
+    let mut out = Vec::new();
+    etcosim_core::report::write_events_header(
+        &mut out,
+        n,
+        m,
+        &[
+            "plant_to_detector_ns",
+            "detector_to_controller_ns",
+            "controller_to_plant_ns",
+            "loop_ns",
+            "applied_tick",
+            "fraction",
+            "detector_incarnation",
+        ],
+    )?;
+    out.push(b'\n');
+    let diff = |a: u64, b: u64| if a != 0 && b >= a { (b - a).to_string() } else { String::new() };
+    for r in rows {
+        write!(out, "{},{},{:?}", r.index, r.tick, r.t)?;
+        for i in 0..n {
+            match r.x.get(i) {
+                Some(v) => write!(out, ",{v:?}")?,
+                None => write!(out, ",")?,
+            }
+        }
+        match &r.control {
+            Some(c) => {
+                for i in 0..m {
+                    match c.u.get(i) {
+                        Some(v) => write!(out, ",{v:?}")?,
+                        None => write!(out, ",")?,
+                    }
+                }
+                let s = c.stamps;
+                writeln!(
+                    out,
+                    ",{},{},{},{},{},{:?},{}",
+                    diff(s[0], s[1]),
+                    diff(s[2], s[3]),
+                    diff(s[4], s[5]),
+                    diff(s[0], s[5]),
+                    c.applied_tick,
+                    c.fraction,
+                    r.incarnation
+                )?;
+            }
+            None => {
+                for _ in 0..m {
+                    write!(out, ",")?;
+                }
+                let s = r.detector_stamps;
+                writeln!(out, ",{},,,,,,{}", diff(s[0], s[1]), r.incarnation)?;
+            }
+        }
+    }
+    output::write_atomic(&dir.join("events.csv"), &out)
+}
+
+/// Writes `latency_<hop>.hgrm` (µs) for each hop and `timer_lateness.hgrm`.
+pub fn write_hgrms(dir: &Path, parts: &Parts) -> Result<BTreeMap<String, LatencyHistogram>> {
+    let mut hists = BTreeMap::new();
+    for (hop, role) in HOPS {
+        hists.insert(hop.to_string(), parts.histogram(role, hop));
+    }
+    let lateness = parts.histogram("plant", "timer_lateness");
+    for (name, h) in hists.iter().chain(std::iter::once((&"timer_lateness".to_string(), &lateness))) {
+        let mut text = Vec::new();
+        h.write_hgrm(&mut text, 1000.0)?;
+        let file = if name == "timer_lateness" {
+            "timer_lateness.hgrm".to_string()
+        } else {
+            format!("latency_{name}.hgrm")
+        };
+        output::write_atomic(&dir.join(file), &text)?;
+    }
+    hists.insert("timer_lateness".into(), lateness);
+    Ok(hists)
+}
+
+/// Fills the process-run fields of `report`.
+pub fn fill_report(
+    report: &mut Report,
+    parts: &Parts,
+    rows: &[EventRow],
+    hists: &BTreeMap<String, LatencyHistogram>,
+    gaps: &[Gap],
+    wall_s: f64,
+) {
+    let plant = parts.plant();
+    report.ticks = parts.counter("plant", "ticks").max(plant.map_or(0, |p| p.counter("ticks")));
+    report.overruns = parts.counter("plant", "overruns");
+    let times: Vec<f64> = rows.iter().map(|r| r.t).collect();
+    report.events = interval_stats(&times, f64::MAX).into();
+    for (hop, _) in HOPS {
+        let s = hists.get(hop).map(LatencyHistogram::summary).unwrap_or_default();
+        report.latency_ns.insert(hop.to_string(), s);
+    }
+    let mut delays = SmallCounts::new();
+    for p in parts.of("plant") {
+        if let Some(b) = p.vectors.get("actuation_delay_ticks") {
+            let b: Vec<u64> = b.iter().map(|v| *v as u64).collect();
+            delays.add(&SmallCounts::from_buckets(&b));
+        }
+    }
+    let mut ad = BTreeMap::new();
+    ad.insert("count".to_string(), delays.len() as f64);
+    ad.insert("p50".to_string(), delays.quantile(0.5) as f64);
+    ad.insert("p99".to_string(), delays.quantile(0.99) as f64);
+    ad.insert("max".to_string(), delays.max() as f64);
+    report.actuation_delay_ticks = Some(ad);
+    report.messages.insert("state".into(), parts.channel("state", "plant", "detector"));
+    report.messages.insert("event".into(), parts.channel("event", "detector", "controller"));
+    report.messages.insert("control".into(), parts.channel("control", "controller", "plant"));
+    if let Some(x) = plant.and_then(|p| p.vectors.get("x_end")) {
+        report.x_end = x.clone();
+    }
+    let lateness = hists.get("timer_lateness").map(LatencyHistogram::summary).unwrap_or_default();
+    report.extra.insert("timer_lateness_ns".into(), json!(lateness));
+    report.extra.insert("stale_ticks".into(), json!(parts.counter("plant", "stale_ticks")));
+    report.extra.insert("wall_s".into(), json!(wall_s));
+    let mut procs = serde_json::Map::new();
+    for role in ["plant", "detector", "controller"] {
+        let ps: Vec<&ProcessPart> = parts.of(role).collect();
+        if ps.is_empty() {
+            continue;
+        }
+        let cpu: f64 = ps.iter().map(|p| p.usage.cpu_s()).sum();
+        let alive_s: f64 = ps.iter().map(|p| p.stopped_ns.saturating_sub(p.started_ns) as f64 * 1e-9).sum();
+        let max_rss = ps.iter().map(|p| p.usage.max_rss_kib).max().unwrap_or(0);
+        let warnings: Vec<&String> = ps
+            .iter()
+            .flat_map(|p| p.notes.iter().map(|(_, n)| n))
+            .filter(|n| n.starts_with("warning:"))
+            .collect();
+        let rss: Vec<(f64, u64)> = ps.iter().flat_map(|p| p.rss_samples.iter().copied()).collect();
+        procs.insert(
+            role.to_string(),
+            json!({
+                "pids": ps.iter().map(|p| p.pid).collect::<Vec<_>>(),
+                "incarnations": ps.len(),
+                "status": ps.last().map(|p| p.status.clone()),
+                "error": ps.iter().find_map(|p| p.error.clone()),
+                "cpu_s": cpu,
+                "cpu_percent": if wall_s > 0.0 { 100.0 * cpu / wall_s } else { 0.0 },
+                "loop_s": alive_s,
+                "max_rss_kib": max_rss,
+                "rss_kib": ps.last().map(|p| p.usage.rss_kib),
+                "rss_samples_kib": rss,
+                "warnings": warnings,
+            }),
+        );
+    }
+    report.extra.insert("processes".into(), serde_json::Value::Object(procs));
+    if !gaps.is_empty() {
+        let start = parts.plant().map_or(0, |p| p.started_ns);
+        let greeted: Vec<(u64, String)> = parts.of("plant").flat_map(|p| p.notes.iter().cloned()).collect();
+        let list: Vec<_> = gaps
+            .iter()
+            .map(|g| {
+                // The gap closes when the replacement greets the plant.
+                let back = greeted
+                    .iter()
+                    .filter(|(t, n)| {
+                        *t > g.noticed_ns && n.starts_with(g.role.name()) && n.contains("greeted")
+                    })
+                    .map(|(t, _)| *t)
+                    .min();
+                json!({
+                    "process": g.role.name(),
+                    "incarnation": g.incarnation,
+                    "cause": g.cause,
+                    "at_s": g.noticed_ns.saturating_sub(start) as f64 * 1e-9,
+                    "restarted": g.restarted_ns.is_some(),
+                    "duration_s": back.map(|b| (b - g.noticed_ns) as f64 * 1e-9),
+                })
+            })
+            .collect();
+        report.extra.insert("gaps".into(), json!(list));
+    }
+    if !parts.unreadable.is_empty() {
+        report.extra.insert("unreadable_parts".into(), json!(parts.unreadable));
+    }
+}
+
+/// Whether every channel's accounting shows zero losses.
+pub fn lossless(report: &Report) -> bool {
+    report.messages.values().all(|m| m.lost == 0)
+}
+
+/// A latency summary in µs for printing.
+pub fn us(ns: u64) -> String {
+    format!("{:.1}", ns as f64 / 1000.0)
+}
+
+/// One summary row.
+pub fn summary_row(name: &str, s: &LatencySummary) -> String {
+    format!(
+        "  {name:<24} {:>8} {:>9} {:>9} {:>9} {:>10}",
+        s.count,
+        us(s.p50),
+        us(s.p99),
+        us(s.p999),
+        us(s.max)
+    )
+}

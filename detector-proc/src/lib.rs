@@ -1,0 +1,179 @@
+//! # detector-proc: the event detector
+//!
+//! Evaluates the scenario's triggering rule on every [`StateSample`] and, at
+//! each event, publishes an [`EventSample`] carrying `x(t_i)`. In lockstep mode
+//! it also answers every sample with a [`Verdict`] so the plant knows when to
+//! go on. The rule is [`etcosim_core::closed_loop::DetectorStep`], the same
+//! code `sim` runs.
+
+use etcosim_core::closed_loop::DetectorStep;
+use etcosim_core::wire::{
+    EventSample, FLAG_EVENT, FLAG_HELLO, FLAG_LAST, StateSample, Verdict, pack, run_id_hash,
+};
+use etcosim_core::{MAX_STATE, State};
+use etcosim_ipc::clock::now_ns;
+use etcosim_ipc::{Channel, IpcError, Receiver, Sender, Transport, WaitResult};
+use etcosim_runtime::config::{Mode, ProcessConfig, Role, prepare};
+use etcosim_runtime::exit::{OverTransport, ProcessRun, TransportError, over_transport};
+use etcosim_runtime::latency::LatencyHistogram;
+use etcosim_runtime::part::ProcessPart;
+use etcosim_runtime::records::{DETECTOR_EVENTS_HEADER, RecordWriter, write_vector};
+use etcosim_runtime::session::{Inbox, Outbox, counts, greet, record_since, send_end, stopping};
+use std::io::Write;
+
+/// How long without a state sample before the detector checks whether it should stop.
+const SILENCE_SLICE_NS: u64 = 200_000_000;
+
+/// Why the detector stopped early.
+#[derive(Debug, thiserror::Error)]
+pub enum DetectorError {
+    /// The transport failed.
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    /// The run folder could not be written.
+    #[error("writing the detector's records: {0}")]
+    Io(#[from] std::io::Error),
+    /// SIGINT/SIGTERM before the end marker.
+    #[error("stopped by a signal")]
+    Interrupted,
+    /// No transport could be made.
+    #[error(transparent)]
+    Transport(#[from] TransportError),
+}
+
+/// The outcome of a detector run: its part of the report and whether it succeeded.
+pub type DetectorRun = ProcessRun<DetectorError>;
+
+/// Runs the detector with the transport named in `config`.
+pub fn run(config: &ProcessConfig) -> DetectorRun {
+    let warnings = prepare(config, Role::Detector);
+    struct Job<'a>(&'a ProcessConfig);
+    impl OverTransport for Job<'_> {
+        type Output = DetectorRun;
+        fn run<T: Transport>(self, t: &T) -> DetectorRun {
+            run_with(self.0, t)
+        }
+    }
+    over_transport(config, Role::Detector, Job(config))
+        .unwrap_or_else(|e| {
+            DetectorRun::failed(Role::Detector, config.incarnation, DetectorError::Transport(e))
+        })
+        .with_warnings(warnings)
+}
+
+/// Runs the detector over `transport`.
+pub fn run_with<T: Transport>(config: &ProcessConfig, transport: &T) -> DetectorRun {
+    ProcessRun::complete(Role::Detector, config.incarnation, |part| detect(config, transport, part))
+}
+
+fn detect<T: Transport>(
+    config: &ProcessConfig,
+    transport: &T,
+    part: &mut ProcessPart,
+) -> Result<(), DetectorError> {
+    let run_hash = run_id_hash(config.run_id.as_str());
+    let lockstep = config.mode == Mode::Lockstep;
+    let mut detector = DetectorStep::new(config.scenario.loop_model().rule);
+    let mut state_rx = transport.receiver::<StateSample>(Channel::State.name())?;
+    let mut event_tx = transport.sender::<EventSample>(Channel::Event.name())?;
+    let mut verdict_tx = transport.sender::<Verdict>(Channel::Verdict.name())?;
+    std::fs::create_dir_all(&config.out_dir)?;
+    let mut records = RecordWriter::open(
+        &config.out_dir.join(format!("detector-events-{}.csv", config.incarnation)),
+        DETECTOR_EVENTS_HEADER,
+    )?;
+
+    // Greet the plant only once the controller listens to our events and we
+    // are connected to the plant's state sender.
+    state_rx.wait_connected(1, config.connect_timeout)?;
+    event_tx.wait_connected(1, config.connect_timeout)?;
+    greet(&mut verdict_tx, run_hash, config.connect_timeout)?;
+    part.started_ns = now_ns();
+
+    let (mut state_in, mut event_out, mut verdict_out) =
+        (Inbox::default(), Outbox::default(), Outbox::default());
+    let mut plant_to_detector = LatencyHistogram::new();
+    let mut ended = false;
+    let incarnation = config.incarnation;
+    'run: loop {
+        while let Some(s) = state_rx.try_receive()? {
+            let recv = now_ns();
+            if s.header.run_id != run_hash || s.header.flags & FLAG_HELLO != 0 {
+                continue;
+            }
+            if s.header.flags & FLAG_LAST != 0 {
+                ended = true;
+                break 'run;
+            }
+            state_in.accept_from(s.header.incarnation, s.header.seq);
+            record_since(&mut plant_to_detector, s.stamps.state_sent_ns, recv);
+            let n = (s.n as usize).min(MAX_STATE);
+            let mut x = State::zeros();
+            x.as_mut_slice()[..n].copy_from_slice(&s.x[..n]);
+            let event = detector.observe(s.header.tick, s.header.t, &x);
+            if let Some(e) = &event {
+                let seq = event_out.next_seq();
+                let mut stamps = s.stamps;
+                stamps.state_received_ns = recv;
+                let reached = event_tx.send_with(|m: &mut EventSample| {
+                    m.header = s.header;
+                    m.header.seq = seq;
+                    m.header.flags = 0;
+                    m.header.incarnation = incarnation;
+                    m.event_index = e.index;
+                    m.state_seq = s.header.seq;
+                    m.n = n as u32;
+                    m.x = pack(e.x.as_slice(), n);
+                    m.stamps = stamps;
+                    m.stamps.event_sent_ns = now_ns();
+                    stamps = m.stamps;
+                })?;
+                if reached == 0 {
+                    event_out.missed();
+                }
+                let w = records.row();
+                write!(
+                    w,
+                    "{},{},{:?},{},{},{},{},",
+                    e.index,
+                    e.tick,
+                    e.t,
+                    s.header.seq,
+                    stamps.state_sent_ns,
+                    stamps.state_received_ns,
+                    stamps.event_sent_ns
+                )?;
+                write_vector(w, &e.x.as_slice()[..n])?;
+                writeln!(w)?;
+            }
+            if lockstep {
+                let seq = verdict_out.next_seq();
+                verdict_tx.send_with(|v: &mut Verdict| {
+                    v.header = s.header;
+                    v.header.seq = seq;
+                    v.header.incarnation = incarnation;
+                    v.header.flags = if event.is_some() { FLAG_EVENT } else { 0 };
+                    v.state_seq = s.header.seq;
+                    v.event_index = event.map_or(u64::MAX, |e| e.index);
+                })?;
+            }
+        }
+        if stopping() {
+            break;
+        }
+        match state_rx.wait(Some(now_ns() + SILENCE_SLICE_NS), config.wait)? {
+            WaitResult::Ready | WaitResult::DeadlinePassed => {}
+            WaitResult::Shutdown => break,
+        }
+    }
+    // Pass the end marker on so the controller drains and stops too.
+    let _ = send_end(&mut event_tx, run_hash, 0);
+    records.flush()?;
+    part.channels.insert(Channel::State.name().into(), counts(None, Some(&state_in)));
+    part.channels.insert(Channel::Event.name().into(), counts(Some(&event_out), None));
+    part.channels.insert(Channel::Verdict.name().into(), counts(Some(&verdict_out), None));
+    part.counters.insert("events".into(), event_out.sent());
+    part.counters.insert("event_unreceived".into(), event_out.unreceived());
+    part.put_histogram("plant_to_detector", &plant_to_detector);
+    if ended { Ok(()) } else { Err(DetectorError::Interrupted) }
+}

@@ -1,0 +1,307 @@
+//! The send/wait/receive interface the processes and benchmarks program against.
+//!
+//! A [`Transport`] makes [`Sender`]s and [`Receiver`]s for named channels of
+//! one run. Three implementations run the very same loop code:
+//!
+//! | transport | where | copies | waiting |
+//! |---|---|---|---|
+//! | [`Iox2Transport`] (production) | processes on one machine | none: loan, fill in place, send | `ppoll` on the iceoryx2 listener's socket |
+//! | [`UdsTransport`] (baseline) | processes on one machine | two (into and out of the kernel) | `ppoll` on the socket |
+//! | [`LocalTransport`] (baseline) | threads of one process | one into, one out of the channel | crossbeam's parking, in slices |
+//!
+//! Semantics common to all three, so a baseline measures the transport and
+//! nothing else:
+//! - a message sent while no receiver is connected is dropped; `send`
+//!   returns how many receivers got it (0 then). Start-up therefore waits
+//!   with [`Sender::wait_connected`] before the first message;
+//! - each receiver has a queue of [`crate::settings::channel_settings`]`(channel).buffer`
+//!   messages; when it is full the *oldest* is overwritten (the UDS
+//!   baseline instead drops the *newest*, see [`uds`]) and the loss shows up
+//!   as a gap in the messages' sequence numbers;
+//! - one wake-up may stand for several messages or none: after
+//!   [`Receiver::wait`] returns [`WaitResult::Ready`], drain with
+//!   [`Receiver::try_receive`] until it returns `None`;
+//! - payloads are plain `#[repr(C)]` data ([`Payload`]); a channel carries one
+//!   type, and opening it with another fails with
+//!   [`IpcError::IncompatibleType`].
+//!
+//! iceoryx2 ports are single-threaded: an [`Iox2Transport`] and its ports
+//! stay on the thread that made them (each thread or process makes its own
+//! transport, i.e. its own node). When the processes outgrow one machine, a
+//! Zenoh implementation of these traits is the planned way across hosts.
+
+pub mod iox;
+pub mod local;
+pub mod uds;
+
+use std::fmt;
+use std::fmt::Debug;
+use std::time::Duration;
+
+use iceoryx2::prelude::ZeroCopySend;
+
+pub use iox::{Iox2Receiver, Iox2Sender, Iox2Transport};
+pub use local::{LocalReceiver, LocalSender, LocalTransport};
+pub use uds::{UdsReceiver, UdsSender, UdsTransport};
+
+use crate::clock::now_ns;
+use crate::error::IpcError;
+use crate::names::RunId;
+use crate::shutdown::shutdown_requested;
+use crate::wait::{WaitResult, WaitStrategy, wait_on};
+
+/// A message type every transport can carry: plain, fixed-size, pointer-free
+/// `#[repr(C)]` data with a `Default` (the zero-copy send starts from it)
+/// and `#[derive(ZeroCopySend)]` (use [`crate::ZeroCopySend`]). Give it a
+/// `#[type_name("...")]` so processes built separately agree on its name.
+/// Zero-sized types are rejected by the socket transport.
+pub trait Payload: Copy + Send + Default + Debug + ZeroCopySend + 'static {}
+
+impl<T: Copy + Send + Default + Debug + ZeroCopySend + 'static> Payload for T {}
+
+/// The name and size of a payload type, as printed in errors: `` `etcosim::StateSample/1` (312 bytes) ``.
+pub(crate) fn describe_type<T: Payload>() -> String {
+    format!("`{}` ({} bytes)", payload_type_name::<T>(), std::mem::size_of::<T>())
+}
+
+/// The payload's type name (its `#[type_name]`, else the Rust path).
+pub(crate) fn payload_type_name<T: Payload>() -> &'static str {
+    // SAFETY: type_name is unsafe only because implementors promise a layout;
+    // reading it has no precondition.
+    unsafe { <T as ZeroCopySend>::type_name() }
+}
+
+/// Which transport.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum TransportKind {
+    /// iceoryx2 zero-copy shared memory (`"iceoryx2"`).
+    Iceoryx2,
+    /// Unix domain sockets (`"uds"`).
+    UnixSocket,
+    /// crossbeam channels between threads (`"in-process"`).
+    InProcess,
+}
+
+impl TransportKind {
+    /// All transports.
+    pub const ALL: [TransportKind; 3] =
+        [TransportKind::Iceoryx2, TransportKind::UnixSocket, TransportKind::InProcess];
+
+    /// `"iceoryx2"`, `"uds"` or `"in-process"`.
+    pub const fn name(self) -> &'static str {
+        match self {
+            TransportKind::Iceoryx2 => "iceoryx2",
+            TransportKind::UnixSocket => "uds",
+            TransportKind::InProcess => "in-process",
+        }
+    }
+
+    /// Parses a transport name: `"iceoryx2"` (or `"iox2"`), `"uds"` (or
+    /// `"unix"`), `"in-process"` (or `"local"`, `"crossbeam"`).
+    pub fn parse(value: &str) -> Result<Self, TransportParseError> {
+        match value.trim() {
+            "iceoryx2" | "iox2" => Ok(TransportKind::Iceoryx2),
+            "uds" | "unix" => Ok(TransportKind::UnixSocket),
+            "in-process" | "local" | "crossbeam" => Ok(TransportKind::InProcess),
+            _ => Err(TransportParseError { value: value.to_owned() }),
+        }
+    }
+
+    /// True when the transport connects separate processes.
+    pub const fn crosses_processes(self) -> bool {
+        !matches!(self, TransportKind::InProcess)
+    }
+}
+
+/// A transport name could not be parsed.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("invalid transport {value:?} (expected \"iceoryx2\", \"uds\" or \"in-process\")")]
+pub struct TransportParseError {
+    /// The rejected value.
+    pub value: String,
+}
+
+impl fmt::Display for TransportKind {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for TransportKind {
+    type Err = TransportParseError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Self::parse(s)
+    }
+}
+
+/// How often `wait_connected` re-checks the peer count.
+const CONNECT_POLL_NS: u64 = 1_000_000;
+
+/// Polls `count` every millisecond until it reaches `want`, `timeout`
+/// passes, or a shutdown is requested.
+fn wait_for_peers(
+    transport: TransportKind,
+    endpoint: &str,
+    peers: &'static str,
+    want: usize,
+    timeout: Duration,
+    mut count: impl FnMut() -> Result<usize, IpcError>,
+) -> Result<usize, IpcError> {
+    let start = now_ns();
+    let deadline = start.saturating_add(timeout.as_nanos().min(u64::MAX as u128) as u64);
+    loop {
+        let have = count()?;
+        if have >= want {
+            return Ok(have);
+        }
+        if shutdown_requested() {
+            return Err(IpcError::ShutdownRequested {
+                transport,
+                endpoint: endpoint.to_owned(),
+                action: if peers.starts_with('r') { "waiting for receivers" } else { "waiting for senders" },
+            });
+        }
+        let now = now_ns();
+        if now >= deadline {
+            return Err(IpcError::NotConnected {
+                transport,
+                endpoint: endpoint.to_owned(),
+                peers,
+                have,
+                want,
+                waited_ms: (now - start) / 1_000_000,
+            });
+        }
+        // A sleep cannot fail except with a bad deadline, which now + 1 ms is not.
+        let _ = crate::clock::sleep_until_ns(now.saturating_add(CONNECT_POLL_NS).min(deadline));
+    }
+}
+
+/// The sending end of a channel.
+pub trait Sender<T: Payload> {
+    /// The transport it belongs to.
+    fn kind(&self) -> TransportKind;
+
+    /// The channel's service name, `etcosim/<run-id>/<channel>`.
+    fn endpoint(&self) -> &str;
+
+    /// Sends one message written in place by `fill`, which gets a
+    /// `T::default()` to modify. With iceoryx2 the slot is the shared-memory
+    /// sample itself (zero-copy: loan, fill, send, then notify the
+    /// receivers' listeners). Returns how many receivers got the message
+    /// (0 when none is connected: the message is dropped).
+    fn send_with(&mut self, fill: impl FnOnce(&mut T)) -> Result<usize, IpcError>;
+
+    /// Sends a copy of `value` (see [`Sender::send_with`]).
+    fn send(&mut self, value: &T) -> Result<usize, IpcError> {
+        self.send_with(|slot| *slot = *value)
+    }
+
+    /// How many receivers are connected now (a message sent now reaches that many).
+    fn receiver_count(&mut self) -> Result<usize, IpcError>;
+
+    /// Waits until at least `min_receivers` receivers are connected; returns
+    /// their number, or [`IpcError::NotConnected`] after `timeout`, or
+    /// [`IpcError::ShutdownRequested`]. Polls every millisecond (a start-up
+    /// step, not a hot path).
+    fn wait_connected(&mut self, min_receivers: usize, timeout: Duration) -> Result<usize, IpcError> {
+        let (kind, endpoint) = (self.kind(), self.endpoint().to_owned());
+        wait_for_peers(kind, &endpoint, "receiver(s)", min_receivers, timeout, || self.receiver_count())
+    }
+}
+
+/// The receiving end of a channel.
+pub trait Receiver<T: Payload> {
+    /// The transport it belongs to.
+    fn kind(&self) -> TransportKind;
+
+    /// The channel's service name, `etcosim/<run-id>/<channel>`.
+    fn endpoint(&self) -> &str;
+
+    /// Reads the message in place, without copying it out (zero-copy with
+    /// iceoryx2: `f` sees the shared-memory sample): returns `f`'s result, or
+    /// `None` when no message is waiting. Never blocks.
+    fn receive_with<R>(&mut self, f: impl FnOnce(&T) -> R) -> Result<Option<R>, IpcError>;
+
+    /// Takes the oldest waiting message, or `None`. Never blocks.
+    fn try_receive(&mut self) -> Result<Option<T>, IpcError> {
+        self.receive_with(|v| *v)
+    }
+
+    /// How many senders are connected now.
+    fn sender_count(&mut self) -> Result<usize, IpcError>;
+
+    /// Waits until at least `min_senders` senders are connected (see
+    /// [`Sender::wait_connected`]).
+    fn wait_connected(&mut self, min_senders: usize, timeout: Duration) -> Result<usize, IpcError> {
+        let (kind, endpoint) = (self.kind(), self.endpoint().to_owned());
+        wait_for_peers(kind, &endpoint, "sender(s)", min_senders, timeout, || self.sender_count())
+    }
+
+    /// Building block of [`Receiver::wait`]: true when a message is waiting.
+    /// Never blocks; may move a message from the kernel into the receiver.
+    fn poll_ready(&mut self) -> Result<bool, IpcError>;
+
+    /// Building block of [`Receiver::wait`]: blocks for at most `timeout_ns`
+    /// or until a wake-up (data, or a shutdown request when
+    /// `wake_on_shutdown`). May return early for no reason; must not return
+    /// early again and again for the same reason (that would be a spin).
+    fn block_for(&mut self, timeout_ns: u64, wake_on_shutdown: bool) -> Result<(), IpcError>;
+
+    /// Waits until data is ready, the absolute CLOCK_MONOTONIC deadline
+    /// `deadline_ns` has passed (`None`: no deadline), or a shutdown was
+    /// requested, waiting as `strategy` says. Data takes precedence: if a
+    /// message is waiting the result is [`WaitResult::Ready`]. A peer's death
+    /// does not wake the wait: use a deadline to notice silence.
+    fn wait(&mut self, deadline_ns: Option<u64>, strategy: WaitStrategy) -> Result<WaitResult, IpcError> {
+        wait_on(self, deadline_ns, strategy, true)
+    }
+
+    /// Like [`Receiver::wait`] but ignores shutdown requests, for draining
+    /// in-flight messages after a shutdown; the deadline is mandatory so the
+    /// drain ends.
+    fn wait_ignoring_shutdown(
+        &mut self,
+        deadline_ns: u64,
+        strategy: WaitStrategy,
+    ) -> Result<WaitResult, IpcError> {
+        wait_on(self, Some(deadline_ns), strategy, false)
+    }
+}
+
+/// Makes the senders and receivers of one run.
+pub trait Transport {
+    /// The sender type for payload `T`.
+    type Sender<T: Payload>: Sender<T>;
+    /// The receiver type for payload `T`.
+    type Receiver<T: Payload>: Receiver<T>;
+
+    /// Which transport this is.
+    fn kind(&self) -> TransportKind;
+
+    /// The run whose channels it makes.
+    fn run_id(&self) -> &RunId;
+
+    /// A sender on `channel` (a [`crate::Channel::name`] or a benchmark's own
+    /// name, `[a-z0-9_-]`) carrying `T`.
+    fn sender<T: Payload>(&self, channel: &str) -> Result<Self::Sender<T>, IpcError>;
+
+    /// A receiver on `channel` carrying `T`.
+    fn receiver<T: Payload>(&self, channel: &str) -> Result<Self::Receiver<T>, IpcError>;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn transport_kinds_parse_and_print() {
+        for k in TransportKind::ALL {
+            assert_eq!(TransportKind::parse(k.name()).unwrap(), k);
+        }
+        assert_eq!("iox2".parse::<TransportKind>().unwrap(), TransportKind::Iceoryx2);
+        assert_eq!("local".parse::<TransportKind>().unwrap(), TransportKind::InProcess);
+        let e = TransportKind::parse("zenoh").unwrap_err();
+        assert!(e.to_string().contains("\"zenoh\""));
+    }
+}

@@ -1,0 +1,749 @@
+//! The copying baseline across processes: Unix domain sockets.
+//!
+//! Choices, and why:
+//! - **`SOCK_SEQPACKET`**: connection-oriented (each side sees the other
+//!   leave) and message-preserving (one `send` is one message, no framing).
+//!   Its connected pairs are exempt from the 10-datagram queue limit
+//!   (`net.unix.max_dgram_qlen`) that a bound `SOCK_DGRAM` receiver has;
+//!   what limits a queue is the sending socket's send buffer, which also
+//!   caps one message at `SO_SNDBUF - 32` bytes. The sender sizes its
+//!   sockets' `SO_SNDBUF` for `buffer` messages of the payload
+//!   (`SO_SNDBUFFORCE` as root, else `SO_SNDBUF` up to
+//!   `net.core.wmem_max`), so a 64 KiB payload works; a payload too large
+//!   for the buffer is refused when the sender is made. The kernel counts
+//!   bytes, not messages, so a queue holds *at least* `buffer` messages
+//!   (as root, 300 state samples fitted where iceoryx2 keeps 256).
+//! - **The abstract namespace**: a receiver's address is
+//!   `\0etcosim/<run-id>/<channel>/<k>`, `k` its slot (0 up to the
+//!   channel's `max_subscribers`). It is not a file, so there is nothing to
+//!   clean up: the kernel frees the name when the last descriptor closes,
+//!   even after `kill -9`. [`crate::cleanup::leftover_sockets`] lists any
+//!   that are still bound (from `/proc/net/unix`).
+//! - **Receivers listen, senders connect.** A receiver's existence is
+//!   passive, as an iceoryx2 subscriber's is: it binds and listens, and a
+//!   sender's messages queue up on the connection even before the receiver
+//!   accepts it (the receiver accepts lazily, when it reads). A sender
+//!   connects to every bound slot when it is made, on every send while it
+//!   has no receiver, otherwise at most every [`PROBE_EVERY_NS`], and in
+//!   `receiver_count`. Since a sender made before its receiver needs to act
+//!   once more, every `wait_connected` of *any* endpoint of a
+//!   [`UdsTransport`] lets all senders of that transport connect: three
+//!   processes that each wait for their peers at start-up cannot deadlock.
+//! - **A hello first**: on connecting, the sender sends the payload's type
+//!   name hash, size and alignment; a receiver of another type fails with
+//!   [`IpcError::IncompatibleType`].
+//! - **Never blocking the sender**: sends are `MSG_DONTWAIT`. When a
+//!   receiver's queue is full the *newest* message is dropped for that
+//!   receiver (a kernel queue cannot be trimmed from the sending side;
+//!   iceoryx2 drops the oldest instead). Either way the loss is a gap in
+//!   the sequence numbers; [`UdsSender::dropped_full`] counts them.
+//!
+//! Costs: two copies (user → kernel → user) and two system calls per hop;
+//! the receiver waits in `ppoll` on its listening socket, its connections
+//! and the shutdown eventfd.
+
+use std::mem::MaybeUninit;
+use std::os::fd::{AsRawFd, FromRawFd, OwnedFd, RawFd};
+use std::sync::{Arc, Mutex, MutexGuard, Weak};
+
+use super::{Payload, Receiver, Sender, Transport, TransportKind, describe_type, payload_type_name};
+use crate::clock::now_ns;
+use crate::error::IpcError;
+use crate::names::{RunId, service_name};
+use crate::settings::channel_settings;
+use crate::sys::{MAX_POLL_FDS, errno, poll_fds};
+
+const KIND: TransportKind = TransportKind::UnixSocket;
+
+/// How often a sender that has receivers looks for new ones (100 ms).
+pub const PROBE_EVERY_NS: u64 = 100_000_000;
+/// How often a receiver that has senders accepts new ones outside of its
+/// blocking waits (100 ms).
+pub const ACCEPT_EVERY_NS: u64 = 100_000_000;
+/// Kernel bookkeeping per queued message assumed when sizing the send buffer.
+const PER_MESSAGE_OVERHEAD: usize = 1024;
+/// Largest send buffer asked for (64 MiB).
+const MAX_SNDBUF: usize = 64 << 20;
+/// Connections one receiver serves (its listening socket takes one more poll slot).
+const MAX_RECEIVER_CONNS: usize = MAX_POLL_FDS - 1;
+const HELLO_MAGIC: [u8; 8] = *b"etcouds1";
+
+/// First message on every connection: what the channel carries.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct Hello {
+    magic: [u8; 8],
+    size: u64,
+    align: u64,
+    type_hash: u64,
+}
+
+impl Hello {
+    fn of<T: Payload>() -> Self {
+        Hello {
+            magic: HELLO_MAGIC,
+            size: std::mem::size_of::<T>() as u64,
+            align: std::mem::align_of::<T>() as u64,
+            type_hash: fnv1a(payload_type_name::<T>().as_bytes()),
+        }
+    }
+}
+
+fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01B3))
+}
+
+/// The abstract socket address of an endpoint (`\0` + the service name).
+fn abstract_addr(endpoint: &str) -> Result<(libc::sockaddr_un, libc::socklen_t), IpcError> {
+    // SAFETY: sockaddr_un is plain data; zeroed is valid (and makes sun_path[0] = 0: abstract).
+    let mut addr: libc::sockaddr_un = unsafe { std::mem::zeroed() };
+    addr.sun_family = libc::AF_UNIX as libc::sa_family_t;
+    let bytes = endpoint.as_bytes();
+    if bytes.len() + 1 > addr.sun_path.len() {
+        return Err(IpcError::backend(
+            KIND,
+            "address",
+            endpoint,
+            "the name is too long for a socket address",
+        ));
+    }
+    for (dst, &b) in addr.sun_path[1..].iter_mut().zip(bytes) {
+        *dst = b as libc::c_char;
+    }
+    let len = std::mem::offset_of!(libc::sockaddr_un, sun_path) + 1 + bytes.len();
+    Ok((addr, len as libc::socklen_t))
+}
+
+fn new_socket(endpoint: &str) -> Result<OwnedFd, IpcError> {
+    // SAFETY: plain socket creation.
+    let fd = unsafe {
+        libc::socket(libc::AF_UNIX, libc::SOCK_SEQPACKET | libc::SOCK_NONBLOCK | libc::SOCK_CLOEXEC, 0)
+    };
+    if fd < 0 {
+        return Err(IpcError::last_os(KIND, "create a socket for", endpoint));
+    }
+    // SAFETY: `fd` is a fresh descriptor we own.
+    Ok(unsafe { OwnedFd::from_raw_fd(fd) })
+}
+
+/// The send buffer a connection of this channel asks for.
+fn wanted_sndbuf(buffer: usize, size: usize) -> usize {
+    buffer.saturating_mul(size + PER_MESSAGE_OVERHEAD).max(size + PER_MESSAGE_OVERHEAD).min(MAX_SNDBUF)
+}
+
+/// Sets `SO_SNDBUF` (forced as root) and returns what the kernel granted.
+fn set_sndbuf(fd: RawFd, bytes: usize) -> usize {
+    let v = bytes.min(i32::MAX as usize / 2) as libc::c_int;
+    let len = std::mem::size_of::<libc::c_int>() as libc::socklen_t;
+    // SAFETY: valid fd and option value; failure is fine (we read back what we got).
+    unsafe {
+        let p = (&v as *const libc::c_int).cast();
+        if libc::setsockopt(fd, libc::SOL_SOCKET, libc::SO_SNDBUFFORCE, p, len) != 0 {
+            libc::setsockopt(fd, libc::SOL_SOCKET, libc::SO_SNDBUF, p, len);
+        }
+    }
+    let mut got: libc::c_int = 0;
+    let mut got_len = len;
+    // SAFETY: valid fd, out-pointers of the right size.
+    unsafe {
+        libc::getsockopt(
+            fd,
+            libc::SOL_SOCKET,
+            libc::SO_SNDBUF,
+            (&mut got as *mut libc::c_int).cast(),
+            &mut got_len,
+        )
+    };
+    got.max(0) as usize
+}
+
+/// Sends one message without blocking; `Ok(false)` when the queue is full.
+fn send_message(fd: RawFd, bytes: &[u8]) -> std::io::Result<bool> {
+    loop {
+        // SAFETY: `bytes` is valid for its length.
+        let n = unsafe {
+            libc::send(fd, bytes.as_ptr().cast(), bytes.len(), libc::MSG_DONTWAIT | libc::MSG_NOSIGNAL)
+        };
+        if n >= 0 {
+            return Ok(true);
+        }
+        let e = errno();
+        match e.raw_os_error() {
+            Some(libc::EINTR) => continue,
+            Some(libc::EAGAIN) => return Ok(false),
+            _ => return Err(e),
+        }
+    }
+}
+
+/// Receives one message without blocking into `buf`; returns its real
+/// length (`MSG_TRUNC`), `Ok(None)` when nothing is queued, `Ok(Some(0))` at
+/// end of stream.
+fn recv_message(fd: RawFd, buf: *mut u8, len: usize) -> std::io::Result<Option<usize>> {
+    loop {
+        // SAFETY: the caller passes a buffer valid for `len` bytes.
+        let n = unsafe { libc::recv(fd, buf.cast(), len, libc::MSG_DONTWAIT | libc::MSG_TRUNC) };
+        if n >= 0 {
+            return Ok(Some(n as usize));
+        }
+        let e = errno();
+        match e.raw_os_error() {
+            Some(libc::EINTR) => continue,
+            Some(libc::EAGAIN) => return Ok(None),
+            _ => return Err(e),
+        }
+    }
+}
+
+fn is_disconnect(e: &std::io::Error) -> bool {
+    matches!(e.raw_os_error(), Some(libc::EPIPE) | Some(libc::ECONNRESET) | Some(libc::ENOTCONN))
+}
+
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    // The guarded data stays consistent across a panic (plain slot updates).
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// The address of receiver slot `k` of an endpoint.
+fn slot_name(endpoint: &str, k: usize) -> String {
+    format!("{endpoint}/{k}")
+}
+
+/// The connections of one sender, one per receiver slot; shared with the
+/// transport's [`Registry`] so that other endpoints' waits can connect it.
+#[derive(Debug)]
+struct SenderConns {
+    endpoint: String,
+    conns: Vec<Option<OwnedFd>>,
+    hello: Hello,
+    sndbuf: usize,
+    last_probe_ns: u64,
+}
+
+impl SenderConns {
+    /// Connects to every bound receiver slot not connected yet.
+    fn probe(&mut self) -> Result<(), IpcError> {
+        self.last_probe_ns = now_ns();
+        for k in 0..self.conns.len() {
+            if self.conns[k].is_some() {
+                continue;
+            }
+            let fd = new_socket(&self.endpoint)?;
+            let (addr, len) = abstract_addr(&slot_name(&self.endpoint, k))?;
+            // SAFETY: valid fd and address of the given length.
+            let rc =
+                unsafe { libc::connect(fd.as_raw_fd(), (&addr as *const libc::sockaddr_un).cast(), len) };
+            if rc != 0 {
+                let e = errno();
+                match e.raw_os_error() {
+                    // Nobody at this slot (or its backlog is full): next time.
+                    Some(libc::ECONNREFUSED)
+                    | Some(libc::ENOENT)
+                    | Some(libc::EAGAIN)
+                    | Some(libc::EINTR) => continue,
+                    _ => return Err(IpcError::os(KIND, "connect to a receiver of", &self.endpoint, e)),
+                }
+            }
+            set_sndbuf(fd.as_raw_fd(), self.sndbuf);
+            // SAFETY: Hello is plain repr(C) integers without padding; viewing it as bytes is sound.
+            let bytes = unsafe {
+                std::slice::from_raw_parts(
+                    (&self.hello as *const Hello).cast::<u8>(),
+                    std::mem::size_of::<Hello>(),
+                )
+            };
+            // A receiver that left at once is skipped.
+            if let Ok(true) = send_message(fd.as_raw_fd(), bytes) {
+                self.conns[k] = Some(fd);
+            }
+        }
+        Ok(())
+    }
+
+    /// Forgets connections whose receiver hung up.
+    fn prune(&mut self) {
+        for slot in &mut self.conns {
+            if let Some(fd) = slot
+                && hung_up(fd.as_raw_fd())
+            {
+                *slot = None;
+            }
+        }
+    }
+
+    fn count(&self) -> usize {
+        self.conns.iter().filter(|c| c.is_some()).count()
+    }
+}
+
+/// True when the peer of a connected socket has gone (and, for a
+/// receiving socket, `POLLIN` may still report queued data).
+fn hung_up(fd: RawFd) -> bool {
+    let mut p = libc::pollfd { fd, events: 0, revents: 0 };
+    // SAFETY: one valid pollfd, zero timeout.
+    let rc = unsafe { libc::poll(&mut p, 1, 0) };
+    rc > 0 && p.revents & (libc::POLLHUP | libc::POLLERR) != 0
+}
+
+/// The senders of one transport, so that any endpoint's `wait_connected`
+/// can let them connect to receivers that appeared later.
+#[derive(Debug, Default)]
+struct Registry {
+    senders: Mutex<Vec<Weak<Mutex<SenderConns>>>>,
+}
+
+impl Registry {
+    fn register(&self, s: &Arc<Mutex<SenderConns>>) {
+        let mut list = lock(&self.senders);
+        list.retain(|w| w.strong_count() > 0);
+        list.push(Arc::downgrade(s));
+    }
+
+    /// Lets every live sender of the transport connect to new receivers.
+    fn service(&self) -> Result<(), IpcError> {
+        let live: Vec<_> = lock(&self.senders).iter().filter_map(Weak::upgrade).collect();
+        for s in live {
+            lock(&s).probe()?;
+        }
+        Ok(())
+    }
+}
+
+/// Unix-domain-socket transport of one run. Clones share their senders'
+/// registry (see the module docs); make one per process.
+#[derive(Debug, Clone)]
+pub struct UdsTransport {
+    run_id: RunId,
+    registry: Arc<Registry>,
+}
+
+impl UdsTransport {
+    /// A transport for `run_id` (no sockets until senders or receivers are made).
+    pub fn new(run_id: &RunId) -> Self {
+        Self { run_id: run_id.clone(), registry: Arc::default() }
+    }
+}
+
+fn check_payload<T: Payload>(endpoint: &str) -> Result<(), IpcError> {
+    if std::mem::size_of::<T>() == 0 {
+        return Err(IpcError::UnsupportedPayload {
+            transport: KIND,
+            endpoint: endpoint.to_owned(),
+            type_name: payload_type_name::<T>().to_owned(),
+            size: 0,
+            reason: "an empty message would read as end of stream".into(),
+        });
+    }
+    Ok(())
+}
+
+impl Transport for UdsTransport {
+    type Sender<T: Payload> = UdsSender<T>;
+    type Receiver<T: Payload> = UdsReceiver<T>;
+
+    fn kind(&self) -> TransportKind {
+        KIND
+    }
+
+    fn run_id(&self) -> &RunId {
+        &self.run_id
+    }
+
+    fn sender<T: Payload>(&self, channel: &str) -> Result<UdsSender<T>, IpcError> {
+        let endpoint = service_name(&self.run_id, channel)?;
+        check_payload::<T>(&endpoint)?;
+        let settings = channel_settings(channel);
+        let size = std::mem::size_of::<T>();
+        let sndbuf = wanted_sndbuf(settings.buffer, size);
+        // Find out now, not on the first send, whether one message fits.
+        let granted = probe_sndbuf(&endpoint, sndbuf)?;
+        if granted < size + 64 {
+            return Err(IpcError::UnsupportedPayload {
+                transport: KIND,
+                endpoint,
+                type_name: payload_type_name::<T>().to_owned(),
+                size,
+                reason: format!(
+                    "a message must fit in the socket send buffer, which is {granted} bytes (raise net.core.wmem_max)"
+                ),
+            });
+        }
+        let mut conns = SenderConns {
+            endpoint: endpoint.clone(),
+            conns: (0..settings.max_subscribers).map(|_| None).collect(),
+            hello: Hello::of::<T>(),
+            sndbuf,
+            last_probe_ns: 0,
+        };
+        conns.probe()?;
+        let shared = Arc::new(Mutex::new(conns));
+        self.registry.register(&shared);
+        Ok(UdsSender {
+            shared,
+            registry: self.registry.clone(),
+            scratch: Box::default(),
+            dropped_full: 0,
+            endpoint,
+        })
+    }
+
+    fn receiver<T: Payload>(&self, channel: &str) -> Result<UdsReceiver<T>, IpcError> {
+        let endpoint = service_name(&self.run_id, channel)?;
+        check_payload::<T>(&endpoint)?;
+        let slots = channel_settings(channel).max_subscribers;
+        for k in 0..slots {
+            let listener = new_socket(&endpoint)?;
+            let (addr, len) = abstract_addr(&slot_name(&endpoint, k))?;
+            // SAFETY: valid fd and address of the given length.
+            if unsafe { libc::bind(listener.as_raw_fd(), (&addr as *const libc::sockaddr_un).cast(), len) }
+                != 0
+            {
+                let e = errno();
+                if e.raw_os_error() == Some(libc::EADDRINUSE) {
+                    continue;
+                }
+                return Err(IpcError::os(KIND, "bind a receiver of", &endpoint, e));
+            }
+            // SAFETY: valid, bound fd.
+            if unsafe { libc::listen(listener.as_raw_fd(), 16) } != 0 {
+                return Err(IpcError::last_os(KIND, "listen on", &endpoint));
+            }
+            return Ok(UdsReceiver {
+                registry: self.registry.clone(),
+                listener,
+                conns: Vec::new(),
+                next: 0,
+                last_accept_ns: 0,
+                buf: Box::new(MaybeUninit::uninit()),
+                pending: false,
+                endpoint,
+            });
+        }
+        Err(IpcError::backend(
+            KIND,
+            "add a receiver to",
+            &endpoint,
+            format!("all {slots} receiver slots are taken"),
+        ))
+    }
+}
+
+/// What `SO_SNDBUF` a connection would get (on a throw-away socket pair):
+/// the largest message it can send.
+fn probe_sndbuf(endpoint: &str, wanted: usize) -> Result<usize, IpcError> {
+    let mut fds = [-1; 2];
+    // SAFETY: valid out-array of two descriptors.
+    if unsafe {
+        libc::socketpair(libc::AF_UNIX, libc::SOCK_SEQPACKET | libc::SOCK_CLOEXEC, 0, fds.as_mut_ptr())
+    } != 0
+    {
+        return Err(IpcError::last_os(KIND, "probe the send buffer for", endpoint));
+    }
+    // SAFETY: fresh descriptors we own.
+    let (a, _b) = unsafe { (OwnedFd::from_raw_fd(fds[0]), OwnedFd::from_raw_fd(fds[1])) };
+    // A message may be up to `SO_SNDBUF - 32` bytes.
+    Ok(set_sndbuf(a.as_raw_fd(), wanted).saturating_sub(32))
+}
+
+/// Sending end of a Unix-socket channel: one connection per receiver.
+#[derive(Debug)]
+pub struct UdsSender<T: Payload> {
+    shared: Arc<Mutex<SenderConns>>,
+    registry: Arc<Registry>,
+    scratch: Box<T>,
+    dropped_full: u64,
+    endpoint: String,
+}
+
+impl<T: Payload> UdsSender<T> {
+    /// Messages dropped so far because a receiver's queue was full (each
+    /// also shows up as a sequence gap at that receiver).
+    pub fn dropped_full(&self) -> u64 {
+        self.dropped_full
+    }
+}
+
+impl<T: Payload> Sender<T> for UdsSender<T> {
+    fn kind(&self) -> TransportKind {
+        KIND
+    }
+
+    fn endpoint(&self) -> &str {
+        &self.endpoint
+    }
+
+    fn send_with(&mut self, fill: impl FnOnce(&mut T)) -> Result<usize, IpcError> {
+        let mut conns = lock(&self.shared);
+        if conns.count() == 0 || now_ns().saturating_sub(conns.last_probe_ns) >= PROBE_EVERY_NS {
+            conns.probe()?;
+        }
+        *self.scratch = T::default();
+        fill(&mut self.scratch);
+        // SAFETY: T is plain `ZeroCopySend` data; its bytes are sent and read back into a T of
+        // the same type (checked by the hello). Padding bytes, if any, are only copied.
+        let bytes = unsafe {
+            std::slice::from_raw_parts((&*self.scratch as *const T).cast::<u8>(), std::mem::size_of::<T>())
+        };
+        let mut delivered = 0;
+        for slot in &mut conns.conns {
+            let Some(fd) = slot else { continue };
+            match send_message(fd.as_raw_fd(), bytes) {
+                Ok(true) => delivered += 1,
+                Ok(false) => self.dropped_full += 1,
+                Err(e) if is_disconnect(&e) => *slot = None,
+                Err(e) => return Err(IpcError::os(KIND, "send on", &self.endpoint, e)),
+            }
+        }
+        Ok(delivered)
+    }
+
+    fn receiver_count(&mut self) -> Result<usize, IpcError> {
+        self.registry.service()?;
+        let mut conns = lock(&self.shared);
+        conns.prune();
+        conns.probe()?;
+        Ok(conns.count())
+    }
+}
+
+/// One accepted connection of a receiver.
+#[derive(Debug)]
+struct RecvConn {
+    fd: OwnedFd,
+    /// The sender's hello was read and matched.
+    greeted: bool,
+}
+
+/// Receiving end of a Unix-socket channel: a listening socket and the
+/// senders' connections.
+#[derive(Debug)]
+pub struct UdsReceiver<T: Payload> {
+    registry: Arc<Registry>,
+    listener: OwnedFd,
+    conns: Vec<RecvConn>,
+    /// Connection to read first next time (round robin).
+    next: usize,
+    last_accept_ns: u64,
+    buf: Box<MaybeUninit<T>>,
+    /// `buf` holds a message not yet handed out.
+    pending: bool,
+    endpoint: String,
+}
+
+/// What reading from one connection gave.
+enum Read {
+    Nothing,
+    Message,
+    Closed,
+}
+
+impl<T: Payload> UdsReceiver<T> {
+    /// Accepts every pending connection.
+    fn accept_pending(&mut self) -> Result<(), IpcError> {
+        self.last_accept_ns = now_ns();
+        loop {
+            // SAFETY: valid listening fd; peer address not wanted.
+            let fd = unsafe {
+                libc::accept4(
+                    self.listener.as_raw_fd(),
+                    std::ptr::null_mut(),
+                    std::ptr::null_mut(),
+                    libc::SOCK_NONBLOCK | libc::SOCK_CLOEXEC,
+                )
+            };
+            if fd < 0 {
+                let e = errno();
+                match e.raw_os_error() {
+                    Some(libc::EAGAIN) => return Ok(()),
+                    Some(libc::EINTR) | Some(libc::ECONNABORTED) => continue,
+                    _ => return Err(IpcError::os(KIND, "accept a sender on", &self.endpoint, e)),
+                }
+            }
+            // SAFETY: fresh descriptor we own.
+            let fd = unsafe { OwnedFd::from_raw_fd(fd) };
+            if self.conns.len() >= MAX_RECEIVER_CONNS {
+                tracing::warn!(endpoint = %self.endpoint, "more than {MAX_RECEIVER_CONNS} senders; closing one");
+                continue;
+            }
+            self.conns.push(RecvConn { fd, greeted: false });
+        }
+    }
+
+    /// Reads the hello (if not yet) or one message from connection `i`.
+    fn read_conn(&mut self, i: usize) -> Result<Read, IpcError> {
+        let fd = self.conns[i].fd.as_raw_fd();
+        if !self.conns[i].greeted {
+            let mut hello = MaybeUninit::<Hello>::zeroed();
+            let n = match recv_message(fd, hello.as_mut_ptr().cast(), std::mem::size_of::<Hello>()) {
+                Ok(None) => return Ok(Read::Nothing),
+                Ok(Some(0)) => return Ok(Read::Closed),
+                Ok(Some(n)) => n,
+                Err(e) if is_disconnect(&e) => return Ok(Read::Closed),
+                Err(e) => return Err(IpcError::os(KIND, "read the hello of", &self.endpoint, e)),
+            };
+            // SAFETY: zero-initialised above; any bytes are a valid Hello (integers only).
+            let hello = unsafe { hello.assume_init() };
+            if n != std::mem::size_of::<Hello>() || hello != Hello::of::<T>() {
+                let found = if n == std::mem::size_of::<Hello>() && hello.magic == HELLO_MAGIC {
+                    format!(
+                        "a payload of {} bytes (alignment {}, another type name)",
+                        hello.size, hello.align
+                    )
+                } else {
+                    "something that is not an etcosim channel".into()
+                };
+                self.conns.swap_remove(i);
+                return Err(IpcError::IncompatibleType {
+                    transport: KIND,
+                    endpoint: self.endpoint.clone(),
+                    expected: describe_type::<T>(),
+                    found,
+                });
+            }
+            self.conns[i].greeted = true;
+        }
+        let size = std::mem::size_of::<T>();
+        match recv_message(fd, self.buf.as_mut_ptr().cast(), size) {
+            Ok(None) => Ok(Read::Nothing),
+            Ok(Some(0)) => Ok(Read::Closed),
+            Ok(Some(n)) if n == size => {
+                self.pending = true;
+                Ok(Read::Message)
+            }
+            Ok(Some(n)) => Err(IpcError::backend(
+                KIND,
+                "receive on",
+                &self.endpoint,
+                format!("a message of {n} bytes arrived where {} expects {size}", describe_type::<T>()),
+            )),
+            Err(e) if is_disconnect(&e) => Ok(Read::Closed),
+            Err(e) => Err(IpcError::os(KIND, "receive on", &self.endpoint, e)),
+        }
+    }
+
+    /// Moves one message from the kernel into `buf` if one is queued.
+    fn fetch(&mut self) -> Result<(), IpcError> {
+        if self.pending {
+            return Ok(());
+        }
+        if self.conns.is_empty() || now_ns().saturating_sub(self.last_accept_ns) >= ACCEPT_EVERY_NS {
+            self.accept_pending()?;
+        }
+        let n = self.conns.len();
+        for step in 0..n {
+            let i = (self.next + step) % n;
+            match self.read_conn(i)? {
+                Read::Nothing => {}
+                Read::Message => {
+                    self.next = (i + 1) % n;
+                    return Ok(());
+                }
+                Read::Closed => {
+                    // End of stream: that sender is gone (after its last message).
+                    self.conns.swap_remove(i);
+                    self.next = 0;
+                    return self.fetch();
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+impl<T: Payload> Receiver<T> for UdsReceiver<T> {
+    fn kind(&self) -> TransportKind {
+        KIND
+    }
+
+    fn endpoint(&self) -> &str {
+        &self.endpoint
+    }
+
+    fn receive_with<R>(&mut self, f: impl FnOnce(&T) -> R) -> Result<Option<R>, IpcError> {
+        self.fetch()?;
+        if !self.pending {
+            return Ok(None);
+        }
+        self.pending = false;
+        // SAFETY: `pending` means `buf` holds all size_of::<T>() bytes of a T sent by a
+        // sender of the same type (its hello matched).
+        Ok(Some(f(unsafe { self.buf.assume_init_ref() })))
+    }
+
+    fn sender_count(&mut self) -> Result<usize, IpcError> {
+        // Let this transport's own senders connect too (see the module docs).
+        self.registry.service()?;
+        self.accept_pending()?;
+        let mut live = 0;
+        let mut i = 0;
+        while i < self.conns.len() {
+            if !self.conns[i].greeted {
+                // Reads the hello only when no message is pending (it may read one message).
+                if self.pending {
+                    i += 1;
+                    continue;
+                }
+                if let Read::Closed = self.read_conn(i)? {
+                    self.conns.swap_remove(i);
+                    continue;
+                }
+            }
+            if self.conns[i].greeted && !hung_up(self.conns[i].fd.as_raw_fd()) {
+                live += 1;
+            }
+            i += 1;
+        }
+        Ok(live)
+    }
+
+    fn poll_ready(&mut self) -> Result<bool, IpcError> {
+        self.fetch()?;
+        Ok(self.pending)
+    }
+
+    fn block_for(&mut self, timeout_ns: u64, wake_on_shutdown: bool) -> Result<(), IpcError> {
+        if self.pending {
+            return Ok(());
+        }
+        let mut fds = [-1; MAX_POLL_FDS];
+        fds[0] = self.listener.as_raw_fd();
+        let n = 1 + self.conns.len().min(MAX_RECEIVER_CONNS);
+        for (slot, c) in fds[1..n].iter_mut().zip(&self.conns) {
+            *slot = c.fd.as_raw_fd();
+        }
+        let r = poll_fds(&fds[..n], wake_on_shutdown, timeout_ns)
+            .map_err(|e| IpcError::os(KIND, "ppoll the sockets of", &self.endpoint, e))?;
+        // Drop connections that ended with nothing left to read (else ppoll
+        // would report them again at once).
+        for i in (1..n).rev() {
+            if r.hup(i) && !r.data(i) {
+                self.conns.swap_remove(i - 1);
+            }
+        }
+        if r.data(0) {
+            self.accept_pending()?;
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn send_buffers_are_sized_for_the_queue_and_capped() {
+        assert_eq!(wanted_sndbuf(256, 100), 256 * (100 + PER_MESSAGE_OVERHEAD));
+        assert_eq!(wanted_sndbuf(16, 1 << 30), MAX_SNDBUF);
+        assert!(wanted_sndbuf(0, 10) >= 10);
+    }
+
+    #[test]
+    fn abstract_addresses_start_with_nul() {
+        let (addr, len) = abstract_addr("etcosim/r/state").unwrap();
+        assert_eq!(addr.sun_path[0], 0);
+        assert_eq!(addr.sun_path[1] as u8, b'e');
+        assert_eq!(len as usize, std::mem::offset_of!(libc::sockaddr_un, sun_path) + 1 + 15);
+        assert!(abstract_addr(&"x".repeat(200)).is_err());
+    }
+}

@@ -1,0 +1,246 @@
+//! The arguments every process takes, and the real-time set-up they ask for.
+//!
+//! The plant, detector and controller take the same arguments, so a user can
+//! start the three by hand in three terminals with the same scenario and run
+//! id (the launcher does exactly that for them).
+
+use crate::duration::{Seconds, parse_duration};
+use etcosim_core::scenario::{DEFAULT_SCENARIO, Scenario, ScenarioError};
+use etcosim_ipc::rt::{self, PinSpec};
+use etcosim_ipc::{RunId, TransportKind, WaitStrategy};
+use std::path::PathBuf;
+use std::time::Duration;
+
+/// How the three processes run the loop.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Mode {
+    /// Paced by CLOCK_MONOTONIC at the scenario's rate; updates act when they arrive.
+    Realtime,
+    /// As fast as possible; the plant waits for every verdict and update (computes what `sim` computes).
+    Lockstep,
+}
+
+impl Mode {
+    /// `realtime` or `lockstep`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Mode::Realtime => "realtime",
+            Mode::Lockstep => "lockstep",
+        }
+    }
+}
+
+/// Command-line arguments shared by `plant-proc`, `detector-proc` and `controller-proc`.
+#[derive(clap::Args, Clone, Debug)]
+pub struct ProcessArgs {
+    /// Built-in scenario name or TOML file; give all three processes the same one.
+    #[arg(long, default_value = DEFAULT_SCENARIO)]
+    pub scenario: String,
+    /// Run id shared by the three processes; it names the iceoryx2 services
+    /// `etcosim/<run-id>/<channel>` ([A-Za-z0-9_-], at most 64 characters).
+    #[arg(long)]
+    pub run_id: String,
+    /// realtime (paced by the clock) or lockstep (as fast as possible, bit for bit like `sim`).
+    #[arg(long, value_enum, default_value = "realtime")]
+    pub mode: Mode,
+    /// Folder for this process's part of the report (default runs/<run-id>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Override the scenario's duration (e.g. 10s, 2m).
+    #[arg(long, value_parser = parse_duration)]
+    pub duration: Option<Seconds>,
+    /// Override the scenario's tick rate in Hz.
+    #[arg(long)]
+    pub rate: Option<f64>,
+    /// Pin to CPUs: "same" (the first allowed CPU), "0", "0,1" or "0-1".
+    #[arg(long)]
+    pub pin: Option<String>,
+    /// SCHED_FIFO priority base N (plant N, detector N+1, controller N+2); falls back with a warning.
+    #[arg(long, value_parser = clap::value_parser!(i32).range(1..=97))]
+    pub rt_priority: Option<i32>,
+    /// How to wait for messages: block, spin-then-block[:ns] or busy-poll.
+    #[arg(long, default_value = "block")]
+    pub wait: String,
+    /// iceoryx2 (shared memory) or uds (Unix domain sockets, the copying baseline).
+    #[arg(long, default_value = "iceoryx2")]
+    pub transport: String,
+    /// How long to wait for the other two processes at start-up.
+    #[arg(long, value_parser = parse_duration, default_value = "10s")]
+    pub connect_timeout: Seconds,
+    /// Write a loop-latency interval log (`loop.hlog`) with one interval per this long (plant).
+    #[arg(long, value_parser = parse_duration)]
+    pub hlog_interval: Option<Seconds>,
+    /// Restart count of this process (set by the launcher).
+    #[arg(long, default_value_t = 0, hide = true)]
+    pub incarnation: u32,
+    /// The launcher's pid: die when it dies (set by the launcher).
+    #[arg(long, hide = true)]
+    pub parent_pid: Option<u32>,
+}
+
+/// A process's configuration, validated.
+#[derive(Clone, Debug)]
+pub struct ProcessConfig {
+    /// The run.
+    pub run_id: RunId,
+    /// The scenario, with overrides applied.
+    pub scenario: Scenario,
+    /// Realtime or lockstep.
+    pub mode: Mode,
+    /// Where the part of the report goes.
+    pub out_dir: PathBuf,
+    /// CPUs to pin to.
+    pub pin: Option<PinSpec>,
+    /// SCHED_FIFO priority base.
+    pub rt_priority: Option<i32>,
+    /// Wait strategy.
+    pub wait: WaitStrategy,
+    /// Transport.
+    pub transport: TransportKind,
+    /// Start-up timeout.
+    pub connect_timeout: Duration,
+    /// Interval of the loop-latency log, if any.
+    pub hlog_interval: Option<Duration>,
+    /// Restart count.
+    pub incarnation: u32,
+    /// The launcher's pid.
+    pub parent_pid: Option<u32>,
+}
+
+/// A bad argument, naming it.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The scenario is wrong.
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    /// Another argument is wrong.
+    #[error("{0}")]
+    Argument(String),
+}
+
+impl ProcessArgs {
+    /// Validates the arguments.
+    pub fn into_config(self) -> Result<ProcessConfig, ConfigError> {
+        let run_id = RunId::new(&self.run_id).map_err(|e| ConfigError::Argument(format!("--run-id: {e}")))?;
+        let mut scenario = Scenario::load(&self.scenario)?;
+        if let Some(d) = self.duration {
+            scenario.set_duration(d.0)?;
+        }
+        if let Some(r) = self.rate {
+            scenario.set_rate(r)?;
+        }
+        scenario.validate()?;
+        let pin = self
+            .pin
+            .as_deref()
+            .map(PinSpec::parse)
+            .transpose()
+            .map_err(|e| ConfigError::Argument(e.to_string()))?;
+        let wait =
+            WaitStrategy::parse(&self.wait).map_err(|e| ConfigError::Argument(format!("--wait: {e}")))?;
+        let transport = TransportKind::parse(&self.transport)
+            .map_err(|e| ConfigError::Argument(format!("--transport: {e}")))?;
+        let out_dir = self.out.unwrap_or_else(|| PathBuf::from("runs").join(run_id.as_str()));
+        Ok(ProcessConfig {
+            run_id,
+            scenario,
+            mode: self.mode,
+            out_dir,
+            pin,
+            rt_priority: self.rt_priority,
+            wait,
+            transport,
+            connect_timeout: Duration::from_secs_f64(self.connect_timeout.0),
+            hlog_interval: self.hlog_interval.map(|s| Duration::from_secs_f64(s.0)),
+            incarnation: self.incarnation,
+            parent_pid: self.parent_pid,
+        })
+    }
+}
+
+/// The processes of the loop, in loop order.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Role {
+    /// The master clock.
+    Plant,
+    /// The triggering rule.
+    Detector,
+    /// The control law.
+    Controller,
+}
+
+impl Role {
+    /// All three.
+    pub const ALL: [Role; 3] = [Role::Plant, Role::Detector, Role::Controller];
+
+    /// `plant`, `detector`, `controller`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Role::Plant => "plant",
+            Role::Detector => "detector",
+            Role::Controller => "controller",
+        }
+    }
+
+    /// From its name.
+    pub fn parse(s: &str) -> Option<Role> {
+        Role::ALL.into_iter().find(|r| r.name() == s)
+    }
+
+    /// Offset of this role's SCHED_FIFO priority above the base: rising along the
+    /// chain makes each notify an immediate hand-off (see iceoryx2-notes.md).
+    pub fn priority_offset(self) -> i32 {
+        match self {
+            Role::Plant => 0,
+            Role::Detector => 1,
+            Role::Controller => 2,
+        }
+    }
+}
+
+/// Prepares the process: logging, shutdown handlers, dying with the launcher,
+/// timer slack, pinning, SCHED_FIFO and locked memory as asked. Returns the
+/// warnings for what could not be done (the process goes on without it).
+pub fn prepare(config: &ProcessConfig, role: Role) -> Vec<String> {
+    etcosim_ipc::init_logging();
+    let mut warnings = Vec::new();
+    if let Err(e) = etcosim_ipc::shutdown::install_shutdown_handlers() {
+        warnings.push(format!("shutdown handlers: {e}"));
+    }
+    if config.parent_pid.is_some()
+        && let Err(e) = etcosim_ipc::shutdown::die_with_parent(config.parent_pid)
+    {
+        warnings.push(format!("dying with the launcher: {e}"));
+        if matches!(e, etcosim_ipc::shutdown::ShutdownError::ParentGone { .. }) {
+            etcosim_ipc::shutdown::request_shutdown();
+        }
+    }
+    if let Err(e) = rt::set_timer_slack_ns(1) {
+        warnings.push(format!("timer slack: {e}"));
+    }
+    if let Some(pin) = &config.pin {
+        let allowed = rt::current_affinity().unwrap_or_default();
+        match pin
+            .resolve(&allowed)
+            .map_err(|e| e.to_string())
+            .and_then(|cpus| rt::pin_current_thread(&cpus).map(|_| cpus).map_err(|e| e.to_string()))
+        {
+            Ok(_) => {}
+            Err(e) => warnings.push(format!("--pin: {e}; running unpinned")),
+        }
+    }
+    if let Some(base) = config.rt_priority {
+        let prio = base + role.priority_offset();
+        if let Err(e) = rt::set_fifo_priority(prio) {
+            warnings.push(format!("--rt-priority: SCHED_FIFO {prio}: {e}; running with SCHED_OTHER"));
+        }
+        if let Err(e) = rt::lock_memory() {
+            warnings.push(format!("mlockall: {e}; memory may be paged"));
+        }
+    }
+    for w in &warnings {
+        tracing::warn!(role = role.name(), "{w}");
+        eprintln!("warning: {}: {w}", role.name());
+    }
+    warnings
+}

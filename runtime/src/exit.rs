@@ -1,0 +1,129 @@
+//! How a process starts and ends: the transport it asked for, its part of the
+//! report written whatever happened, and the exit code (0 success, 1 the run
+//! failed, 2 bad arguments). Shared by the three process binaries and by the
+//! launcher's `__role` re-execution.
+
+use crate::config::{ProcessArgs, ProcessConfig, Role};
+use crate::part::ProcessPart;
+use etcosim_ipc::{Iox2Transport, IpcError, Transport, TransportKind, UdsTransport};
+use std::process::ExitCode;
+
+/// A process's outcome: its part of the report (always) and whether it succeeded.
+#[derive(Debug)]
+pub struct ProcessRun<E> {
+    /// The part of the report, complete up to where the process stopped.
+    pub part: ProcessPart,
+    /// `Err` when the process stopped early.
+    pub result: Result<(), E>,
+}
+
+impl<E: std::fmt::Display> ProcessRun<E> {
+    /// A run that failed before it began.
+    pub fn failed(role: Role, incarnation: u32, e: E) -> Self {
+        let mut part = ProcessPart::new(role.name(), incarnation);
+        part.status = "failed".into();
+        part.error = Some(e.to_string());
+        ProcessRun { part, result: Err(e) }
+    }
+
+    /// Runs a process's loop `body`, which fills the part as it goes, and
+    /// completes the part whatever the outcome: status, error, CPU and memory
+    /// use, stop time.
+    pub fn complete(
+        role: Role,
+        incarnation: u32,
+        body: impl FnOnce(&mut ProcessPart) -> Result<(), E>,
+    ) -> Self {
+        let mut part = ProcessPart::new(role.name(), incarnation);
+        let result = body(&mut part);
+        if let Err(e) = &result {
+            part.status = "failed".into();
+            part.error = Some(e.to_string());
+        }
+        part.usage = crate::usage::current();
+        part.stopped_ns = etcosim_ipc::clock::now_ns();
+        ProcessRun { part, result }
+    }
+
+    /// Adds set-up warnings to the part's notes.
+    pub fn with_warnings(mut self, warnings: Vec<String>) -> Self {
+        for (i, w) in warnings.into_iter().enumerate() {
+            self.part.notes.push((i as u64, format!("warning: {w}")));
+        }
+        self
+    }
+
+    /// The result with the error as text.
+    pub fn into_text(self) -> (ProcessPart, Result<(), String>) {
+        (self.part, self.result.map_err(|e| e.to_string()))
+    }
+}
+
+/// Something that runs over any transport (a process's loop).
+pub trait OverTransport {
+    /// What it produces.
+    type Output;
+    /// Runs over `transport`.
+    fn run<T: Transport>(self, transport: &T) -> Self::Output;
+}
+
+/// Why no transport could be made.
+#[derive(Debug, thiserror::Error)]
+pub enum TransportError {
+    /// Creating it failed.
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    /// The in-process transport links threads of one process.
+    #[error("the in-process transport only works between threads of one process (see the benchmarks)")]
+    InProcess,
+}
+
+/// Makes the transport `config` names for `role` and runs `job` over it.
+pub fn over_transport<J: OverTransport>(
+    config: &ProcessConfig,
+    role: Role,
+    job: J,
+) -> Result<J::Output, TransportError> {
+    match config.transport {
+        TransportKind::Iceoryx2 => Ok(job.run(&Iox2Transport::new(&config.run_id, role.name())?)),
+        TransportKind::UnixSocket => Ok(job.run(&UdsTransport::new(&config.run_id))),
+        TransportKind::InProcess => Err(TransportError::InProcess),
+    }
+}
+
+/// Writes `part` into the run folder and turns `result` into an exit code.
+pub fn finish(config: &ProcessConfig, part: ProcessPart, result: Result<(), String>) -> ExitCode {
+    let role = part.role.clone();
+    let write = std::fs::create_dir_all(&config.out_dir).and_then(|_| part.write(&config.out_dir));
+    if let Err(e) = &write {
+        eprintln!(
+            "error: {role}: cannot write its part of the report into {}: {e}",
+            config.out_dir.display()
+        );
+    }
+    match result {
+        Ok(()) if write.is_ok() => ExitCode::SUCCESS,
+        Ok(()) => ExitCode::from(1),
+        Err(e) => {
+            eprintln!("error: {role}: {e}");
+            ExitCode::from(1)
+        }
+    }
+}
+
+/// The whole `main` of a process binary: validate the arguments (exit 2 on a
+/// mistake), run, write the part, exit 0 or 1.
+pub fn process_main(
+    args: ProcessArgs,
+    run: impl FnOnce(&ProcessConfig) -> (ProcessPart, Result<(), String>),
+) -> ExitCode {
+    let config = match args.into_config() {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    let (part, result) = run(&config);
+    finish(&config, part, result)
+}
