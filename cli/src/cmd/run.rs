@@ -67,6 +67,25 @@ pub struct RunArgs {
     pub json: bool,
 }
 
+impl RunArgs {
+    /// Parses `etcosim run` arguments from a list (without the `run` itself),
+    /// e.g. `["example1-static", "--duration", "2s", "--pin", "same"]`.
+    pub fn from_args<I, S>(args: I) -> Result<RunArgs, clap::Error>
+    where
+        I: IntoIterator<Item = S>,
+        S: Into<String>,
+    {
+        use clap::Parser;
+        #[derive(clap::Parser)]
+        struct Wrapper {
+            #[command(flatten)]
+            run: RunArgs,
+        }
+        let argv = std::iter::once("run".to_string()).chain(args.into_iter().map(Into::into));
+        Ok(Wrapper::try_parse_from(argv)?.run)
+    }
+}
+
 /// What a finished run left behind.
 pub struct RunOutcome {
     /// The report as written.

@@ -1,0 +1,92 @@
+//! # etcosim (library)
+//!
+//! The `etcosim` command as a library, so the benchmarks can launch the very
+//! same three-process loop: [`cmd::run::launch`] starts, supervises and
+//! reports a run, and [`cmd::role::run`] is what each re-executed child runs.
+//!
+//! Exit codes: 0 success, 1 the run failed, 2 bad input.
+
+pub mod cmd;
+pub mod launcher;
+pub mod merge;
+pub mod output;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+/// Command-line interface of etcosim.
+#[derive(Parser, Debug)]
+#[command(name = "etcosim", version, about = "Event-triggered control loops: three processes over iceoryx2, an in-process simulator, and the paper's tables.", long_about = None)]
+pub struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run the loop as three processes (plant, detector, controller) over iceoryx2 and write a report.
+    Run(cmd::run::RunArgs),
+    /// Run a scenario in-process on the tick grid and write a run folder.
+    Sim(cmd::sim::SimArgs),
+    /// Reproduce the paper's Tables 1–4 (Monte Carlo over initial conditions, all cores).
+    Reproduce(cmd::reproduce::ReproduceArgs),
+    /// Validate a scenario file and exit (0 valid, 2 invalid).
+    Check(cmd::check::CheckArgs),
+    /// List the built-in scenarios, or print one as TOML (`scenarios show NAME`).
+    Scenarios(cmd::scenarios::ScenariosArgs),
+    /// Internal: run as one of the three processes (the launcher re-executes itself with this).
+    #[command(name = "__role", hide = true)]
+    Role(cmd::role::RoleArgs),
+}
+
+/// How a command failed, which decides the exit code.
+#[derive(Debug)]
+pub enum Failure {
+    /// The user's input was wrong (exit 2).
+    BadInput(anyhow::Error),
+    /// The run itself failed (exit 1).
+    RunFailed(anyhow::Error),
+}
+
+impl<E: Into<anyhow::Error>> From<E> for Failure {
+    fn from(e: E) -> Self {
+        Failure::RunFailed(e.into())
+    }
+}
+
+/// Result of a command.
+pub type CmdResult = Result<(), Failure>;
+
+/// Marks an error as bad input (exit code 2).
+pub fn bad_input(e: impl Into<anyhow::Error>) -> Failure {
+    Failure::BadInput(e.into())
+}
+
+/// Runs the command line `cli` and returns the process exit code.
+pub fn main_with(cli: Cli) -> ExitCode {
+    // Like any Unix tool, die quietly when the reader of our output goes away
+    // (`etcosim scenarios | head`) instead of panicking on a broken pipe.
+    // SAFETY: called at the start of main, before any thread exists.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+    output::init_logging();
+    let result = match cli.command {
+        Command::Role(a) => return cmd::role::run(a),
+        Command::Run(a) => cmd::run::run(a),
+        Command::Sim(a) => cmd::sim::run(a),
+        Command::Reproduce(a) => cmd::reproduce::run(a),
+        Command::Check(a) => cmd::check::run(a),
+        Command::Scenarios(a) => cmd::scenarios::run(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(Failure::BadInput(e)) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(2)
+        }
+        Err(Failure::RunFailed(e)) => {
+            eprintln!("error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}
