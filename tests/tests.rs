@@ -1,7 +1,10 @@
-//! Integration tests that launch the real `etcosim` binary and processes.
+//! Integration tests that launch the real `etcosim` binary and its three
+//! processes. Every test uses its own run id and temporary folder, cleans up
+//! after itself even when it fails (see [`util::Run`]), and can run in
+//! parallel with the others.
 
-#[test]
-fn binary_is_available() {
-    let exe = env!("CARGO_BIN_EXE_etcosim");
-    assert!(std::path::Path::new(exe).exists(), "{exe}");
-}
+mod util;
+
+mod leftovers;
+mod lockstep;
+mod realtime;

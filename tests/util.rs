@@ -1,0 +1,84 @@
+//! The harness: unique run ids, temporary run folders, running the binary,
+//! reading reports, and a guard that removes a run's shared memory on drop.
+
+use etcosim_ipc::RunId;
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// The `etcosim` binary under test.
+pub fn etcosim() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_etcosim"))
+}
+
+/// A run of the loop: its id and folder, cleaned up when dropped.
+pub struct Run {
+    /// The unique run id.
+    pub id: RunId,
+    /// Keeps the folder alive until the run is dropped.
+    tmp: tempfile::TempDir,
+}
+
+impl Run {
+    /// A fresh run id (pid, counter and time: unique across parallel tests) and folder.
+    pub fn new(tag: &str) -> Self {
+        let id = RunId::unique(&format!("t{tag}")).expect("valid run id prefix");
+        let tmp = tempfile::Builder::new().prefix(&format!("etcosim-{tag}-")).tempdir().expect("temp dir");
+        Run { id, tmp }
+    }
+
+    /// The run folder.
+    pub fn dir(&self) -> PathBuf {
+        self.tmp.path().join("run")
+    }
+
+    /// Runs `etcosim <args> --run-id ID --out DIR --no-plots` and returns its output.
+    pub fn etcosim(&self, args: &[&str]) -> Output {
+        let mut cmd = etcosim();
+        cmd.args(args).args(["--run-id", self.id.as_str(), "--out"]).arg(self.dir()).arg("--no-plots");
+        cmd.output().expect("etcosim runs")
+    }
+
+    /// The report the run wrote.
+    pub fn report(&self) -> Value {
+        read_json(&self.dir().join("report.json"))
+    }
+
+    /// Files of this run still in /dev/shm or /tmp/iceoryx2.
+    pub fn leftovers(&self) -> Vec<PathBuf> {
+        etcosim_ipc::cleanup::leftover_files(Some(&self.id))
+    }
+}
+
+impl Drop for Run {
+    fn drop(&mut self) {
+        // Whatever happened in the test, do not leave this run's shared memory behind.
+        let _ = etcosim_ipc::cleanup::remove_run(&self.id);
+    }
+}
+
+/// Parses a JSON file, with the file name in the panic message.
+pub fn read_json(path: &Path) -> Value {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("reading {}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("parsing {}: {e}", path.display()))
+}
+
+/// Panics with the command's stderr unless it succeeded.
+pub fn assert_success(out: &Output, what: &str) {
+    assert!(
+        out.status.success(),
+        "{what} failed ({:?}):\nstdout:\n{}\nstderr:\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// The first `cols` comma-separated fields of every line of a CSV file.
+pub fn leading_columns(path: &Path, cols: usize) -> Vec<String> {
+    std::fs::read_to_string(path)
+        .unwrap_or_else(|e| panic!("reading {}: {e}", path.display()))
+        .lines()
+        .map(|l| l.split(',').take(cols).collect::<Vec<_>>().join(","))
+        .collect()
+}
