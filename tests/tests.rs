@@ -5,6 +5,8 @@
 
 mod util;
 
+mod faults;
 mod leftovers;
 mod lockstep;
 mod realtime;
+mod soak;

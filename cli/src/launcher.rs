@@ -121,36 +121,31 @@ impl Supervisor {
     }
 
     /// Watches the children until the run ends; `interrupted()` is polled for
-    /// SIGINT/SIGTERM to the launcher.
-    pub fn supervise(&mut self, interrupted: impl Fn() -> Option<i32>) -> Ending {
+    /// SIGINT/SIGTERM to the launcher, and `on_poll` is called at every poll
+    /// (the soak test's chaos schedule kills processes from there).
+    pub fn supervise(
+        &mut self,
+        interrupted: impl Fn() -> Option<i32>,
+        on_poll: &mut dyn FnMut(&mut Supervisor),
+    ) -> Ending {
         loop {
+            on_poll(self);
             if let Some(signal) = interrupted() {
                 self.stop_all();
                 return Ending::Interrupted { signal };
             }
-            // The plant first: when it ends, the end marker travels round the
-            // loop and the others stop after it; their exits are expected then.
-            let plant = self.children.iter_mut().find(|(r, _, _)| *r == Role::Plant);
-            if let Some((_, child, _)) = plant
-                && let Ok(Some(status)) = child.try_wait()
-            {
-                let pid = child.id();
-                self.wait_for_drain();
-                return if status.success() {
-                    Ending::Completed
-                } else {
-                    Ending::ChildFailed { role: Role::Plant, pid, cause: describe(status) }
-                };
-            }
-            // A detector or controller exits successfully only once the plant's
-            // end marker reached it (the plant is then about to exit too);
-            // anything else is a death.
+            // The plant ending successfully ends the run: the end marker
+            // travels round the loop and the others stop after it. A detector
+            // or controller exits successfully only once that marker reached
+            // it; any other exit is a death.
             let mut dead = None;
             for (i, (role, child, _)) in self.children.iter_mut().enumerate() {
-                if *role != Role::Plant
-                    && let Ok(Some(status)) = child.try_wait()
-                    && !status.success()
-                {
+                let Ok(Some(status)) = child.try_wait() else { continue };
+                if *role == Role::Plant && status.success() {
+                    self.wait_for_drain();
+                    return Ending::Completed;
+                }
+                if !status.success() {
                     dead = Some((i, status));
                     break;
                 }
@@ -162,7 +157,8 @@ impl Supervisor {
                 let noticed_ns = now_ns();
                 // Let the survivors notice at once that the dead node's ports are gone.
                 let _ = etcosim_ipc::cleanup::cleanup_dead_nodes();
-                let can_restart = self.restart == RestartPolicy::OnFailure && role != Role::Plant;
+                // A restarted plant resumes from its checkpoint (realtime only).
+                let can_restart = self.restart == RestartPolicy::OnFailure;
                 if can_restart {
                     match self.spawn(role, incarnation + 1) {
                         Ok(child) => {
@@ -236,6 +232,28 @@ impl Supervisor {
                 let _ = c.wait();
             }
         }
+    }
+}
+
+impl Supervisor {
+    /// The children that are alive: role, pid, incarnation.
+    pub fn live_children(&mut self) -> Vec<(Role, u32, u32)> {
+        self.children
+            .iter_mut()
+            .filter_map(|(r, c, inc)| matches!(c.try_wait(), Ok(None)).then(|| (*r, c.id(), *inc)))
+            .collect()
+    }
+
+    /// Sends SIGKILL to the child `pid` (one of ours).
+    pub fn kill_child(&mut self, pid: u32) {
+        if let Some((_, c, _)) = self.children.iter_mut().find(|(_, c, _)| c.id() == pid) {
+            let _ = c.kill();
+        }
+    }
+
+    /// The run folder.
+    pub fn dir(&self) -> &std::path::Path {
+        &self.spec.dir
     }
 }
 

@@ -29,6 +29,8 @@ enum Command {
     Sim(cmd::sim::SimArgs),
     /// Reproduce the paper's Tables 1–4 (Monte Carlo over initial conditions, all cores).
     Reproduce(cmd::reproduce::ReproduceArgs),
+    /// Soak test: hours in real time, processes killed and restarted, and a verdict.
+    Soak(cmd::soak::SoakArgs),
     /// Validate a scenario file and exit (0 valid, 2 invalid).
     Check(cmd::check::CheckArgs),
     /// List the built-in scenarios, or print one as TOML (`scenarios show NAME`).
@@ -76,6 +78,7 @@ pub fn main_with(cli: Cli) -> ExitCode {
         Command::Sim(a) => cmd::sim::run(a),
         Command::Reproduce(a) => cmd::reproduce::run(a),
         Command::Check(a) => cmd::check::run(a),
+        Command::Soak(a) => cmd::soak::run(a),
         Command::Scenarios(a) => cmd::scenarios::run(a),
     };
     match result {

@@ -12,7 +12,8 @@ use anyhow::{Context, Result};
 use etcosim_core::metrics::interval_stats;
 use etcosim_core::report::{LatencySummary, MessageCounts, Report};
 use etcosim_runtime::latency::{LatencyHistogram, SmallCounts};
-use etcosim_runtime::part::{ProcessPart, read_parts};
+use etcosim_runtime::live::{Counter, LiveCounters, LiveSnapshot};
+use etcosim_runtime::part::{ChannelCounts, ProcessPart, read_parts};
 use etcosim_runtime::records::parse_vector;
 use serde_json::json;
 use std::collections::{BTreeMap, HashMap};
@@ -36,9 +37,25 @@ pub struct Parts {
 }
 
 impl Parts {
-    /// Reads every part in `dir`.
+    /// Reads every part in `dir`, and for incarnations that were killed
+    /// before writing one, the counters they left in their live file.
     pub fn read(dir: &Path) -> Self {
-        let (all, unreadable) = read_parts(dir);
+        let (mut all, unreadable) = read_parts(dir);
+        let mut recovered = Vec::new();
+        for entry in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+            let name = entry.file_name().to_string_lossy().into_owned();
+            let Some(stem) = name.strip_suffix(".live") else { continue };
+            let Some((role, inc)) = stem.rsplit_once('-') else { continue };
+            let Ok(inc) = inc.parse::<u32>() else { continue };
+            if all.iter().any(|p| p.role == role && p.incarnation == inc) {
+                continue;
+            }
+            if let Some(snap) = LiveCounters::read(&entry.path()) {
+                recovered.push(part_from_live(role, inc, &snap));
+            }
+        }
+        all.extend(recovered);
+        all.sort_by(|a, b| (a.role.as_str(), a.incarnation).cmp(&(b.role.as_str(), b.incarnation)));
         Parts { all, unreadable }
     }
 
@@ -74,6 +91,38 @@ impl Parts {
     pub fn plant(&self) -> Option<&ProcessPart> {
         self.of("plant").last()
     }
+}
+
+/// A part rebuilt from the live counters of an incarnation that died before
+/// it could write its own (its histograms are lost; its counts are not).
+fn part_from_live(role: &str, incarnation: u32, snap: &LiveSnapshot) -> ProcessPart {
+    let mut p = ProcessPart::new(role, incarnation);
+    p.pid = 0;
+    p.status = "killed".into();
+    p.error = Some("stopped without writing its part; counts recovered from its live file".into());
+    p.started_ns = snap.get(Counter::StartedNs);
+    let ch = |sent: u64, received: u64, gaps: u64| ChannelCounts { sent, received, gaps };
+    let gaps = snap.get(Counter::SequenceGaps);
+    match role {
+        "plant" => {
+            p.channels.insert("state".into(), ch(snap.get(Counter::StateSent), 0, 0));
+            p.channels.insert("control".into(), ch(0, snap.get(Counter::ControlReceived), gaps));
+            p.channels.insert("verdict".into(), ch(0, snap.get(Counter::VerdictReceived), 0));
+            p.counters.insert("ticks".into(), snap.get(Counter::Ticks));
+            p.counters.insert("stale_ticks".into(), snap.get(Counter::StaleTicks));
+            p.counters.insert("overruns".into(), snap.get(Counter::Overruns));
+        }
+        "detector" => {
+            p.channels.insert("state".into(), ch(0, snap.get(Counter::StateReceived), gaps));
+            p.channels.insert("event".into(), ch(snap.get(Counter::EventSent), 0, 0));
+            p.channels.insert("verdict".into(), ch(snap.get(Counter::VerdictSent), 0, 0));
+        }
+        _ => {
+            p.channels.insert("event".into(), ch(0, snap.get(Counter::EventReceived), gaps));
+            p.channels.insert("control".into(), ch(snap.get(Counter::ControlSent), 0, 0));
+        }
+    }
+    p
 }
 
 /// One joined row of `events.csv`.
@@ -256,7 +305,8 @@ pub fn fill_report(
     wall_s: f64,
 ) {
     let plant = parts.plant();
-    report.ticks = parts.counter("plant", "ticks").max(plant.map_or(0, |p| p.counter("ticks")));
+    // A restarted plant resumes the tick count, so the run's ticks are the largest any incarnation reached.
+    report.ticks = parts.of("plant").map(|p| p.counter("ticks")).max().unwrap_or(0);
     report.overruns = parts.counter("plant", "overruns");
     let times: Vec<f64> = rows.iter().map(|r| r.t).collect();
     report.events = interval_stats(&times, f64::MAX).into();
@@ -283,6 +333,14 @@ pub fn fill_report(
     if let Some(x) = plant.and_then(|p| p.vectors.get("x_end")) {
         report.x_end = x.clone();
     }
+    // Gaps in sequence numbers within one sender's stream: losses that no
+    // process death explains (what a dead process missed is not a gap here).
+    let seq_gaps =
+        |role: &str, channel: &str| -> u64 { parts.of(role).map(|p| p.channel(channel).gaps).sum() };
+    report.extra.insert(
+        "sequence_gaps".into(),
+        json!({"state": seq_gaps("detector", "state"), "event": seq_gaps("controller", "event"), "control": seq_gaps("plant", "control")}),
+    );
     let lateness = hists.get("timer_lateness").map(LatencyHistogram::summary).unwrap_or_default();
     report.extra.insert("timer_lateness_ns".into(), json!(lateness));
     report.extra.insert("stale_ticks".into(), json!(parts.counter("plant", "stale_ticks")));
@@ -321,25 +379,24 @@ pub fn fill_report(
     }
     report.extra.insert("processes".into(), serde_json::Value::Object(procs));
     if !gaps.is_empty() {
-        let start = parts.plant().map_or(0, |p| p.started_ns);
-        let greeted: Vec<(u64, String)> = parts.of("plant").flat_map(|p| p.notes.iter().cloned()).collect();
+        let start = parts.of("plant").map(|p| p.started_ns).filter(|t| *t > 0).min().unwrap_or(0);
         let list: Vec<_> = gaps
             .iter()
             .map(|g| {
-                // The gap closes when the replacement greets the plant.
-                let back = greeted
-                    .iter()
-                    .filter(|(t, n)| {
-                        *t > g.noticed_ns && n.starts_with(g.role.name()) && n.contains("greeted")
-                    })
-                    .map(|(t, _)| *t)
-                    .min();
+                // The gap closes when the replacement's loop started (it had
+                // reconnected and, for the detector and controller, greeted).
+                let back = parts
+                    .of(g.role.name())
+                    .find(|p| p.incarnation == g.incarnation + 1)
+                    .map(|p| p.started_ns)
+                    .filter(|t| *t > g.noticed_ns);
                 json!({
                     "process": g.role.name(),
                     "incarnation": g.incarnation,
                     "cause": g.cause,
                     "at_s": g.noticed_ns.saturating_sub(start) as f64 * 1e-9,
                     "restarted": g.restarted_ns.is_some(),
+                    "recovered": back.is_some(),
                     "duration_s": back.map(|b| (b - g.noticed_ns) as f64 * 1e-9),
                 })
             })
@@ -354,6 +411,16 @@ pub fn fill_report(
 /// Whether every channel's accounting shows zero losses.
 pub fn lossless(report: &Report) -> bool {
     report.messages.values().all(|m| m.lost == 0)
+}
+
+/// Messages missing from the middle of a live stream (sequence gaps), that
+/// is, lost while no process was down.
+pub fn lost_outside_gaps(report: &Report) -> u64 {
+    report
+        .extra
+        .get("sequence_gaps")
+        .and_then(|g| g.as_object())
+        .map_or(0, |g| g.values().filter_map(|v| v.as_u64()).sum())
 }
 
 /// A latency summary in µs for printing.

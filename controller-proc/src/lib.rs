@@ -12,8 +12,9 @@ use etcosim_ipc::{Channel, IpcError, Receiver, Sender, Transport, WaitResult};
 use etcosim_runtime::config::{ProcessConfig, Role, prepare};
 use etcosim_runtime::exit::{OverTransport, ProcessRun, TransportError, over_transport};
 use etcosim_runtime::latency::LatencyHistogram;
+use etcosim_runtime::live::{Counter, LiveCounters};
 use etcosim_runtime::part::ProcessPart;
-use etcosim_runtime::session::{Inbox, Outbox, counts, greet, record_since, send_end, stopping};
+use etcosim_runtime::session::{Inbox, Outbox, RssSampler, counts, greet, record_since, send_end, stopping};
 
 /// How long without an event before the controller checks whether it should stop.
 const SILENCE_SLICE_NS: u64 = 200_000_000;
@@ -27,6 +28,9 @@ pub enum ControllerError {
     /// SIGINT/SIGTERM before the end marker.
     #[error("stopped by a signal")]
     Interrupted,
+    /// The run folder could not be written.
+    #[error("writing the controller's counters: {0}")]
+    Io(#[from] std::io::Error),
     /// No transport could be made.
     #[error(transparent)]
     Transport(#[from] TransportError),
@@ -71,9 +75,13 @@ fn control<T: Transport>(
     greet(&mut control_tx, run_hash, config.connect_timeout)?;
     part.started_ns = now_ns();
 
+    std::fs::create_dir_all(&config.out_dir)?;
+    let live = LiveCounters::create(&config.out_dir, Role::Controller.name(), config.incarnation)?;
+    live.set(Counter::StartedNs, part.started_ns);
     let (mut event_in, mut control_out) = (Inbox::default(), Outbox::default());
     let mut detector_to_controller = LatencyHistogram::new();
     let mut ended = false;
+    let mut rss = RssSampler::new(part.started_ns);
     let incarnation = config.incarnation;
     'run: loop {
         while let Some(e) = event_rx.try_receive()? {
@@ -86,6 +94,8 @@ fn control<T: Transport>(
                 break 'run;
             }
             event_in.accept_from(e.header.incarnation, e.header.seq);
+            live.set(Counter::EventReceived, event_in.received());
+            live.set(Counter::SequenceGaps, event_in.gaps());
             record_since(&mut detector_to_controller, e.stamps.event_sent_ns, recv);
             let n = (e.n as usize).min(MAX_STATE);
             let mut x = State::zeros();
@@ -108,6 +118,10 @@ fn control<T: Transport>(
             if reached == 0 {
                 control_out.missed();
             }
+            live.set(Counter::ControlSent, control_out.sent());
+        }
+        if let Some(rss) = rss.maybe_sample(now_ns(), &mut part.rss_samples) {
+            live.set(Counter::RssKib, rss);
         }
         if stopping() {
             break;

@@ -80,6 +80,22 @@ impl PlantStep {
         }
     }
 
+    /// A plant resumed at tick `tick` in state `x` holding `u`, with the
+    /// integrals so far (a restarted plant process continues from its checkpoint).
+    #[allow(clippy::too_many_arguments)]
+    pub fn resume(
+        plant: PlantModel,
+        disturbance: Disturbance,
+        tick: u64,
+        x: State,
+        u: Input,
+        (z_energy, w_energy): (f64, f64),
+        h: f64,
+        substeps: u32,
+    ) -> Self {
+        Self { plant, disturbance, h, substeps, tick, x, u, z_energy, w_energy }
+    }
+
     /// Current tick `k`.
     pub fn tick(&self) -> u64 {
         self.tick

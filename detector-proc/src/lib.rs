@@ -16,9 +16,10 @@ use etcosim_ipc::{Channel, IpcError, Receiver, Sender, Transport, WaitResult};
 use etcosim_runtime::config::{Mode, ProcessConfig, Role, prepare};
 use etcosim_runtime::exit::{OverTransport, ProcessRun, TransportError, over_transport};
 use etcosim_runtime::latency::LatencyHistogram;
+use etcosim_runtime::live::{Counter, LiveCounters};
 use etcosim_runtime::part::ProcessPart;
 use etcosim_runtime::records::{DETECTOR_EVENTS_HEADER, RecordWriter, write_vector};
-use etcosim_runtime::session::{Inbox, Outbox, counts, greet, record_since, send_end, stopping};
+use etcosim_runtime::session::{Inbox, Outbox, RssSampler, counts, greet, record_since, send_end, stopping};
 use std::io::Write;
 
 /// How long without a state sample before the detector checks whether it should stop.
@@ -90,10 +91,13 @@ fn detect<T: Transport>(
     greet(&mut verdict_tx, run_hash, config.connect_timeout)?;
     part.started_ns = now_ns();
 
+    let live = LiveCounters::create(&config.out_dir, Role::Detector.name(), config.incarnation)?;
+    live.set(Counter::StartedNs, part.started_ns);
     let (mut state_in, mut event_out, mut verdict_out) =
         (Inbox::default(), Outbox::default(), Outbox::default());
     let mut plant_to_detector = LatencyHistogram::new();
     let mut ended = false;
+    let mut rss = RssSampler::new(part.started_ns);
     let incarnation = config.incarnation;
     'run: loop {
         while let Some(s) = state_rx.try_receive()? {
@@ -106,6 +110,8 @@ fn detect<T: Transport>(
                 break 'run;
             }
             state_in.accept_from(s.header.incarnation, s.header.seq);
+            live.set(Counter::StateReceived, state_in.received());
+            live.set(Counter::SequenceGaps, state_in.gaps());
             record_since(&mut plant_to_detector, s.stamps.state_sent_ns, recv);
             let n = (s.n as usize).min(MAX_STATE);
             let mut x = State::zeros();
@@ -145,6 +151,9 @@ fn detect<T: Transport>(
                 )?;
                 write_vector(w, &e.x.as_slice()[..n])?;
                 writeln!(w)?;
+                // Events are rare: flush each one so a kill -9 loses none.
+                records.flush()?;
+                live.set(Counter::EventSent, event_out.sent());
             }
             if lockstep {
                 let seq = verdict_out.next_seq();
@@ -156,7 +165,11 @@ fn detect<T: Transport>(
                     v.state_seq = s.header.seq;
                     v.event_index = event.map_or(u64::MAX, |e| e.index);
                 })?;
+                live.set(Counter::VerdictSent, verdict_out.sent());
             }
+        }
+        if let Some(rss) = rss.maybe_sample(now_ns(), &mut part.rss_samples) {
+            live.set(Counter::RssKib, rss);
         }
         if stopping() {
             break;

@@ -31,6 +31,7 @@ use etcosim_ipc::{Channel, IpcError, Receiver, Sender, Transport, WaitResult};
 use etcosim_runtime::config::{Mode, ProcessConfig, Role, prepare};
 use etcosim_runtime::exit::{OverTransport, ProcessRun, TransportError, over_transport};
 use etcosim_runtime::latency::{LatencyHistogram, SmallCounts};
+use etcosim_runtime::live::{Checkpoint, Counter, LiveCounters, PlantCheckpoint};
 use etcosim_runtime::part::ProcessPart;
 use etcosim_runtime::records::{PLANT_CONTROLS_HEADER, RecordWriter, write_vector};
 use etcosim_runtime::session::{Inbox, Outbox, await_greeting, counts, record_since, send_end, stopping};
@@ -127,6 +128,8 @@ struct PlantLoop<'c, T: Transport> {
     switches: Vec<(f64, Input)>,
     overruns: u64,
     stale_ticks: u64,
+    live: LiveCounters,
+    checkpoint: Checkpoint,
     part: ProcessPart,
 }
 
@@ -153,13 +156,10 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
         let d = plant.plant().dims();
         let mut traj_header = Vec::new();
         write_trajectory_header(&mut traj_header, d.n, d.m, d.p, d.q);
-        let traj_name = if config.incarnation == 0 {
-            "trajectory.csv".to_string()
-        } else {
-            format!("trajectory-{}.csv", config.incarnation)
-        };
+        // Incarnations after a restart append to the same trajectory.
+        let traj_name = "trajectory.csv";
         let hlog = match config.hlog_interval {
-            Some(every) => Some(IntervalLog::create(&config.out_dir.join("loop.hlog"), every)?),
+            Some(every) => Some(IntervalLog::open(&config.out_dir.join("loop.hlog"), every)?),
             None => None,
         };
         Ok(Self {
@@ -186,6 +186,8 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
             switches: Vec::with_capacity(16),
             overruns: 0,
             stale_ticks: 0,
+            live: LiveCounters::create(&config.out_dir, Role::Plant.name(), config.incarnation)?,
+            checkpoint: Checkpoint::open(&config.out_dir)?,
             part: ProcessPart::new(Role::Plant.name(), config.incarnation),
         })
     }
@@ -210,18 +212,30 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
     }
 
     fn run(&mut self) -> Result<(), PlantError> {
-        self.handshake()?;
         let timing = self.config.scenario.timing.clone();
         let ticks = timing.ticks();
         let period = timing.h() * 1e9 / timing.realtime_factor;
         let traj_every = (ticks / 20_000).max(1);
         let realtime = self.config.mode == Mode::Realtime;
-        let start = now_ns() + 2_000_000;
+        // A restarted plant resumes where its predecessor's checkpoint left off,
+        // on the same deadline grid; a first start greets its peers.
+        let resumed = if self.config.incarnation > 0 && realtime { self.checkpoint.read() } else { None };
+        let (start, first_tick) = match resumed {
+            Some(ck) => {
+                self.reconnect()?;
+                (ck.start_ns, self.resume_from(&ck, period, ticks))
+            }
+            None => {
+                self.handshake()?;
+                (now_ns() + 2_000_000, 0)
+            }
+        };
         let deadline = |k: u64| start + (k as f64 * period).round() as u64;
         let rss_every = (ticks / 600).max((1.0e9 / period).round() as u64).max(1);
-        self.part.started_ns = start;
+        self.part.started_ns = now_ns().max(start);
+        self.live.set(Counter::StartedNs, self.part.started_ns);
 
-        for k in 0..ticks {
+        for k in first_tick..ticks {
             let dk = deadline(k);
             if realtime {
                 let _ = sleep_until_ns(dk);
@@ -234,29 +248,42 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
             if stopping() {
                 return Err(PlantError::Interrupted { tick: k });
             }
-            if k > 0 {
+            if k > first_tick {
                 self.plant.advance_with_switches(&self.switches);
                 self.switches.clear();
             }
             if !self.plant.state().iter().all(|v| v.is_finite()) {
                 return Err(PlantError::Diverged { tick: k, t: self.plant.time() });
             }
+            self.save_checkpoint(start, period);
             let reached = self.publish_state(k)?;
-            if reached == 0 {
+            // The loop is broken while the detector or the controller is down:
+            // the plant holds u and counts the tick as stale.
+            let stale = reached == 0 || (realtime && self.control_rx.sender_count().unwrap_or(0) == 0);
+            if stale {
                 self.stale_ticks += 1;
             }
             if k % traj_every == 0 {
                 self.write_trajectory_row()?;
+                if (k / traj_every).is_multiple_of(100) {
+                    // Whole rows every 100 samples, so a kill -9 loses little.
+                    self.trajectory.flush()?;
+                }
             }
             if k % rss_every == 0 {
                 let t = (now_ns().saturating_sub(start)) as f64 * 1e-9;
-                self.part.rss_samples.push((t, usage::rss_kib().unwrap_or(0)));
+                let rss = usage::rss_kib().unwrap_or(0);
+                self.part.rss_samples.push((t, rss));
+                self.live.set(Counter::RssKib, rss);
+                let _ = self.trajectory.flush();
             }
             if realtime {
                 self.collect_updates(k, dk, period, deadline(k + 1))?;
+                self.note_greetings()?;
             } else {
                 self.lockstep_reply(k)?;
             }
+            self.publish_counters(k + 1);
             if let Some(log) = &mut self.hlog {
                 log.maybe_flush(now_ns(), &mut self.loop_latency)?;
             }
@@ -265,6 +292,85 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
         self.plant.advance_with_switches(&self.switches);
         self.switches.clear();
         self.write_trajectory_row()?;
+        Ok(())
+    }
+
+    /// After a restart: the detector and controller are still there; just connect.
+    fn reconnect(&mut self) -> Result<(), PlantError> {
+        let startup = |e: IpcError| PlantError::Startup(e.to_string());
+        let t = self.config.connect_timeout;
+        self.control_rx.wait_connected(1, t).map_err(startup)?;
+        self.state_tx.wait_connected(1, t).map_err(startup)?;
+        Ok(())
+    }
+
+    /// Continues the plant from a checkpoint: the physical plant kept moving
+    /// with the held input while the process was down, so integrate up to the
+    /// tick that is due now (those ticks are stale) and return it.
+    fn resume_from(&mut self, ck: &PlantCheckpoint, period: f64, ticks: u64) -> u64 {
+        let s = &self.config.scenario;
+        let model = s.loop_model();
+        let (h, substeps) = (s.timing.h(), s.timing.substeps);
+        self.plant = PlantStep::resume(
+            model.plant,
+            model.disturbance,
+            ck.tick,
+            ck.x,
+            ck.u,
+            (ck.z_energy, ck.w_energy),
+            h,
+            substeps,
+        );
+        let due = ((now_ns().saturating_sub(ck.start_ns)) as f64 / period).ceil() as u64 + 1;
+        let due = due.clamp(ck.tick, ticks);
+        while self.plant.tick() < due {
+            self.plant.advance();
+        }
+        self.stale_ticks += due - ck.tick;
+        self.part.notes.push((
+            now_ns(),
+            format!(
+                "plant (incarnation {}) resumed at tick {due} from the checkpoint of tick {}",
+                self.config.incarnation, ck.tick
+            ),
+        ));
+        due
+    }
+
+    fn save_checkpoint(&self, start_ns: u64, period_ns: f64) {
+        let (z_energy, w_energy) = self.plant.energies();
+        self.checkpoint.write(&PlantCheckpoint {
+            tick: self.plant.tick(),
+            x: *self.plant.state(),
+            u: *self.plant.input(),
+            z_energy,
+            w_energy,
+            start_ns,
+            period_ns,
+            incarnation: self.config.incarnation,
+        });
+    }
+
+    fn publish_counters(&self, ticks: u64) {
+        let l = &self.live;
+        l.set(Counter::Ticks, ticks);
+        l.set(Counter::StateSent, self.state_out.sent());
+        l.set(Counter::ControlReceived, self.control_in.received());
+        l.set(Counter::VerdictReceived, self.verdict_in.received());
+        l.set(Counter::StaleTicks, self.stale_ticks);
+        l.set(Counter::Overruns, self.overruns);
+        l.set(Counter::SequenceGaps, self.control_in.gaps());
+    }
+
+    /// Realtime: a restarted detector greets on the verdict channel; note when.
+    fn note_greetings(&mut self) -> Result<(), PlantError> {
+        while let Some(v) = self.verdict_rx.try_receive()? {
+            if v.header.run_id == self.run_hash && v.header.flags & FLAG_HELLO != 0 {
+                self.part
+                    .notes
+                    .push((now_ns(), format!("detector (incarnation {}) greeted", v.header.incarnation)));
+            }
+        }
         Ok(())
     }
 
@@ -411,7 +517,9 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
             recv
         )?;
         write_vector(w, &c.u[..(c.m as usize).min(MAX_INPUT)])?;
-        writeln!(w)
+        writeln!(w)?;
+        // Events are rare: flush each one so a kill -9 loses none.
+        self.controls.flush()
     }
 
     fn write_trajectory_row(&mut self) -> std::io::Result<()> {
@@ -434,7 +542,9 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
     /// and fills in the part.
     fn finish(&mut self, result: &Result<(), PlantError>) -> ProcessPart {
         let _ = send_end(&mut self.state_tx, self.run_hash, self.plant.tick());
-        let deadline = now_ns() + DRAIN_TIMEOUT.as_nanos() as u64;
+        // On SIGINT/SIGTERM everything must be down within a second: drain briefly.
+        let drain = if stopping() { Duration::from_millis(250) } else { DRAIN_TIMEOUT };
+        let deadline = now_ns() + drain.as_nanos() as u64;
         let k = self.plant.tick();
         'drain: loop {
             while let Ok(Some(c)) = self.control_rx.try_receive() {
@@ -461,6 +571,7 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
         }
         let _ = self.controls.flush();
         let _ = self.trajectory.flush();
+        self.publish_counters(self.plant.tick());
         if let Some(log) = &mut self.hlog {
             let _ = log.flush_now(now_ns(), &mut self.loop_latency);
         }
@@ -521,31 +632,33 @@ fn write_trajectory_header(out: &mut Vec<u8>, n: usize, m: usize, p: usize, q: u
 struct IntervalLog {
     file: std::io::BufWriter<std::fs::File>,
     every_ns: u64,
-    started_ns: u64,
     last_ns: u64,
     total: LatencyHistogram,
 }
 
 impl IntervalLog {
-    fn create(path: &std::path::Path, every: Duration) -> std::io::Result<Self> {
-        let mut file = std::io::BufWriter::new(std::fs::File::create(path)?);
-        writeln!(
-            file,
-            "#[Histogram log: loop latency (state published → update applied at the plant), values in ns]"
-        )?;
-        writeln!(file, "#[MaxValueDivisor: 1000000.0 (Interval_Max is in ms)]")?;
-        writeln!(
-            file,
-            "\"StartTimestamp\",\"Interval_Length\",\"Interval_Max\",\"Interval_Compressed_Histogram\""
-        )?;
+    /// Opens the log, appending after a restart. Interval start times are
+    /// CLOCK_MONOTONIC seconds, so the intervals of every incarnation line up.
+    fn open(path: &std::path::Path, every: Duration) -> std::io::Result<Self> {
+        let fresh = !path.exists();
+        let mut file =
+            std::io::BufWriter::new(std::fs::OpenOptions::new().create(true).append(true).open(path)?);
+        if fresh {
+            writeln!(
+                file,
+                "#[Histogram log: loop latency (state published → update applied at the plant), values in ns]"
+            )?;
+            writeln!(
+                file,
+                "#[StartTimestamp: CLOCK_MONOTONIC seconds; Interval_Max in ms (MaxValueDivisor 1e6)]"
+            )?;
+            writeln!(
+                file,
+                "\"StartTimestamp\",\"Interval_Length\",\"Interval_Max\",\"Interval_Compressed_Histogram\""
+            )?;
+        }
         let now = now_ns();
-        Ok(Self {
-            file,
-            every_ns: every.as_nanos() as u64,
-            started_ns: now,
-            last_ns: now,
-            total: LatencyHistogram::new(),
-        })
+        Ok(Self { file, every_ns: every.as_nanos() as u64, last_ns: now, total: LatencyHistogram::new() })
     }
 
     fn maybe_flush(&mut self, now: u64, current: &mut LatencyHistogram) -> std::io::Result<()> {
@@ -553,7 +666,7 @@ impl IntervalLog {
     }
 
     fn flush_now(&mut self, now: u64, current: &mut LatencyHistogram) -> std::io::Result<()> {
-        let start = (self.last_ns - self.started_ns) as f64 * 1e-9;
+        let start = self.last_ns as f64 * 1e-9;
         let length = (now - self.last_ns) as f64 * 1e-9;
         // Interval_Max in ms, HdrHistogram's default unit for this column.
         let max = if current.is_empty() { 0.0 } else { current.inner().max() as f64 / 1e6 };

@@ -8,6 +8,8 @@
 //!   real-time set-up they ask for (pinning, SCHED_FIFO, timer slack);
 //! - [`duration`]: durations as users type them (`10s`, `500ms`);
 //! - [`latency`]: HdrHistogram wrappers, percentile summaries and `.hgrm` files;
+//! - [`live`]: counters and the plant's checkpoint in memory-mapped files
+//!   that survive a `kill -9`;
 //! - [`part`]: the per-process share of the run report, written at exit
 //!   (postcard) and merged by the launcher;
 //! - [`usage`]: CPU time and resident memory of the current process;
@@ -18,6 +20,7 @@ pub mod config;
 pub mod duration;
 pub mod exit;
 pub mod latency;
+pub mod live;
 pub mod part;
 pub mod records;
 pub mod session;

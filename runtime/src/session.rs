@@ -167,6 +167,32 @@ pub fn record_since(h: &mut LatencyHistogram, stamp_ns: u64, now: u64) {
     }
 }
 
+/// Samples resident memory at most once per `every_ns` into a part's `rss_samples`.
+#[derive(Clone, Debug)]
+pub struct RssSampler {
+    started_ns: u64,
+    last_ns: u64,
+    every_ns: u64,
+}
+
+impl RssSampler {
+    /// Samples every second, timed from `started_ns`.
+    pub fn new(started_ns: u64) -> Self {
+        Self { started_ns, last_ns: 0, every_ns: 1_000_000_000 }
+    }
+
+    /// Takes a sample if one is due; returns it.
+    pub fn maybe_sample(&mut self, now: u64, samples: &mut Vec<(f64, u64)>) -> Option<u64> {
+        if self.last_ns != 0 && now.saturating_sub(self.last_ns) < self.every_ns {
+            return None;
+        }
+        self.last_ns = now;
+        let rss = crate::usage::rss_kib().unwrap_or(0);
+        samples.push((now.saturating_sub(self.started_ns) as f64 * 1e-9, rss));
+        Some(rss)
+    }
+}
+
 /// Whether a shutdown was requested (SIGINT/SIGTERM, or the launcher died).
 pub fn stopping() -> bool {
     shutdown_requested()

@@ -7,3 +7,4 @@ pub mod role;
 pub mod run;
 pub mod scenarios;
 pub mod sim;
+pub mod soak;

@@ -96,7 +96,7 @@ pub struct RunOutcome {
 
 /// Runs `etcosim run`.
 pub fn run(args: RunArgs) -> CmdResult {
-    let outcome = launch(&args, |_| {})?;
+    let outcome = launch(&args, &mut |_| {})?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&outcome.report)?);
     } else {
@@ -108,9 +108,10 @@ pub fn run(args: RunArgs) -> CmdResult {
     }
 }
 
-/// Launches, supervises and reports a run. `during` is called with the
-/// supervisor right after start (soak tests use it to kill processes).
-pub fn launch(args: &RunArgs, during: impl FnOnce(&mut Supervisor)) -> Result<RunOutcome, Failure> {
+/// Launches, supervises and reports a run. `on_poll` is called with the
+/// supervisor at every poll while the run goes on (the soak test kills
+/// processes from there).
+pub fn launch(args: &RunArgs, on_poll: &mut dyn FnMut(&mut Supervisor)) -> Result<RunOutcome, Failure> {
     let scenario = load_scenario(args.scenario.as_deref(), args.duration, args.rate)?;
     let run_id = match &args.run_id {
         Some(r) => RunId::new(r).map_err(|e| bad_input(anyhow!("--run-id: {e}")))?,
@@ -130,8 +131,7 @@ pub fn launch(args: &RunArgs, during: impl FnOnce(&mut Supervisor)) -> Result<Ru
     let exe = std::env::current_exe().context("locating the etcosim executable")?;
     let started = Instant::now();
     let mut sup = Supervisor::start(ChildSpec { exe, common, dir: dir.clone() }, args.restart)?;
-    during(&mut sup);
-    let ending = sup.supervise(etcosim_ipc::shutdown::shutdown_signal);
+    let ending = sup.supervise(etcosim_ipc::shutdown::shutdown_signal, on_poll);
     let wall_s = started.elapsed().as_secs_f64();
 
     let report = assemble(&scenario, args, &run_id, &dir, &ending, &sup, wall_s)?;
@@ -226,9 +226,11 @@ fn assemble(
     );
 
     let error = match ending {
-        Ending::Completed => parts.plant().and_then(|p| p.error.clone()),
+        Ending::Completed => parts.plant().filter(|p| p.status != "ok").and_then(|p| p.error.clone()),
         Ending::ChildFailed { role, pid, cause } => {
-            let own = parts.of(role.name()).last().and_then(|p| p.error.clone());
+            // The plant's own error (divergence…) if it wrote one before exiting.
+            let own =
+                parts.of(role.name()).last().filter(|p| p.status != "killed").and_then(|p| p.error.clone());
             Some(match own {
                 Some(e) if *role == etcosim_runtime::config::Role::Plant => e,
                 _ => format!("the {} process (pid {pid}) {cause}", role.name()),
@@ -327,11 +329,15 @@ pub fn print_summary(r: &Report, dir: &Path) {
             r.messages.get(*c).map(|m| format!("{c} {}/{} ({} lost)", m.received, m.sent, m.lost))
         })
         .collect();
-    println!(
-        "messages received/sent: {}{}",
-        msgs.join(", "),
-        if merge::lossless(r) { "" } else { "  ← LOSSES" }
-    );
+    let outside = merge::lost_outside_gaps(r);
+    let note = if merge::lossless(r) {
+        ""
+    } else if outside == 0 && r.extra.contains_key("gaps") {
+        "  (all within the recorded gaps below)"
+    } else {
+        "  ← LOSSES"
+    };
+    println!("messages received/sent: {}{note}", msgs.join(", "));
     if let Some(procs) = r.extra.get("processes").and_then(|p| p.as_object()) {
         let line: Vec<String> = procs
             .iter()

@@ -1,0 +1,319 @@
+//! State that must survive a `kill -9`: live counters and the plant's checkpoint.
+//!
+//! A process that is killed never writes its part of the report, so what it
+//! had received would be counted as lost and a restarted plant would not know
+//! where the physical plant was. Both are kept in small files mapped into
+//! memory (`MAP_SHARED`): updating them is a plain store, no system call, and
+//! the kernel keeps the pages (and writes them to the file) when the process
+//! dies, however it dies.
+//!
+//! - [`LiveCounters`] (`<role>-<incarnation>.live`): message and tick counters,
+//!   updated as they change; the launcher reads them for incarnations that
+//!   left no part behind.
+//! - [`Checkpoint`] (`plant.checkpoint`): the plant's tick, state, held input and
+//!   integrals, written every tick under a sequence lock, so a restarted plant
+//!   resumes from the last complete tick.
+
+use etcosim_core::{Input, MAX_INPUT, MAX_STATE, State};
+use std::fs::OpenOptions;
+use std::os::fd::AsRawFd;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering, fence};
+
+/// A file of `u64` slots mapped into memory.
+struct MappedSlots {
+    ptr: *mut AtomicU64,
+    len: usize,
+}
+
+// SAFETY: the mapping is owned by this value and accessed through atomics only.
+unsafe impl Send for MappedSlots {}
+
+impl MappedSlots {
+    fn open(path: &Path, len: usize, truncate: bool) -> std::io::Result<Self> {
+        let file = OpenOptions::new().read(true).write(true).create(true).truncate(truncate).open(path)?;
+        let bytes = len * 8;
+        file.set_len(bytes as u64)?;
+        // SAFETY: mapping a regular file we just sized; checked for MAP_FAILED below.
+        let ptr = unsafe {
+            libc::mmap(
+                std::ptr::null_mut(),
+                bytes,
+                libc::PROT_READ | libc::PROT_WRITE,
+                libc::MAP_SHARED,
+                file.as_raw_fd(),
+                0,
+            )
+        };
+        if ptr == libc::MAP_FAILED {
+            return Err(std::io::Error::last_os_error());
+        }
+        Ok(Self { ptr: ptr.cast(), len })
+    }
+
+    #[inline]
+    fn slot(&self, i: usize) -> &AtomicU64 {
+        assert!(i < self.len, "slot {i} beyond {}", self.len);
+        // SAFETY: in bounds of a live mapping of `len` u64s, aligned to the page.
+        unsafe { &*self.ptr.add(i) }
+    }
+}
+
+impl Drop for MappedSlots {
+    fn drop(&mut self) {
+        // SAFETY: unmapping exactly what `open` mapped.
+        unsafe {
+            libc::munmap(self.ptr.cast(), self.len * 8);
+        }
+    }
+}
+
+/// The counters a process keeps in its live file, by slot.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[repr(usize)]
+pub enum Counter {
+    /// State samples sent (plant).
+    StateSent = 1,
+    /// State samples received (detector).
+    StateReceived,
+    /// Events sent (detector).
+    EventSent,
+    /// Events received (controller).
+    EventReceived,
+    /// Control updates sent (controller).
+    ControlSent,
+    /// Control updates received (plant).
+    ControlReceived,
+    /// Verdicts sent (detector).
+    VerdictSent,
+    /// Verdicts received (plant).
+    VerdictReceived,
+    /// Ticks run (plant).
+    Ticks,
+    /// Stale ticks (plant).
+    StaleTicks,
+    /// Overruns (plant).
+    Overruns,
+    /// Gaps in received sequence numbers.
+    SequenceGaps,
+    /// CLOCK_MONOTONIC ns of the start of the loop.
+    StartedNs,
+    /// CLOCK_MONOTONIC ns of the last update.
+    UpdatedNs,
+    /// Resident memory in KiB at the last sample.
+    RssKib,
+}
+
+const COUNTER_SLOTS: usize = 16;
+const MAGIC: u64 = 0x6574_636f_7369_6d31; // "etcosim1"
+
+/// Counters in a memory-mapped file that outlives the process.
+pub struct LiveCounters {
+    map: MappedSlots,
+}
+
+impl LiveCounters {
+    /// File name of `role`'s live counters for `incarnation`.
+    pub fn file_name(role: &str, incarnation: u32) -> String {
+        format!("{role}-{incarnation}.live")
+    }
+
+    /// Creates (zeroes) the counters file in `dir`.
+    pub fn create(dir: &Path, role: &str, incarnation: u32) -> std::io::Result<Self> {
+        let map = MappedSlots::open(&dir.join(Self::file_name(role, incarnation)), COUNTER_SLOTS, true)?;
+        map.slot(0).store(MAGIC, Ordering::Release);
+        Ok(Self { map })
+    }
+
+    /// Sets a counter.
+    #[inline]
+    pub fn set(&self, c: Counter, v: u64) {
+        self.map.slot(c as usize).store(v, Ordering::Relaxed);
+    }
+
+    /// Reads a counters file left by a (possibly killed) process.
+    pub fn read(path: &Path) -> Option<LiveSnapshot> {
+        let bytes = std::fs::read(path).ok()?;
+        if bytes.len() < COUNTER_SLOTS * 8 {
+            return None;
+        }
+        let slot = |i: usize| u64::from_ne_bytes(bytes[i * 8..i * 8 + 8].try_into().unwrap_or([0; 8]));
+        (slot(0) == MAGIC).then(|| LiveSnapshot { slots: (0..COUNTER_SLOTS).map(slot).collect() })
+    }
+}
+
+/// The counters read back from a live file.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LiveSnapshot {
+    slots: Vec<u64>,
+}
+
+impl LiveSnapshot {
+    /// One counter.
+    pub fn get(&self, c: Counter) -> u64 {
+        self.slots.get(c as usize).copied().unwrap_or(0)
+    }
+}
+
+/// Slots of the checkpoint: sequence, tick, time, integrals, pacing, then x and u.
+const CK_SEQ: usize = 0;
+const CK_MAGIC: usize = 1;
+const CK_TICK: usize = 2;
+const CK_Z: usize = 3;
+const CK_W: usize = 4;
+const CK_START: usize = 5;
+const CK_PERIOD: usize = 6;
+const CK_INCARNATION: usize = 7;
+const CK_X: usize = 8;
+const CK_U: usize = CK_X + MAX_STATE;
+const CK_SLOTS: usize = CK_U + MAX_INPUT;
+
+/// The plant's state at the end of a tick.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PlantCheckpoint {
+    /// Tick `k` whose state `x(t_k)` this is.
+    pub tick: u64,
+    /// `x(t_k)`.
+    pub x: State,
+    /// Input held going into tick `k`.
+    pub u: Input,
+    /// `∫|z|²` up to `t_k`.
+    pub z_energy: f64,
+    /// `∫|w|²` up to `t_k`.
+    pub w_energy: f64,
+    /// CLOCK_MONOTONIC ns of tick 0's deadline.
+    pub start_ns: u64,
+    /// Wall-clock length of a tick in ns.
+    pub period_ns: f64,
+    /// Incarnation that wrote it.
+    pub incarnation: u32,
+}
+
+/// The plant's checkpoint file, written every tick.
+pub struct Checkpoint {
+    map: MappedSlots,
+    path: PathBuf,
+}
+
+impl Checkpoint {
+    /// Opens `dir/plant.checkpoint` (creating it if needed, keeping its content).
+    pub fn open(dir: &Path) -> std::io::Result<Self> {
+        let path = dir.join("plant.checkpoint");
+        let map = MappedSlots::open(&path, CK_SLOTS, false)?;
+        Ok(Self { map, path })
+    }
+
+    /// Where it lives.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Writes a checkpoint (sequence lock: odd while writing).
+    #[inline]
+    pub fn write(&self, c: &PlantCheckpoint) {
+        let seq = self.map.slot(CK_SEQ);
+        let s = seq.load(Ordering::Relaxed);
+        seq.store(s | 1, Ordering::Relaxed);
+        fence(Ordering::Release);
+        let put = |i: usize, v: u64| self.map.slot(i).store(v, Ordering::Relaxed);
+        put(CK_MAGIC, MAGIC);
+        put(CK_TICK, c.tick);
+        put(CK_Z, c.z_energy.to_bits());
+        put(CK_W, c.w_energy.to_bits());
+        put(CK_START, c.start_ns);
+        put(CK_PERIOD, c.period_ns.to_bits());
+        put(CK_INCARNATION, c.incarnation as u64);
+        for i in 0..MAX_STATE {
+            put(CK_X + i, c.x[i].to_bits());
+        }
+        for i in 0..MAX_INPUT {
+            put(CK_U + i, c.u[i].to_bits());
+        }
+        fence(Ordering::Release);
+        seq.store((s | 1) + 1, Ordering::Release);
+    }
+
+    /// The last complete checkpoint, if one was ever written.
+    pub fn read(&self) -> Option<PlantCheckpoint> {
+        for _ in 0..1000 {
+            let seq = self.map.slot(CK_SEQ);
+            let before = seq.load(Ordering::Acquire);
+            if before & 1 == 1 {
+                std::hint::spin_loop();
+                continue;
+            }
+            let get = |i: usize| self.map.slot(i).load(Ordering::Relaxed);
+            if get(CK_MAGIC) != MAGIC {
+                return None;
+            }
+            let mut x = State::zeros();
+            let mut u = Input::zeros();
+            for i in 0..MAX_STATE {
+                x[i] = f64::from_bits(get(CK_X + i));
+            }
+            for i in 0..MAX_INPUT {
+                u[i] = f64::from_bits(get(CK_U + i));
+            }
+            let c = PlantCheckpoint {
+                tick: get(CK_TICK),
+                x,
+                u,
+                z_energy: f64::from_bits(get(CK_Z)),
+                w_energy: f64::from_bits(get(CK_W)),
+                start_ns: get(CK_START),
+                period_ns: f64::from_bits(get(CK_PERIOD)),
+                incarnation: get(CK_INCARNATION) as u32,
+            };
+            fence(Ordering::Acquire);
+            if seq.load(Ordering::Acquire) == before {
+                return Some(c);
+            }
+        }
+        None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use etcosim_core::state_from;
+
+    #[test]
+    fn counters_survive_the_writer() {
+        let dir = tempfile::tempdir().unwrap();
+        {
+            let c = LiveCounters::create(dir.path(), "detector", 2).unwrap();
+            c.set(Counter::StateReceived, 1234);
+            c.set(Counter::EventSent, 5);
+        }
+        let s = LiveCounters::read(&dir.path().join("detector-2.live")).unwrap();
+        assert_eq!(s.get(Counter::StateReceived), 1234);
+        assert_eq!(s.get(Counter::EventSent), 5);
+        assert_eq!(s.get(Counter::ControlSent), 0);
+        std::fs::write(dir.path().join("junk.live"), b"short").unwrap();
+        assert!(LiveCounters::read(&dir.path().join("junk.live")).is_none());
+    }
+
+    #[test]
+    fn a_checkpoint_reads_back_and_survives_reopening() {
+        let dir = tempfile::tempdir().unwrap();
+        let ck = Checkpoint::open(dir.path()).unwrap();
+        assert!(ck.read().is_none(), "nothing written yet");
+        let mut u = Input::zeros();
+        u[0] = -0.25;
+        let c = PlantCheckpoint {
+            tick: 4321,
+            x: state_from(&[0.5, -1.0 / 3.0]),
+            u,
+            z_energy: 0.125,
+            w_energy: 2.5,
+            start_ns: 99,
+            period_ns: 1e6,
+            incarnation: 1,
+        };
+        ck.write(&c);
+        drop(ck);
+        let again = Checkpoint::open(dir.path()).unwrap();
+        assert_eq!(again.read(), Some(c));
+    }
+}

@@ -1,0 +1,68 @@
+//! Soak: a run with processes killed at random and restarted must lose
+//! nothing outside the recorded gaps, recover from every kill and not leak.
+//! The one-minute version runs in CI; the hour runs on demand:
+//! `cargo test --release -p etcosim --test tests soak::one_hour -- --ignored`.
+
+use crate::util::{Run, read_json};
+use std::process::Stdio;
+
+fn soak(duration: &str, kill_every: &str, seed: &str) -> (Run, serde_json::Value) {
+    let run = Run::new("sk");
+    let out = crate::util::etcosim()
+        .args([
+            "soak",
+            "--duration",
+            duration,
+            "--kill-every",
+            kill_every,
+            "--seed",
+            seed,
+            "--no-plots",
+            "--json",
+        ])
+        .args(["--run-id", run.id.as_str(), "--out"])
+        .arg(run.dir())
+        .stderr(Stdio::piped())
+        .output()
+        .expect("etcosim soak runs");
+    let verdict = read_json(&run.dir().join("soak.json"));
+    assert!(
+        out.status.success(),
+        "soak failed ({:?}): {verdict:#}\n{}",
+        out.status,
+        String::from_utf8_lossy(&out.stderr)
+    );
+    (run, verdict)
+}
+
+#[test]
+fn a_one_minute_soak_with_a_kill_every_10_s_passes() {
+    // Seed 10 kills each of the three processes at least once in a minute.
+    let (run, v) = soak("60s", "10s", "10");
+    assert_eq!(v["pass"], true, "{v:#}");
+    let kills = v["kills"].as_array().unwrap();
+    assert!(kills.len() >= 4, "{kills:?}");
+    for role in ["plant", "detector", "controller"] {
+        assert!(kills.iter().any(|k| k["process"] == role), "{role} was never killed: {kills:?}");
+    }
+    let gaps = v["gaps"].as_array().unwrap();
+    assert_eq!(gaps.len(), kills.len());
+    assert!(gaps.iter().all(|g| g["recovered"] == true), "{gaps:?}");
+    assert_eq!(v["lost_outside_gaps"], 0);
+    assert_eq!(v["ticks"], 60_000);
+    // The plant outlived the warm-up at least once, so its memory was checked.
+    assert!(v["memory"].as_object().unwrap().values().any(|m| m["checked"] == true), "{v:#}");
+    // One interval of loop latency per 10 s (restarts append to the same log).
+    let hlog = std::fs::read_to_string(run.dir().join("loop.hlog")).unwrap();
+    let intervals = hlog.lines().filter(|l| !l.starts_with('#') && !l.starts_with('"')).count();
+    assert!(intervals >= 4, "{intervals} intervals in loop.hlog");
+    assert!(run.leftovers().is_empty(), "leftovers {:?}", run.leftovers());
+}
+
+#[test]
+#[ignore = "one hour; run on demand"]
+fn one_hour_soak_with_a_kill_every_30_s() {
+    let (run, v) = soak("1h", "30s", "1");
+    assert_eq!(v["pass"], true, "{v:#}");
+    assert!(run.leftovers().is_empty());
+}
