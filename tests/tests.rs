@@ -5,6 +5,7 @@
 
 mod util;
 
+mod cli;
 mod faults;
 mod leftovers;
 mod lockstep;

@@ -29,6 +29,8 @@ enum Command {
     Sim(cmd::sim::SimArgs),
     /// Reproduce the paper's Tables 1–4 (Monte Carlo over initial conditions, all cores).
     Reproduce(cmd::reproduce::ReproduceArgs),
+    /// Merge the parts of a run started by hand (plant-proc, detector-proc, controller-proc) into a report.
+    Report(cmd::report::ReportArgs),
     /// Soak test: hours in real time, processes killed and restarted, and a verdict.
     Soak(cmd::soak::SoakArgs),
     /// Validate a scenario file and exit (0 valid, 2 invalid).
@@ -79,6 +81,7 @@ pub fn main_with(cli: Cli) -> ExitCode {
         Command::Reproduce(a) => cmd::reproduce::run(a),
         Command::Check(a) => cmd::check::run(a),
         Command::Soak(a) => cmd::soak::run(a),
+        Command::Report(a) => cmd::report::run(a),
         Command::Scenarios(a) => cmd::scenarios::run(a),
     };
     match result {

@@ -153,6 +153,12 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
         let plant =
             PlantStep::new(model.plant, model.disturbance, s.x0_state(), s.timing.h(), s.timing.substeps);
         std::fs::create_dir_all(&config.out_dir)?;
+        // Started by hand, the processes have no launcher to record the
+        // scenario: the plant does, so `etcosim report DIR` can merge the run.
+        let scenario_file = config.out_dir.join("scenario.toml");
+        if !scenario_file.exists() {
+            std::fs::write(&scenario_file, s.to_toml())?;
+        }
         let d = plant.plant().dims();
         let mut traj_header = Vec::new();
         write_trajectory_header(&mut traj_header, d.n, d.m, d.p, d.q);
@@ -188,7 +194,11 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
             stale_ticks: 0,
             live: LiveCounters::create(&config.out_dir, Role::Plant.name(), config.incarnation)?,
             checkpoint: Checkpoint::open(&config.out_dir)?,
-            part: ProcessPart::new(Role::Plant.name(), config.incarnation),
+            part: ProcessPart {
+                run_id: config.run_id.as_str().to_string(),
+                mode: config.mode.name().to_string(),
+                ..ProcessPart::new(Role::Plant.name(), config.incarnation)
+            },
         })
     }
 

@@ -8,7 +8,8 @@
 //! detector-proc   --scenario example1-static --run-id demo
 //! plant-proc      --scenario example1-static --run-id demo
 //! ```
-//! then `etcosim report runs/demo` merges the parts into report.json.
+//! then `etcosim report runs/demo` merges the parts into report.json (the
+//! default folder of each process is `runs/<run-id>`).
 
 use clap::Parser;
 use etcosim_runtime::config::ProcessArgs;

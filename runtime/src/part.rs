@@ -31,6 +31,10 @@ pub struct ProcessPart {
     pub incarnation: u32,
     /// OS process id.
     pub pid: u32,
+    /// Run id.
+    pub run_id: String,
+    /// `realtime` or `lockstep`.
+    pub mode: String,
     /// `ok`, or `failed` with `error` set.
     pub status: String,
     /// What went wrong.

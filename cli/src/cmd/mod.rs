@@ -2,6 +2,7 @@
 
 pub mod check;
 pub mod plots;
+pub mod report;
 pub mod reproduce;
 pub mod role;
 pub mod run;

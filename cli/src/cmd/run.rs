@@ -134,7 +134,16 @@ pub fn launch(args: &RunArgs, on_poll: &mut dyn FnMut(&mut Supervisor)) -> Resul
     let ending = sup.supervise(etcosim_ipc::shutdown::shutdown_signal, on_poll);
     let wall_s = started.elapsed().as_secs_f64();
 
-    let report = assemble(&scenario, args, &run_id, &dir, &ending, &sup, wall_s)?;
+    let setup = json!({
+        "transport": args.transport,
+        "wait": args.wait,
+        "pin": args.pin,
+        "rt_priority": args.rt_priority,
+        "restart": format!("{:?}", args.restart).to_lowercase(),
+        "cpus": std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
+    });
+    let how = Assembly { mode: args.mode.name(), plots: !args.no_plots, setup, wall_s };
+    let report = assemble(&scenario, &how, &run_id, &dir, &ending, &sup.gaps)?;
     Ok(RunOutcome { report, dir })
 }
 
@@ -180,15 +189,27 @@ fn validate_child_args(common: &[String]) -> Result<(), Failure> {
     Ok(())
 }
 
-#[allow(clippy::too_many_arguments)]
-fn assemble(
+/// How to assemble a report.
+pub struct Assembly<'a> {
+    /// `realtime` or `lockstep`.
+    pub mode: &'a str,
+    /// Whether to write plots.
+    pub plots: bool,
+    /// The run's set-up (transport, wait, pinning…), as given.
+    pub setup: serde_json::Value,
+    /// Wall-clock length of the run in s.
+    pub wall_s: f64,
+}
+
+/// Merges a run folder's parts and records into report.json, events.csv,
+/// the .hgrm files and the plots, and removes what the run left in shared memory.
+pub fn assemble(
     scenario: &Scenario,
-    args: &RunArgs,
+    how: &Assembly,
     run_id: &RunId,
     dir: &Path,
     ending: &Ending,
-    sup: &Supervisor,
-    wall_s: f64,
+    gaps: &[crate::launcher::Gap],
 ) -> Result<Report, Failure> {
     let parts = Parts::read(dir);
     let rows = merge::read_events(dir)?;
@@ -197,10 +218,10 @@ fn assemble(
     let hists = merge::write_hgrms(dir, &parts)?;
 
     let times: Vec<f64> = rows.iter().map(|r| r.t).collect();
-    let mut report = base_report(scenario, args.mode.name(), &times, 0);
+    let mut report = base_report(scenario, how.mode, &times, 0);
     report.run_id = Some(run_id.as_str().to_string());
     report.realtime_factor = Some(scenario.timing.realtime_factor);
-    merge::fill_report(&mut report, &parts, &rows, &hists, &sup.gaps, wall_s);
+    merge::fill_report(&mut report, &parts, &rows, &hists, gaps, how.wall_s);
     if let Some(p) = parts.plant() {
         let (z, w) = (p.values.get("z_energy").copied(), p.values.get("w_energy").copied());
         if let (Some(z), Some(w)) = (z, w) {
@@ -213,17 +234,7 @@ fn assemble(
     let ideal = simulate(scenario, false, false);
     let ideal_times: Vec<f64> = ideal.events.iter().map(|e| e.event.t).collect();
     report.ideal = Some(Ideal { events: interval_stats(&ideal_times, f64::MAX).into() });
-    report.extra.insert(
-        "setup".into(),
-        json!({
-            "transport": args.transport,
-            "wait": args.wait,
-            "pin": args.pin,
-            "rt_priority": args.rt_priority,
-            "restart": format!("{:?}", args.restart).to_lowercase(),
-            "cpus": std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
-        }),
-    );
+    report.extra.insert("setup".into(), how.setup.clone());
 
     let error = match ending {
         Ending::Completed => parts.plant().filter(|p| p.status != "ok").and_then(|p| p.error.clone()),
@@ -253,7 +264,7 @@ fn assemble(
     report.extra.insert("leftover_files".into(), json!(left));
 
     output::write_json(&dir.join("report.json"), &report)?;
-    if !args.no_plots {
+    if how.plots {
         let series = plots::read_series(dir, n, m)?;
         let latency: Vec<LatencySeries> = merge::HOPS
             .iter()

@@ -9,6 +9,9 @@ use etcosim_core::scenario::{BUILTINS, DEFAULT_SCENARIO, Scenario};
 pub struct ScenariosArgs {
     #[command(subcommand)]
     action: Option<Action>,
+    /// Print the list as JSON: `[{"name", "description", "default"}]`.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Subcommand, Debug)]
@@ -23,6 +26,14 @@ enum Action {
 /// Lists the built-ins (name first, one per line) or prints one.
 pub fn run(args: ScenariosArgs) -> CmdResult {
     match args.action {
+        None if args.json => {
+            let list: Vec<_> = BUILTINS
+                .iter()
+                .map(|(n, d)| serde_json::json!({"name": n, "description": d, "default": *n == DEFAULT_SCENARIO}))
+                .collect();
+            println!("{}", serde_json::to_string_pretty(&list)?);
+            Ok(())
+        }
         None => {
             let width = BUILTINS.iter().map(|(n, _)| n.len()).max().unwrap_or(0);
             for (name, description) in BUILTINS {

@@ -1,0 +1,142 @@
+//! The command line: listing and showing scenarios, help, exit codes.
+
+use crate::util::etcosim;
+
+#[test]
+fn scenarios_lists_one_per_line_name_first() {
+    let out = etcosim().arg("scenarios").output().unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8(out.stdout).unwrap();
+    let names: Vec<&str> = text.lines().map(|l| l.split_whitespace().next().unwrap()).collect();
+    assert_eq!(names.len(), etcosim_core::scenario::BUILTINS.len());
+    for want in [
+        "example1-static",
+        "example2-continuous",
+        "example3-discrete",
+        "example1-relative",
+        "example1-periodic",
+    ] {
+        assert!(names.contains(&want), "{want} missing from:\n{text}");
+    }
+    assert!(text.lines().next().unwrap().contains("(default)"), "the default comes first and says so");
+    let json = etcosim().args(["scenarios", "--json"]).output().unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&json.stdout).unwrap();
+    assert_eq!(v.as_array().unwrap().len(), names.len());
+}
+
+#[test]
+fn scenarios_show_prints_the_file_in_scenarios() {
+    let out = etcosim().args(["scenarios", "show", "example3-continuous"]).output().unwrap();
+    assert!(out.status.success());
+    let file = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../scenarios/example3-continuous.toml"
+    ))
+    .unwrap();
+    assert_eq!(String::from_utf8(out.stdout).unwrap(), file);
+    let out = etcosim().args(["scenarios", "show", "nope"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+}
+
+#[test]
+fn every_subcommand_has_help() {
+    for cmd in ["run", "sim", "reproduce", "check", "scenarios", "soak"] {
+        let out = etcosim().args([cmd, "--help"]).output().unwrap();
+        assert!(out.status.success(), "{cmd} --help");
+        assert!(String::from_utf8_lossy(&out.stdout).contains("Usage"), "{cmd}");
+    }
+    // The thin binaries plant-proc, detector-proc and controller-proc take the
+    // same ProcessArgs as the launcher's re-executed roles.
+    let out = etcosim().args(["__role", "plant", "--help"]).output().unwrap();
+    let help = String::from_utf8_lossy(&out.stdout);
+    for flag in ["--scenario", "--run-id", "--mode", "--pin", "--rt-priority", "--wait", "--transport"] {
+        assert!(help.contains(flag), "process help lacks {flag}");
+    }
+}
+
+#[test]
+fn usage_errors_exit_2() {
+    let out = etcosim().args(["run", "--mode", "fast"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let out =
+        etcosim().args(["reproduce", "--disturbance", "gale", "--out", "/nonexistent/x"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let out = etcosim().args(["sim", "no-such-scenario"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown scenario \"no-such-scenario\""));
+}
+
+#[test]
+fn sim_writes_the_run_folder_with_plots() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = etcosim()
+        .args(["sim", "example2-discrete", "--duration", "3s", "--out"])
+        .arg(tmp.path())
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    for f in [
+        "report.json",
+        "events.csv",
+        "trajectory.csv",
+        "trajectory.png",
+        "trajectory.svg",
+        "control.png",
+        "intervals.png",
+        "l2_gain.png",
+        "l2_gain.svg",
+    ] {
+        let p = tmp.path().join(f);
+        assert!(p.metadata().map(|m| m.len() > 0).unwrap_or(false), "{f} missing or empty");
+    }
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(tmp.path().join("report.json")).unwrap()).unwrap();
+    assert_eq!(r["mode"], "sim");
+    let header = std::fs::read_to_string(tmp.path().join("events.csv")).unwrap();
+    assert!(header.starts_with("index,tick,t,x0,x1,u0\n"), "{}", &header[..40]);
+    // Δ = 4 s: events at 0 and 4 s at least.
+    assert!(r["events"]["count"].as_u64().unwrap() >= 1);
+    let out =
+        etcosim().args(["sim", "--json", "--no-plots", "--out"]).arg(tmp.path().join("j")).output().unwrap();
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(j["scenario"], "example1-static");
+}
+
+#[test]
+fn three_processes_started_by_hand_merge_into_a_report() {
+    let run = crate::util::Run::new("bh");
+    let dir = run.dir();
+    // What plant-proc, detector-proc and controller-proc do, through the same entry point.
+    let start = |role: &str| {
+        etcosim()
+            .args([
+                "__role",
+                role,
+                "--scenario",
+                "example1-static",
+                "--duration",
+                "1s",
+                "--run-id",
+                run.id.as_str(),
+                "--out",
+            ])
+            .arg(&dir)
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap()
+    };
+    let mut children = vec![start("plant"), start("controller"), start("detector")];
+    for c in &mut children {
+        assert!(c.wait().unwrap().success());
+    }
+    let out = etcosim().args(["report", "--no-plots"]).arg(&dir).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let r = run.report();
+    assert_eq!(r["run_id"], run.id.as_str());
+    assert_eq!(r["ticks"], 1000);
+    assert_eq!(r["messages"]["state"]["lost"], 0);
+    assert_eq!(r["events"]["count"], r["ideal"]["events"]["count"]);
+    assert!(run.leftovers().is_empty());
+    let out = etcosim().args(["report", "/nonexistent-run-folder"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+}
