@@ -487,11 +487,14 @@ pub struct AdaptiveOptions {
     pub h_max: f64,
     /// Event times are located to this absolute accuracy in s.
     pub time_tol: f64,
+    /// Largest number of accepted steps before the run gives up (a state so
+    /// large or stiff that the step collapses).
+    pub max_steps: u64,
 }
 
 impl Default for AdaptiveOptions {
     fn default() -> Self {
-        Self { horizon: 100.0, rtol: 1e-9, h_max: 0.2, time_tol: 1e-10 }
+        Self { horizon: 100.0, rtol: 1e-9, h_max: 0.2, time_tol: 1e-10, max_steps: 20_000_000 }
     }
 }
 
@@ -508,7 +511,17 @@ pub struct AdaptiveOutcome {
     pub steps: u64,
     /// Whether the state stopped being finite.
     pub diverged: bool,
+    /// Whether the run stopped at `max_steps` accepted steps.
+    pub step_limit: bool,
+    /// Whether events accumulated (two events closer than
+    /// [`MIN_EVENT_SEPARATION_S`]): the run stops there instead of looping.
+    pub zeno: bool,
 }
+
+/// Two events closer than this (1 ns) mean Zeno behaviour: the adaptive
+/// simulator stops and says so. It happens only outside the paper's theory,
+/// e.g. at states so small that `|x|²` underflows and a threshold becomes 0.
+pub const MIN_EVENT_SEPARATION_S: f64 = 1e-9;
 
 /// Integrates the loop from event to event with an adaptive Dormand–Prince
 /// step, locating each crossing of the rule's margin on the dense output and
@@ -544,6 +557,10 @@ pub fn simulate_adaptive(model: &LoopModel, x0: State, opts: &AdaptiveOptions) -
                 continue;
             }
             out.steps += 1;
+            if out.steps >= opts.max_steps {
+                out.step_limit = true;
+                break 'events;
+            }
             let t_new = if landing { deadline } else { t + step };
             // A crossing of the state condition inside this step? The margin is
             // scanned at interior points of the dense output too: thresholds
@@ -554,6 +571,10 @@ pub fn simulate_adaptive(model: &LoopModel, x0: State, opts: &AdaptiveOptions) -
                     locate_crossing(&f, model, &last, (t, &x, &k), &a, (lo, hi), &tol, opts.time_tol);
                 out.z_energy += dq[0];
                 out.w_energy += dq[1];
+                if t_star - last.t < MIN_EVENT_SEPARATION_S {
+                    out.zeno = true;
+                    break 'events;
+                }
                 t = t_star;
                 x = x_star;
                 if t >= opts.horizon {

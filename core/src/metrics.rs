@@ -2,7 +2,6 @@
 //! paper's closed-form lower bound on inter-event times for linear plants.
 
 use crate::State;
-use crate::plant::PlantModel;
 use crate::rule::deadline_reached;
 use crate::scenario::{PlantSpec, RuleSpec, Scenario};
 use nalgebra::DMatrix;
@@ -150,13 +149,12 @@ pub fn spectral_norm(m: &DMatrix<f64>) -> f64 {
 }
 
 /// The bound `τ` for a scenario, when it applies (linear plant, relative rule).
-pub fn tau_bound(scenario: &Scenario, model: &PlantModel) -> Option<f64> {
+pub fn tau_bound(scenario: &Scenario) -> Option<f64> {
     let (PlantSpec::Linear { a, b, k, disturbance_gain, .. }, RuleSpec::Relative { sigma }) =
         (&scenario.plant, &scenario.rule)
     else {
         return None;
     };
-    let _ = model;
     let n = a.len();
     let m = b[0].len();
     let am = DMatrix::from_fn(n, n, |i, j| a[i][j]);

@@ -205,6 +205,8 @@ pub struct Reproduction {
     pub steps: u64,
     /// Runs in total.
     pub runs: usize,
+    /// Runs that did not reach the horizon normally (diverged, Zeno, step limit).
+    pub abnormal_runs: usize,
 }
 
 /// Number of simulations [`reproduce`] runs for `opts`.
@@ -249,6 +251,7 @@ pub fn reproduce(opts: &ReproduceOptions, progress: &(dyn Fn() + Sync)) -> Repro
     });
 
     let steps = outcomes.iter().map(|o| o.steps).sum();
+    let abnormal_runs = outcomes.iter().filter(|o| o.diverged || o.zeno || o.step_limit).count();
     let summarise = |bi: usize, horizon: f64| -> (f64, Option<f64>, usize) {
         let mut samples = 0.0;
         let mut min_sum = 0.0;
@@ -308,7 +311,7 @@ pub fn reproduce(opts: &ReproduceOptions, progress: &(dyn Fn() + Sync)) -> Repro
             rows.push(row_for(None, 3, c.rule, c.lambda, opts.horizon_s));
         }
     }
-    Reproduction { rows, steps, runs: jobs.len() }
+    Reproduction { rows, steps, runs: jobs.len(), abnormal_runs }
 }
 
 /// Relative change of each row (the larger of its two cells) between two

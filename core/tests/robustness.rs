@@ -191,6 +191,16 @@ proptest! {
         if !x.iter().all(|v| v.is_finite()) {
             prop_assert_eq!(grid.diverged_at, Some(0));
         }
-        let _ = simulate_adaptive(&model, x, &AdaptiveOptions { horizon: 0.5, ..Default::default() });
+        let out = simulate_adaptive(&model, x, &AdaptiveOptions { horizon: 0.5, max_steps: 200_000, ..Default::default() });
+        prop_assert!(out.steps <= 200_000);
+    }
+
+    #[test]
+    fn states_at_the_edge_of_underflow_end_without_looping(tiny in 1e-320f64..1e-150, which in 0..BUILTINS.len()) {
+        let s = Scenario::builtin(BUILTINS[which].0).unwrap();
+        let mut x = State::zeros();
+        x[s.plant.n() - 1] = tiny;
+        let out = simulate_adaptive(&s.loop_model(), x, &AdaptiveOptions { horizon: 1.0, ..Default::default() });
+        prop_assert!(out.event_times.len() < 1_000_000);
     }
 }

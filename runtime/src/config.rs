@@ -52,7 +52,11 @@ pub struct ProcessArgs {
     /// Override the scenario's tick rate in Hz.
     #[arg(long)]
     pub rate: Option<f64>,
-    /// Pin to CPUs: "same" (the first allowed CPU), "0", "0,1" or "0-1".
+    /// Override the real-time factor (simulated seconds per wall-clock second).
+    #[arg(long)]
+    pub realtime_factor: Option<f64>,
+    /// Pin to CPUs: "same" (all three on the first allowed CPU), a set for all
+    /// three ("0", "0,1", "0-1"), or one per process ("plant=0,detector=1,controller=1").
     #[arg(long)]
     pub pin: Option<String>,
     /// SCHED_FIFO priority base N (plant N, detector N+1, controller N+2); falls back with a warning.
@@ -90,7 +94,7 @@ pub struct ProcessConfig {
     /// Where the part of the report goes.
     pub out_dir: PathBuf,
     /// CPUs to pin to.
-    pub pin: Option<PinSpec>,
+    pub pin: Option<PinPlan>,
     /// SCHED_FIFO priority base.
     pub rt_priority: Option<i32>,
     /// Wait strategy.
@@ -129,13 +133,11 @@ impl ProcessArgs {
         if let Some(r) = self.rate {
             scenario.set_rate(r)?;
         }
+        if let Some(f) = self.realtime_factor {
+            scenario.set_realtime_factor(f)?;
+        }
         scenario.validate()?;
-        let pin = self
-            .pin
-            .as_deref()
-            .map(PinSpec::parse)
-            .transpose()
-            .map_err(|e| ConfigError::Argument(e.to_string()))?;
+        let pin = self.pin.as_deref().map(PinPlan::parse).transpose().map_err(ConfigError::Argument)?;
         let wait =
             WaitStrategy::parse(&self.wait).map_err(|e| ConfigError::Argument(format!("--wait: {e}")))?;
         let transport = TransportKind::parse(&self.transport)
@@ -155,6 +157,48 @@ impl ProcessArgs {
             incarnation: self.incarnation,
             parent_pid: self.parent_pid,
         })
+    }
+}
+
+/// Where each process is pinned.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum PinPlan {
+    /// The same CPU set (or "same") for all three.
+    All(PinSpec),
+    /// One CPU set per process; processes not named stay unpinned.
+    PerRole(Vec<(Role, PinSpec)>),
+}
+
+impl PinPlan {
+    /// Parses `--pin`: `same`, `0`, `0,1`, `0-1`, or `plant=0,detector=1,controller=1`.
+    pub fn parse(value: &str) -> Result<Self, String> {
+        if !value.contains('=') {
+            return PinSpec::parse(value).map(PinPlan::All).map_err(|e| e.to_string());
+        }
+        let mut per = Vec::new();
+        for item in value.split(',') {
+            let (role, cpus) = item.split_once('=').ok_or_else(|| {
+                format!("invalid --pin value {value:?}: {item:?} is not role=CPU (e.g. plant=0,detector=1,controller=1)")
+            })?;
+            let role = Role::parse(role.trim()).ok_or_else(|| {
+                format!(
+                    "invalid --pin value {value:?}: unknown process {role:?} (plant, detector or controller)"
+                )
+            })?;
+            if per.iter().any(|(r, _)| *r == role) {
+                return Err(format!("invalid --pin value {value:?}: {} is pinned twice", role.name()));
+            }
+            per.push((role, PinSpec::parse(cpus).map_err(|e| e.to_string())?));
+        }
+        Ok(PinPlan::PerRole(per))
+    }
+
+    /// The CPU set for `role`, if it is pinned.
+    pub fn for_role(&self, role: Role) -> Option<&PinSpec> {
+        match self {
+            PinPlan::All(s) => Some(s),
+            PinPlan::PerRole(v) => v.iter().find(|(r, _)| *r == role).map(|(_, s)| s),
+        }
     }
 }
 
@@ -218,7 +262,7 @@ pub fn prepare(config: &ProcessConfig, role: Role) -> Vec<String> {
     if let Err(e) = rt::set_timer_slack_ns(1) {
         warnings.push(format!("timer slack: {e}"));
     }
-    if let Some(pin) = &config.pin {
+    if let Some(pin) = config.pin.as_ref().and_then(|p| p.for_role(role)) {
         let allowed = rt::current_affinity().unwrap_or_default();
         match pin
             .resolve(&allowed)
@@ -243,4 +287,24 @@ pub fn prepare(config: &ProcessConfig, role: Role) -> Vec<String> {
         eprintln!("warning: {}: {w}", role.name());
     }
     warnings
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pin_plans_parse() {
+        assert_eq!(PinPlan::parse("same").unwrap(), PinPlan::All(PinSpec::Same));
+        assert_eq!(PinPlan::parse("0,1").unwrap(), PinPlan::All(PinSpec::Cpus(vec![0, 1])));
+        let p = PinPlan::parse("plant=0,detector=1,controller=1").unwrap();
+        assert_eq!(p.for_role(Role::Plant), Some(&PinSpec::Cpus(vec![0])));
+        assert_eq!(p.for_role(Role::Controller), Some(&PinSpec::Cpus(vec![1])));
+        let p = PinPlan::parse("detector=0-1").unwrap();
+        assert_eq!(p.for_role(Role::Plant), None);
+        for bad in ["plant=0,plant=1", "pump=0", "plant", "plant=x", "banana"] {
+            let e = PinPlan::parse(bad).unwrap_err();
+            assert!(e.contains("--pin"), "{bad}: {e}");
+        }
+    }
 }

@@ -98,6 +98,7 @@ pub fn run(args: ReproduceArgs) -> CmdResult {
             "tolerance": opts.rtol,
             "seconds": seconds,
             "integrator_steps": result.steps,
+            "abnormal_runs": result.abnormal_runs,
         });
         if let Some((max, moved)) = &convergence {
             let moved: Vec<_> = moved
@@ -113,6 +114,12 @@ pub fn run(args: ReproduceArgs) -> CmdResult {
         println!("{}", serde_json::to_string_pretty(&v)?);
     } else {
         print_tables(&result.rows, &opts, &described, seconds, result.steps);
+        if result.abnormal_runs > 0 {
+            println!(
+                "warning: {} of {} runs stopped early (diverged, Zeno or step limit); their events up to there are counted",
+                result.abnormal_runs, result.runs
+            );
+        }
         if let Some((max, moved)) = &convergence {
             println!(
                 "convergence: halving the tolerance to {:e} changes no cell by more than {:.2} %",

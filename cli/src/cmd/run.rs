@@ -29,6 +29,9 @@ pub struct RunArgs {
     /// Tick rate in Hz (default: the scenario's, usually 1000).
     #[arg(long)]
     pub rate: Option<f64>,
+    /// Real-time factor: simulated seconds per wall-clock second (default: the scenario's, 1).
+    #[arg(long)]
+    pub realtime_factor: Option<f64>,
     /// realtime (paced by CLOCK_MONOTONIC) or lockstep (as fast as possible, equal to `sim` bit for bit).
     #[arg(long, value_enum, default_value = "realtime")]
     pub mode: Mode,
@@ -112,7 +115,10 @@ pub fn run(args: RunArgs) -> CmdResult {
 /// supervisor at every poll while the run goes on (the soak test kills
 /// processes from there).
 pub fn launch(args: &RunArgs, on_poll: &mut dyn FnMut(&mut Supervisor)) -> Result<RunOutcome, Failure> {
-    let scenario = load_scenario(args.scenario.as_deref(), args.duration, args.rate)?;
+    let mut scenario = load_scenario(args.scenario.as_deref(), args.duration, args.rate)?;
+    if let Some(f) = args.realtime_factor {
+        scenario.set_realtime_factor(f).map_err(bad_input)?;
+    }
     let run_id = match &args.run_id {
         Some(r) => RunId::new(r).map_err(|e| bad_input(anyhow!("--run-id: {e}")))?,
         None => RunId::unique("run").map_err(|e| anyhow!("making a run id: {e}"))?,

@@ -6,6 +6,7 @@ use anyhow::anyhow;
 use clap::Args;
 use etcosim_core::closed_loop::{GridOptions, SimOutcome, simulate_grid};
 use etcosim_core::metrics::{L2Check, interval_stats, l2_certificate, tau_bound};
+
 use etcosim_core::report::{Divergence, L2Summary, Report};
 use etcosim_core::scenario::{DEFAULT_SCENARIO, Scenario};
 use etcosim_runtime::duration::{Seconds, parse_duration};
@@ -31,6 +32,10 @@ pub struct SimArgs {
     /// Do not write plots.
     #[arg(long)]
     pub no_plots: bool,
+    /// Horizons (s) at which to report samples and minimum inter-event time,
+    /// comma-separated (default: 10, 30, 100 where they fit, and the duration).
+    #[arg(long, value_delimiter = ',')]
+    pub horizons: Vec<f64>,
     /// Print report.json to stdout instead of the summary.
     #[arg(long)]
     pub json: bool,
@@ -81,7 +86,7 @@ pub fn base_report(s: &Scenario, mode: &str, event_times: &[f64], ticks: u64) ->
         ticks,
         events: interval_stats(event_times, f64::MAX).into(),
         x0: s.x0.clone(),
-        tau_bound_s: tau_bound(s, &s.loop_model().plant),
+        tau_bound_s: tau_bound(s),
         ..Report::default()
     }
 }
@@ -104,6 +109,30 @@ pub fn run(args: SimArgs) -> CmdResult {
     let n = s.plant.n();
     report.x_end = out.x_end.as_slice()[..n].to_vec();
     add_l2(&mut report, &s, out.z_energy, out.w_energy);
+    let mut horizons: Vec<f64> = if args.horizons.is_empty() {
+        [10.0, 30.0, 100.0]
+            .into_iter()
+            .filter(|h| *h < s.timing.duration_s)
+            .chain([s.timing.duration_s])
+            .collect()
+    } else {
+        args.horizons.clone()
+    };
+    if let Some(h) = horizons.iter().find(|h| !(**h > 0.0 && **h <= s.timing.duration_s)) {
+        return Err(bad_input(anyhow!(
+            "--horizons: {h} is not in (0, {}] s (the duration)",
+            s.timing.duration_s
+        )));
+    }
+    horizons.sort_by(f64::total_cmp);
+    let by_horizon: Vec<_> = horizons
+        .iter()
+        .map(|h| {
+            let st = interval_stats(&times, *h + 1e-9 * h.max(1.0));
+            serde_json::json!({"horizon_s": h, "samples": st.count, "min_interval_s": st.min_interval, "mean_interval_s": st.mean_interval})
+        })
+        .collect();
+    report.extra.insert("events_by_horizon".into(), serde_json::Value::Array(by_horizon));
     if args.localize {
         report.extra.insert("localized".into(), serde_json::Value::Bool(true));
     }

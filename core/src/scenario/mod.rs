@@ -543,6 +543,19 @@ impl Scenario {
         Ok(())
     }
 
+    /// Sets the real-time factor (from `--realtime-factor`), checking its range.
+    pub fn set_realtime_factor(&mut self, factor: f64) -> Result<(), ScenarioError> {
+        if !(factor.is_finite() && factor > 0.0 && factor <= limits::MAX_REALTIME_FACTOR) {
+            return Err(ScenarioError::new(
+                "--realtime-factor",
+                fmt_num(factor),
+                format!("a factor in (0, {}]", limits::MAX_REALTIME_FACTOR),
+            ));
+        }
+        self.timing.realtime_factor = factor;
+        Ok(())
+    }
+
     /// The initial state as a padded vector.
     pub fn x0_state(&self) -> State {
         state_from(&self.x0)
