@@ -6,9 +6,9 @@
 //! go on. The rule is [`etcosim_core::closed_loop::DetectorStep`], the same
 //! code `sim` runs.
 
-use etcosim_core::closed_loop::DetectorStep;
+use etcosim_core::closed_loop::{DetectorStep, Event};
 use etcosim_core::wire::{
-    EventSample, FLAG_EVENT, FLAG_HELLO, FLAG_LAST, StateSample, Verdict, pack, run_id_hash,
+    EventSample, FLAG_EVENT, FLAG_HELLO, FLAG_LAST, HopStamps, StateSample, Verdict, pack, run_id_hash,
 };
 use etcosim_core::{MAX_STATE, State};
 use etcosim_ipc::clock::now_ns;
@@ -97,6 +97,7 @@ fn detect<T: Transport>(
         (Inbox::default(), Outbox::default(), Outbox::default());
     let mut plant_to_detector = LatencyHistogram::new();
     let mut ended = false;
+    let mut pending: Option<(Event, u64, HopStamps, usize)> = None;
     let mut rss = RssSampler::new(part.started_ns);
     let incarnation = config.incarnation;
     'run: loop {
@@ -108,6 +109,9 @@ fn detect<T: Transport>(
             if s.header.flags & FLAG_LAST != 0 {
                 ended = true;
                 break 'run;
+            }
+            if let Some((e, seq, st, n)) = pending.take() {
+                write_event_record(&mut records, &e, seq, &st, n)?;
             }
             state_in.accept_from(s.header.incarnation, s.header.seq);
             live.set(Counter::StateReceived, state_in.received());
@@ -137,22 +141,9 @@ fn detect<T: Transport>(
                 if reached == 0 {
                     event_out.missed();
                 }
-                let w = records.row();
-                write!(
-                    w,
-                    "{},{},{:?},{},{},{},{},",
-                    e.index,
-                    e.tick,
-                    e.t,
-                    s.header.seq,
-                    stamps.state_sent_ns,
-                    stamps.state_received_ns,
-                    stamps.event_sent_ns
-                )?;
-                write_vector(w, &e.x.as_slice()[..n])?;
-                writeln!(w)?;
-                // Events are rare: flush each one so a kill -9 loses none.
-                records.flush()?;
+                // Written with the next sample, not now: with the three on one
+                // core, work done here delays the controller's wake-up.
+                pending = Some((*e, s.header.seq, stamps, n));
                 live.set(Counter::EventSent, event_out.sent());
             }
             if lockstep {
@@ -179,6 +170,9 @@ fn detect<T: Transport>(
             WaitResult::Shutdown => break,
         }
     }
+    if let Some((e, seq, st, n)) = pending.take() {
+        write_event_record(&mut records, &e, seq, &st, n)?;
+    }
     // Pass the end marker on so the controller drains and stops too.
     let _ = send_end(&mut event_tx, run_hash, 0);
     records.flush()?;
@@ -189,4 +183,24 @@ fn detect<T: Transport>(
     part.counters.insert("event_unreceived".into(), event_out.unreceived());
     part.put_histogram("plant_to_detector", &plant_to_detector);
     if ended { Ok(()) } else { Err(DetectorError::Interrupted) }
+}
+
+/// One row of `detector-events-<incarnation>.csv`, flushed at once (a kill -9
+/// loses no event that was written).
+fn write_event_record(
+    records: &mut RecordWriter,
+    e: &Event,
+    state_seq: u64,
+    st: &HopStamps,
+    n: usize,
+) -> std::io::Result<()> {
+    let w = records.row();
+    write!(
+        w,
+        "{},{},{:?},{},{},{},{},",
+        e.index, e.tick, e.t, state_seq, st.state_sent_ns, st.state_received_ns, st.event_sent_ns
+    )?;
+    write_vector(w, &e.x.as_slice()[..n])?;
+    writeln!(w)?;
+    records.flush()
 }

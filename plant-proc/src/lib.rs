@@ -248,8 +248,13 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
         for k in first_tick..ticks {
             let dk = deadline(k);
             if realtime {
-                let _ = sleep_until_ns(dk);
-                let woke = now_ns();
+                // Usually the wait for updates already ran up to this deadline;
+                // only sleep (absolute, TIMER_ABSTIME) for what is left.
+                let mut woke = now_ns();
+                if woke < dk {
+                    let _ = sleep_until_ns(dk);
+                    woke = now_ns();
+                }
                 self.timer_lateness.record(woke.saturating_sub(dk).max(1));
                 if woke > deadline(k + 1) {
                     self.overruns += 1;
@@ -266,13 +271,9 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
                 return Err(PlantError::Diverged { tick: k, t: self.plant.time() });
             }
             self.save_checkpoint(start, period);
-            let reached = self.publish_state(k)?;
-            // The loop is broken while the detector or the controller is down:
-            // the plant holds u and counts the tick as stale.
-            let stale = reached == 0 || (realtime && self.control_rx.sender_count().unwrap_or(0) == 0);
-            if stale {
-                self.stale_ticks += 1;
-            }
+            // Everything else of the tick is done before the state goes out: with
+            // the three on one core, work after the send delays the detector.
+            let controller_gone = realtime && self.control_rx.sender_count().unwrap_or(0) == 0;
             if k % traj_every == 0 {
                 self.write_trajectory_row()?;
                 if (k / traj_every).is_multiple_of(100) {
@@ -287,15 +288,21 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
                 self.live.set(Counter::RssKib, rss);
                 let _ = self.trajectory.flush();
             }
+            if let Some(log) = &mut self.hlog {
+                log.maybe_flush(now_ns(), &mut self.loop_latency)?;
+            }
+            self.publish_counters(k);
+            let reached = self.publish_state(k)?;
+            // The loop is broken while the detector or the controller is down:
+            // the plant holds u and counts the tick as stale.
+            if reached == 0 || controller_gone {
+                self.stale_ticks += 1;
+            }
             if realtime {
                 self.collect_updates(k, dk, period, deadline(k + 1))?;
                 self.note_greetings()?;
             } else {
                 self.lockstep_reply(k)?;
-            }
-            self.publish_counters(k + 1);
-            if let Some(log) = &mut self.hlog {
-                log.maybe_flush(now_ns(), &mut self.loop_latency)?;
             }
         }
         // The last tick's interval, so the run ends at t = duration.
@@ -364,6 +371,7 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
     fn publish_counters(&self, ticks: u64) {
         let l = &self.live;
         l.set(Counter::Ticks, ticks);
+        l.set(Counter::UpdatedNs, now_ns());
         l.set(Counter::StateSent, self.state_out.sent());
         l.set(Counter::ControlReceived, self.control_in.received());
         l.set(Counter::VerdictReceived, self.verdict_in.received());

@@ -43,7 +43,7 @@ pub const DETECTOR_EVENTS_HEADER: &str =
     "index,tick,t,state_seq,state_sent_ns,state_received_ns,event_sent_ns,x";
 
 /// Header of the plant's control records.
-pub const PLANT_CONTROLS_HEADER: &str = "index,state_tick,applied_tick,fraction,state_sent_ns,state_received_ns,event_sent_ns,event_received_ns,control_sent_ns,control_received_ns,u";
+pub const PLANT_CONTROLS_HEADER: &str = "detector_incarnation,index,state_tick,applied_tick,fraction,state_sent_ns,state_received_ns,event_sent_ns,event_received_ns,control_sent_ns,control_received_ns,u";
 
 /// Writes a vector as `;`-separated shortest round-trip floats (one CSV field).
 pub fn write_vector<W: Write>(w: &mut W, v: &[f64]) -> io::Result<()> {
