@@ -80,16 +80,25 @@ pub const OTHER_CHANNEL_BUFFER: usize = 16;
 /// THE function that holds every service setting; all processes and all
 /// transports take their settings from here.
 ///
-/// The four loop channels ([`Channel`]) get 256-message buffers; any other
-/// channel name (benchmarks) gets [`OTHER_CHANNEL_BUFFER`].
+/// The loop channels ([`Channel`]) get 256-message buffers, except the
+/// state channel, which gets [`STATE_CHANNEL_BUFFER`]; any other channel
+/// name (benchmarks) gets [`OTHER_CHANNEL_BUFFER`].
 pub fn channel_settings(channel: &str) -> ChannelSettings {
-    let is_loop_channel = Channel::ALL.iter().any(|c| c.name() == channel);
-    if is_loop_channel {
+    if channel == Channel::State.name() {
+        ChannelSettings { buffer: STATE_CHANNEL_BUFFER, ..LOOP_CHANNEL }
+    } else if Channel::ALL.iter().any(|c| c.name() == channel) {
         LOOP_CHANNEL
     } else {
         ChannelSettings { buffer: OTHER_CHANNEL_BUFFER, ..LOOP_CHANNEL }
     }
 }
+
+/// Buffer of the state channel: after a host stall the plant catches up with
+/// back-to-back ticks, and on a shared core the detector may not run until
+/// the burst is over. 4096 samples hold a 200 ms stall at 20 kHz (measured:
+/// a 99 ms stall at 20 kHz overflowed 256 slots by 3582 samples); 1.2 MB of
+/// shared memory per subscriber.
+pub const STATE_CHANNEL_BUFFER: usize = 4096;
 
 #[cfg(test)]
 mod tests {
@@ -104,5 +113,6 @@ mod tests {
             assert!(s.max_notifiers >= s.max_publishers && s.max_listeners >= s.max_subscribers);
         }
         assert_eq!(channel_settings("ping").buffer, OTHER_CHANNEL_BUFFER);
+        assert_eq!(channel_settings("state").buffer, STATE_CHANNEL_BUFFER);
     }
 }

@@ -258,6 +258,12 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
                 self.timer_lateness.record(woke.saturating_sub(dk).max(1));
                 if woke > deadline(k + 1) {
                     self.overruns += 1;
+                    // Catching up after a stall: let the detector (same core,
+                    // possibly the same priority) take what is queued.
+                    // SAFETY: sched_yield has no preconditions.
+                    unsafe {
+                        libc::sched_yield();
+                    }
                 }
             }
             if stopping() {

@@ -128,6 +128,22 @@ impl LatencyHistogram {
         Self::from_bytes(&bytes)
     }
 
+    /// Log-spaced buckets `(low, high, count)` in ns (factor 1.25 from 1 µs),
+    /// the empty ones left out, for log-count histogram plots.
+    pub fn log_buckets(&self) -> Vec<(f64, f64, u64)> {
+        if self.hist.is_empty() {
+            return Vec::new();
+        }
+        self.hist
+            .iter_log(1000, 1.25)
+            .filter(|v| v.count_since_last_iteration() > 0)
+            .map(|v| {
+                let hi = v.value_iterated_to() as f64;
+                (hi / 1.25, hi, v.count_since_last_iteration())
+            })
+            .collect()
+    }
+
     /// Percentile curve `(percentile in %, value in ns)` for plots, five points
     /// per halving of the distance to 100 %.
     pub fn percentile_curve(&self) -> Vec<(f64, f64)> {

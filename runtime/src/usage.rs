@@ -31,7 +31,8 @@ pub fn current() -> Usage {
     Usage {
         user_s: if ok { tv(ru.ru_utime) } else { 0.0 },
         system_s: if ok { tv(ru.ru_stime) } else { 0.0 },
-        max_rss_kib: if ok { ru.ru_maxrss.max(0) as u64 } else { 0 },
+        // Not ru_maxrss: across fork + exec it keeps the parent's peak.
+        max_rss_kib: peak_rss_kib().unwrap_or(if ok { ru.ru_maxrss.max(0) as u64 } else { 0 }),
         rss_kib: rss_kib().unwrap_or(0),
     }
 }
@@ -40,6 +41,16 @@ pub fn current() -> Usage {
 pub fn rss_kib() -> Option<u64> {
     let text = std::fs::read_to_string("/proc/self/statm").ok()?;
     parse_statm_rss_pages(&text).map(|pages| pages * page_size_kib())
+}
+
+/// Peak resident set size in KiB of this process alone (`VmHWM` in `/proc/self/status`).
+pub fn peak_rss_kib() -> Option<u64> {
+    parse_status_kib(&std::fs::read_to_string("/proc/self/status").ok()?, "VmHWM:")
+}
+
+/// A `kB` field of `/proc/<pid>/status`.
+pub fn parse_status_kib(text: &str, field: &str) -> Option<u64> {
+    text.lines().find_map(|l| l.strip_prefix(field)).and_then(|v| v.split_whitespace().next()?.parse().ok())
 }
 
 /// Resident pages (second field) of a `statm` line.
@@ -61,6 +72,8 @@ mod tests {
     fn statm_parsing() {
         assert_eq!(parse_statm_rss_pages("1000 250 30 1 0 100 0\n"), Some(250));
         assert_eq!(parse_statm_rss_pages(""), None);
+        assert_eq!(parse_status_kib("Name:\tx\nVmHWM:\t  10240 kB\nVmRSS: 9000 kB\n", "VmHWM:"), Some(10240));
+        assert_eq!(parse_status_kib("Name: x\n", "VmHWM:"), None);
     }
 
     #[test]

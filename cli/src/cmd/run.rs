@@ -275,23 +275,11 @@ pub fn assemble(
         let latency: Vec<LatencySeries> = merge::HOPS
             .iter()
             .filter_map(|(hop, _)| hists.get(*hop).filter(|h| !h.is_empty()).map(|h| (hop, h)))
-            .map(|(hop, h)| (hop.to_string(), h.percentile_curve(), buckets(h)))
+            .map(|(hop, h)| (hop.to_string(), h.percentile_curve(), h.log_buckets()))
             .collect();
         plots::run_plots(dir, scenario, &series, &latency)?;
     }
     Ok(report)
-}
-
-/// Log-spaced buckets of a histogram for the log-count plot.
-fn buckets(h: &etcosim_runtime::latency::LatencyHistogram) -> Vec<(f64, f64, u64)> {
-    h.inner()
-        .iter_log(1000, 1.25)
-        .filter(|v| v.count_since_last_iteration() > 0)
-        .map(|v| {
-            let hi = v.value_iterated_to() as f64;
-            (hi / 1.25, hi, v.count_since_last_iteration())
-        })
-        .collect()
 }
 
 /// Prints the human summary of a process run.

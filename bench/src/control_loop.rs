@@ -1,0 +1,1044 @@
+//! Part 2, `loop`: the real plant → detector → controller → plant loop.
+//!
+//! - **iceoryx2** and **Unix sockets**: the three processes exactly as
+//!   `etcosim run` starts them ([`etcosim::cmd::run::launch`]; this binary
+//!   answers the launcher's `__role` re-execution), with `--transport
+//!   iceoryx2|uds`;
+//! - **crossbeam**: the same three process libraries
+//!   (`plant_proc::run_with` etc.) as three threads over one
+//!   [`LocalTransport`], in a child process of their own
+//!   (`bench __crossbeam-loop`), so their CPU time and memory are theirs
+//!   alone. Threads are pinned and prioritised exactly as the processes
+//!   are (`etcosim_runtime::config::prepare`).
+//!
+//! Rules: **every tick** — Example 1 with a periodic rule whose period is
+//! half a tick, so every state sample triggers an event, an update and a
+//! control message (the worst case); **paper** — the built-in
+//! `example1-static` (the paper's Section 3 rule, an event every ~250 ms:
+//! the typical case, whose few events find the detector's and
+//! controller's paths cold).
+//!
+//! Per run: loop latency (state published → update received at the
+//! plant), the three hop latencies, timer lateness (actual minus scheduled
+//! wake-up of the plant's absolute-deadline sleep, like cyclictest),
+//! overruns, CPU time per process (% of one core over the run's wall time)
+//! and peak resident memory. The headline configuration is all three
+//! pinned to one core (`--pin same`) with blocking waits under
+//! SCHED_OTHER; variants add SCHED_FIFO (`--rt-priority`, rising along the
+//! chain) and unpinned runs. A bare timer loop (no IPC at all) at each
+//! rate gives the floor that overruns and lateness should be read against:
+//! on this VM the host stalls the guest for milliseconds now and then.
+
+use std::collections::BTreeMap;
+use std::fmt::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, anyhow, bail};
+use etcosim::cmd::run::{RunArgs, launch};
+use etcosim_core::report::LatencySummary;
+use etcosim_core::wire::StateSample;
+use etcosim_ipc::clock::{now_ns, sleep_until_ns};
+use etcosim_ipc::{LocalTransport, RunId, TransportKind};
+use etcosim_runtime::config::{Role, prepare};
+use etcosim_runtime::latency::LatencyHistogram;
+use etcosim_runtime::part::{ProcessPart, read_parts};
+use serde::Serialize;
+use serde_json::{Map, Value, json};
+
+use crate::cli::{CrossbeamLoopArgs, Plan};
+use crate::machine::{Machine, thread_cpu_ns};
+use crate::output::{OutputDir, progress};
+use crate::results::{BenchTransport, Part, Placement, Row};
+use crate::tables::{self, us};
+
+/// The metrics of a loop run, in table order, with the role whose part holds each histogram.
+pub const METRICS: [(&str, &str); 5] = [
+    ("loop", "plant"),
+    ("plant_to_detector", "detector"),
+    ("detector_to_controller", "controller"),
+    ("controller_to_plant", "plant"),
+    ("timer_lateness", "plant"),
+];
+
+/// Which triggering rule the loop runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Rule {
+    /// An event on every tick (periodic rule, period half a tick): the worst case.
+    EveryTick,
+    /// The paper's Section 3 rule (`example1-static`): the typical case.
+    Paper,
+}
+
+impl Rule {
+    /// `"every-tick"` or `"paper"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Rule::EveryTick => "every-tick",
+            Rule::Paper => "paper",
+        }
+    }
+
+    /// For table headers.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Rule::EveryTick => {
+                "every tick (Example 1, periodic rule with period h/2: an event per state sample)"
+            }
+            Rule::Paper => {
+                "the paper's (example1-static, Section 3 rule |e| ≥ |x|/3: an event every ~250 ms)"
+            }
+        }
+    }
+}
+
+/// One loop run to measure.
+#[derive(Clone, Debug)]
+pub struct LoopSpec {
+    /// Transport.
+    pub transport: BenchTransport,
+    /// Rule.
+    pub rule: Rule,
+    /// Tick rate, Hz.
+    pub rate_hz: u32,
+    /// Run length, s.
+    pub duration_s: f64,
+    /// Same core (`--pin same`) or unpinned.
+    pub placement: Placement,
+    /// SCHED_FIFO base priority, or SCHED_OTHER.
+    pub rt_priority: Option<i32>,
+    /// Keep this CPU from idling during the run with a SCHED_IDLE spinner
+    /// (it yields at once to any other task): shows what the vCPU's
+    /// wake-from-idle costs the loop.
+    pub awake_cpu: Option<usize>,
+}
+
+impl LoopSpec {
+    /// `SCHED_OTHER` or `SCHED_FIFO 50/51/52`, plus `, core kept awake` with the spinner.
+    pub fn sched(&self) -> String {
+        let base = match self.rt_priority {
+            None => "SCHED_OTHER".to_string(),
+            Some(p) => format!("SCHED_FIFO {}/{}/{}", p, p + 1, p + 2),
+        };
+        if self.awake_cpu.is_some() { format!("{base}, core kept awake") } else { base }
+    }
+
+    /// Short form for ids: `other`, `fifo`, `fifo-awake`.
+    pub fn sched_slug(&self) -> String {
+        let base = if self.rt_priority.is_some() { "fifo" } else { "other" };
+        if self.awake_cpu.is_some() { format!("{base}-awake") } else { base.to_string() }
+    }
+}
+
+/// The bare-timer baseline at one rate: an absolute-deadline
+/// `clock_nanosleep` loop with no IPC, pinned to the first CPU.
+#[derive(Clone, Debug, Serialize)]
+pub struct TimerBaseline {
+    /// Rate, Hz.
+    pub rate_hz: u32,
+    /// Scheduler policy.
+    pub sched: String,
+    /// Ticks run.
+    pub ticks: u64,
+    /// Ticks that woke after the next deadline.
+    pub overruns: u64,
+    /// Lateness percentiles, ns.
+    pub lateness_ns: LatencySummary,
+    /// The `.hgrm` file.
+    pub hgrm: String,
+}
+
+/// The loop runs the plan asks for: headline first, then variants.
+pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
+    let mut v = Vec::new();
+    for rule in [Rule::EveryTick, Rule::Paper] {
+        for &rate_hz in &plan.rates {
+            for transport in BenchTransport::ALL {
+                v.push(LoopSpec {
+                    transport,
+                    rule,
+                    rate_hz,
+                    duration_s: plan.loop_duration_s,
+                    placement: Placement::SameCore,
+                    rt_priority: None,
+                    awake_cpu: None,
+                });
+            }
+        }
+    }
+    if plan.variants {
+        for (placement, rt) in [(Placement::SameCore, Some(plan.rt_priority)), (Placement::Unpinned, None)] {
+            for rate_hz in plan.variant_rates() {
+                for transport in BenchTransport::ALL {
+                    v.push(LoopSpec {
+                        transport,
+                        rule: Rule::EveryTick,
+                        rate_hz,
+                        duration_s: plan.variant_duration_s,
+                        placement,
+                        rt_priority: rt,
+                        awake_cpu: None,
+                    });
+                }
+            }
+        }
+        // The best case: SCHED_FIFO with the core kept from idling, at the first variant rate.
+        for rate_hz in plan.variant_rates().into_iter().take(1) {
+            for transport in BenchTransport::ALL {
+                v.push(LoopSpec {
+                    transport,
+                    rule: Rule::EveryTick,
+                    rate_hz,
+                    duration_s: plan.variant_duration_s,
+                    placement: Placement::SameCore,
+                    rt_priority: Some(plan.rt_priority),
+                    awake_cpu: Some(plan.first_cpu),
+                });
+            }
+        }
+    }
+    v
+}
+
+/// A SCHED_IDLE thread spinning on one CPU so that it never idles (the
+/// kernel runs it only when nothing else wants the CPU, and preempts it at
+/// once when something does). Bounded: it stops when told or dropped, and
+/// on its own after `max_s`.
+struct AwakeSpinner {
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    handle: Option<std::thread::JoinHandle<u64>>,
+}
+
+impl AwakeSpinner {
+    fn start(cpu: usize, max_s: f64) -> Result<Self> {
+        use std::sync::atomic::{AtomicBool, Ordering};
+        let stop = std::sync::Arc::new(AtomicBool::new(false));
+        let flag = stop.clone();
+        let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+        let handle = std::thread::spawn(move || {
+            let setup =
+                etcosim_ipc::rt::pin_current_thread(&[cpu]).map_err(|e| e.to_string()).and_then(|()| {
+                    let param = libc::sched_param { sched_priority: 0 };
+                    // SAFETY: pid 0 is the calling thread; `param` is a valid sched_param.
+                    match unsafe { libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) } {
+                        0 => Ok(()),
+                        _ => Err(format!(
+                            "sched_setscheduler(SCHED_IDLE): {}",
+                            std::io::Error::last_os_error()
+                        )),
+                    }
+                });
+            let ok = setup.is_ok();
+            let _ = ready_tx.send(setup);
+            if !ok {
+                return 0;
+            }
+            let cpu0 = thread_cpu_ns();
+            let end = now_ns() + (max_s * 1e9) as u64;
+            let mut n = 0u64;
+            while !flag.load(Ordering::Relaxed) {
+                std::hint::spin_loop();
+                n += 1;
+                if n.is_multiple_of(4096) && now_ns() > end {
+                    break;
+                }
+            }
+            thread_cpu_ns().saturating_sub(cpu0)
+        });
+        match ready_rx.recv() {
+            Ok(Ok(())) => Ok(AwakeSpinner { stop, handle: Some(handle) }),
+            Ok(Err(e)) => {
+                let _ = handle.join();
+                bail!("keeping CPU {cpu} awake: {e}")
+            }
+            Err(_) => bail!("the awake spinner thread died"),
+        }
+    }
+
+    /// Stops the spinner; returns its CPU time in ns.
+    fn stop(mut self) -> u64 {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        self.handle.take().and_then(|h| h.join().ok()).unwrap_or(0)
+    }
+}
+
+impl Drop for AwakeSpinner {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+/// Runs every loop row and the bare-timer baselines.
+pub fn run(plan: &Plan, machine: &Machine, out: &OutputDir) -> Result<(Vec<Row>, Vec<TimerBaseline>)> {
+    let specs = specs(plan);
+    let tmp;
+    let scratch: PathBuf = if plan.keep_runs {
+        out.root().join("runs")
+    } else {
+        tmp = tempfile::Builder::new()
+            .prefix("etcosim-bench-loop-")
+            .tempdir()
+            .context("creating a scratch folder")?;
+        tmp.path().to_path_buf()
+    };
+    std::fs::create_dir_all(&scratch).with_context(|| format!("creating {}", scratch.display()))?;
+    let bar = progress(specs.len() as u64 + plan.rates.len() as u64, "loop");
+    let mut rows = Vec::new();
+    for spec in &specs {
+        if etcosim_ipc::shutdown::shutdown_requested() {
+            break;
+        }
+        bar.set_message(format!(
+            "{} {} {} Hz {} {}",
+            spec.transport.name(),
+            spec.rule.name(),
+            spec.rate_hz,
+            spec.placement.name(),
+            spec.sched()
+        ));
+        rows.extend(measure(spec, &scratch));
+        bar.inc(1);
+    }
+    let mut timers = Vec::new();
+    let (cpu, _) = machine.cpu_pair();
+    for &rate in &plan.rates {
+        if etcosim_ipc::shutdown::shutdown_requested() {
+            break;
+        }
+        bar.set_message(format!("bare timer {rate} Hz"));
+        let mut polices = vec![None];
+        if plan.variants && plan.variant_rates().contains(&rate) {
+            polices.push(Some(plan.rt_priority));
+        }
+        for fifo in polices {
+            match bare_timer(rate, plan.timer_duration_s, fifo, cpu) {
+                Ok((hist, ticks, overruns)) => {
+                    let sched = fifo.map_or("SCHED_OTHER".to_string(), |p| format!("SCHED_FIFO {p}"));
+                    let name =
+                        format!("timer-bare-{rate}hz-{}", if fifo.is_some() { "fifo" } else { "other" });
+                    let hgrm = out.write_hgrm(&name, &hist)?;
+                    timers.push(TimerBaseline {
+                        rate_hz: rate,
+                        sched,
+                        ticks,
+                        overruns,
+                        lateness_ns: hist.summary(),
+                        hgrm,
+                    });
+                }
+                Err(e) => eprintln!("warning: bare timer at {rate} Hz: {e:#}"),
+            }
+        }
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    Ok((rows, timers))
+}
+
+/// The scenario file of the every-tick rule at `rate` (written into `dir`).
+fn every_tick_scenario(dir: &Path, rate: u32, duration_s: f64) -> Result<PathBuf> {
+    let path = dir.join(format!("every-tick-{rate}hz.toml"));
+    let text = format!(
+        "name = \"every-tick-{rate}hz\"\n\
+         description = \"Example 1 with an event on every tick (periodic rule, period half a tick): the loop's worst case\"\n\
+         [plant]\nmodel = \"example1\"\n\
+         [rule]\nkind = \"periodic\"\nperiod_s = {period:e}\n\
+         [timing]\nrate_hz = {rate}\nduration_s = {duration_s}\n",
+        period = 0.5 / rate as f64
+    );
+    std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
+    Ok(path)
+}
+
+/// What one loop run produced, whichever transport.
+#[derive(Debug, Default)]
+struct LoopOutcome {
+    hists: BTreeMap<String, LatencyHistogram>,
+    hlog: Option<String>,
+    ticks: u64,
+    overruns: u64,
+    events: u64,
+    lost: u64,
+    /// role → {cpu_percent, cpu_s, max_rss_kib}
+    processes: Map<String, Value>,
+    cpu_percent: f64,
+    wall_s: f64,
+    /// The run's own error, if it reported one.
+    failed: Option<String>,
+    warnings: Vec<String>,
+}
+
+/// The histograms of the parts in `dir`.
+fn histograms(parts: &[ProcessPart]) -> BTreeMap<String, LatencyHistogram> {
+    let mut out = BTreeMap::new();
+    for (metric, role) in METRICS {
+        let mut h = LatencyHistogram::new();
+        for p in parts.iter().filter(|p| p.role == role) {
+            if let Some(x) = p.histogram(metric) {
+                h.add(&x);
+            }
+        }
+        out.insert(metric.to_string(), h);
+    }
+    out
+}
+
+/// Runs `spec` and returns its five rows (or five rows naming the failure).
+pub fn measure(spec: &LoopSpec, scratch: &Path) -> Vec<Row> {
+    let load = crate::machine::loadavg_1m();
+    let run_id = RunId::unique(&format!("bench-loop-{}", spec.transport.short()))
+        .unwrap_or_else(|_| RunId::new("bench-loop").expect("a valid literal run id"));
+    let dir = scratch.join(format!(
+        "{}-{}hz-{}-{}-{}",
+        spec.rule.name(),
+        spec.rate_hz,
+        spec.placement.slug(),
+        spec.sched_slug(),
+        spec.transport.name()
+    ));
+    let _ = std::fs::remove_dir_all(&dir);
+    let (before, procs, t0) = (crate::machine::CpuTimes::now(), crate::machine::processes(), now_ns());
+    let spinner = spec.awake_cpu.map(|cpu| AwakeSpinner::start(cpu, spec.duration_s + 60.0)).transpose();
+    let (outcome, spinner_ns) = match spinner {
+        Ok(spinner) => {
+            let outcome = match spec.transport {
+                BenchTransport::Crossbeam => run_crossbeam(spec, &run_id, scratch, &dir),
+                _ => run_processes(spec, &run_id, scratch, &dir),
+            };
+            (outcome, spinner.map_or(0, AwakeSpinner::stop))
+        }
+        Err(e) => (Err(e), 0),
+    };
+    let busy = crate::machine::CpuTimes::now().since(&before, crate::pingpong::cpus());
+    let competition = crate::machine::competition(
+        &procs,
+        &crate::machine::processes(),
+        now_ns().saturating_sub(t0) as f64 * 1e-9,
+    );
+    let _ = etcosim_ipc::cleanup::remove_run(&run_id);
+    let leftovers = etcosim_ipc::cleanup::leftover_files(Some(&run_id)).len();
+    let mut rows: Vec<Row> = METRICS
+        .iter()
+        .map(|(metric, _)| {
+            let mut r = Row::new(
+                Part::Loop,
+                metric,
+                spec.transport,
+                "block",
+                spec.placement,
+                &spec.sched(),
+                "StateSample → EventSample → ControlUpdate",
+                std::mem::size_of::<StateSample>() as u64,
+            );
+            r.rule = Some(spec.rule.name().into());
+            r.rate_hz = Some(spec.rate_hz);
+            r.extra.insert("run_id".into(), json!(run_id.as_str()));
+            r.extra.insert("duration_s".into(), json!(spec.duration_s));
+            r.extra.insert("loadavg_1m".into(), json!(load));
+            r.extra.insert("leftover_files".into(), json!(leftovers));
+            r.extra.insert("sched_slug".into(), json!(spec.sched_slug()));
+            r
+        })
+        .collect();
+    match outcome {
+        Err(e) => {
+            for r in &mut rows {
+                r.error = Some(format!("{e:#}"));
+            }
+        }
+        Ok(mut o) => {
+            let overrun_pct = if o.ticks > 0 { 100.0 * o.overruns as f64 / o.ticks as f64 } else { 0.0 };
+            for r in &mut rows {
+                r.hist = o.hists.remove(&r.metric).unwrap_or_default();
+                r.cpu_percent = Some(o.cpu_percent);
+                r.extra.insert("ticks".into(), json!(o.ticks));
+                r.extra.insert("overruns".into(), json!(o.overruns));
+                r.extra.insert("overrun_percent".into(), json!(crate::results::round3(overrun_pct)));
+                r.extra.insert("events".into(), json!(o.events));
+                r.extra.insert("messages_lost".into(), json!(o.lost));
+                r.extra.insert("processes".into(), Value::Object(o.processes.clone()));
+                r.extra.insert("wall_s".into(), json!(o.wall_s));
+                if r.hist.is_empty() && r.error.is_none() {
+                    r.error = Some(o.failed.clone().unwrap_or_else(|| "no samples".into()));
+                }
+            }
+            let main = &mut rows[0];
+            main.hlog = o.hlog.take();
+            if let Some(e) = &o.failed {
+                main.notes.push(format!("the run reported: {e}"));
+            }
+            if spec.rule == Rule::EveryTick && o.events < o.ticks {
+                main.notes.push(format!("events on {} of {} ticks (expected every tick)", o.events, o.ticks));
+            }
+            if o.lost > 0 {
+                main.notes.push(format!("{} messages lost", o.lost));
+            }
+            for w in &o.warnings {
+                main.notes.push(w.clone());
+            }
+            if leftovers > 0 {
+                main.notes.push(format!("{leftovers} iceoryx2 file(s) of the run were left behind"));
+            }
+        }
+    }
+    let elapsed_s = now_ns().saturating_sub(t0) as f64 * 1e-9;
+    let spinner_percent = if elapsed_s > 0.0 { 100.0 * spinner_ns as f64 * 1e-9 / elapsed_s } else { 0.0 };
+    if spec.awake_cpu.is_some() {
+        rows[0]
+            .extra
+            .insert("awake_spinner_cpu_percent".into(), json!(crate::results::round3(spinner_percent)));
+    }
+    // The spinner is ours: what it burned is not "other" load.
+    let busy = crate::machine::Busy { busy_percent: (busy.busy_percent - spinner_percent).max(0.0), ..busy };
+    for r in rows.iter_mut().take(1) {
+        r.record_machine_load(busy, &competition);
+    }
+    // The other metrics of the run get the numbers, not the notes again.
+    let (first, rest) = rows.split_at_mut(1);
+    for r in rest {
+        for k in [
+            "machine_busy_percent",
+            "steal_percent",
+            "other_busy_percent",
+            "competitors",
+            "foreign_realtime_tasks",
+            "awake_spinner_cpu_percent",
+        ] {
+            if let Some(v) = first[0].extra.get(k) {
+                r.extra.insert(k.into(), v.clone());
+            }
+        }
+    }
+    rows
+}
+
+/// Unwraps the launcher's failure into an error.
+fn failure(f: etcosim::Failure) -> anyhow::Error {
+    match f {
+        etcosim::Failure::BadInput(e) => e.context("the launcher rejected the arguments"),
+        etcosim::Failure::RunFailed(e) => e,
+    }
+}
+
+/// The scenario argument of `spec`.
+fn scenario_arg(spec: &LoopSpec, scratch: &Path) -> Result<String> {
+    Ok(match spec.rule {
+        Rule::EveryTick => every_tick_scenario(scratch, spec.rate_hz, spec.duration_s)?.display().to_string(),
+        Rule::Paper => "example1-static".to_string(),
+    })
+}
+
+/// The arguments every loop run gets (scenario, duration, rate, wait, out, hlog, pinning, priority).
+fn common_args(spec: &LoopSpec, scenario: String, dir: &Path) -> Vec<String> {
+    let mut a = vec![
+        "--duration".to_string(),
+        format!("{}s", spec.duration_s),
+        "--rate".into(),
+        spec.rate_hz.to_string(),
+        "--wait".into(),
+        "block".into(),
+        "--out".into(),
+        dir.display().to_string(),
+        "--hlog-interval".into(),
+        "1s".into(),
+    ];
+    a.insert(0, scenario);
+    if spec.placement == Placement::SameCore {
+        a.extend(["--pin".into(), "same".into()]);
+    }
+    if let Some(p) = spec.rt_priority {
+        a.extend(["--rt-priority".into(), p.to_string()]);
+    }
+    a
+}
+
+/// iceoryx2 or Unix sockets: three processes through the CLI's launcher.
+fn run_processes(spec: &LoopSpec, run_id: &RunId, scratch: &Path, dir: &Path) -> Result<LoopOutcome> {
+    let mut args = common_args(spec, scenario_arg(spec, scratch)?, dir);
+    args.extend([
+        "--transport".into(),
+        spec.transport.kind().name().into(),
+        "--run-id".into(),
+        run_id.as_str().into(),
+        "--no-plots".into(),
+    ]);
+    let run_args = RunArgs::from_args(&args).map_err(|e| anyhow!("bad loop arguments {args:?}: {e}"))?;
+    let outcome = launch(&run_args, &mut |_| {}).map_err(failure).context("launching the loop")?;
+    let (parts, _) = read_parts(&outcome.dir);
+    let r = &outcome.report;
+    let mut o = LoopOutcome {
+        hists: histograms(&parts),
+        hlog: std::fs::read_to_string(outcome.dir.join("loop.hlog")).ok(),
+        ticks: r.ticks,
+        overruns: r.overruns,
+        events: r.events.count as u64,
+        lost: r.messages.values().map(|m| m.lost).sum(),
+        failed: r.error.clone(),
+        wall_s: r.extra.get("wall_s").and_then(Value::as_f64).unwrap_or(0.0),
+        ..LoopOutcome::default()
+    };
+    if let Some(procs) = r.extra.get("processes").and_then(Value::as_object) {
+        for (role, p) in procs {
+            let cpu = p["cpu_percent"].as_f64().unwrap_or(0.0);
+            o.cpu_percent += cpu;
+            // Peak of the sampled resident set: the report's max_rss_kib is
+            // getrusage's ru_maxrss, which a child inherits from the process
+            // that forked it (here this benchmark) until its exec.
+            let sampled = p["rss_samples_kib"]
+                .as_array()
+                .into_iter()
+                .flatten()
+                .filter_map(|s| s[1].as_u64())
+                .chain(p["rss_kib"].as_u64())
+                .max();
+            o.processes.insert(
+                role.clone(),
+                json!({
+                    "cpu_percent": crate::results::round3(cpu),
+                    "cpu_s": p["cpu_s"],
+                    "rss_kib": sampled,
+                    "ru_maxrss_kib": p["max_rss_kib"],
+                }),
+            );
+            for w in p["warnings"].as_array().into_iter().flatten() {
+                o.warnings.push(format!("{role}: {}", w.as_str().unwrap_or_default()));
+            }
+        }
+    }
+    Ok(o)
+}
+
+/// What `__crossbeam-loop` writes next to the parts: `threads.json`.
+const THREADS_FILE: &str = "threads.json";
+
+/// Crossbeam: three threads in a `bench __crossbeam-loop` child process.
+fn run_crossbeam(spec: &LoopSpec, run_id: &RunId, scratch: &Path, dir: &Path) -> Result<LoopOutcome> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let scenario = scenario_arg(spec, scratch)?;
+    let mut args = vec!["__crossbeam-loop".to_string(), "--scenario".into()];
+    let mut rest = common_args(spec, scenario, dir);
+    args.push(rest.remove(0));
+    args.extend(rest);
+    args.extend([
+        "--transport".into(),
+        "in-process".into(),
+        "--run-id".into(),
+        run_id.as_str().into(),
+        "--mode".into(),
+        "realtime".into(),
+        "--parent-pid".into(),
+        std::process::id().to_string(),
+    ]);
+    let exe = std::env::current_exe().context("locating the bench executable")?;
+    let log = std::fs::File::create(dir.join("crossbeam.log")).context("creating crossbeam.log")?;
+    let mut child = Command::new(exe)
+        .args(&args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::from(log.try_clone()?))
+        .stderr(Stdio::from(log))
+        .spawn()
+        .context("starting the crossbeam loop process")?;
+    let limit = Instant::now() + Duration::from_secs_f64(spec.duration_s + 60.0);
+    let status = loop {
+        if let Some(s) = child.try_wait()? {
+            break s;
+        }
+        if Instant::now() > limit {
+            let _ = child.kill();
+            let _ = child.wait();
+            bail!("the crossbeam loop did not finish within {:.0} s", spec.duration_s + 60.0);
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let log_text = std::fs::read_to_string(dir.join("crossbeam.log")).unwrap_or_default();
+    let threads: Value = std::fs::read_to_string(dir.join(THREADS_FILE))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .ok_or_else(|| {
+            anyhow!("the crossbeam loop ({status}) wrote no {THREADS_FILE}: {}", log_text.trim())
+        })?;
+    let (parts, _) = read_parts(dir);
+    let plant = parts.iter().find(|p| p.role == "plant");
+    let wall_s = threads["wall_s"].as_f64().unwrap_or(0.0);
+    let mut o = LoopOutcome {
+        hists: histograms(&parts),
+        hlog: std::fs::read_to_string(dir.join("loop.hlog")).ok(),
+        ticks: plant.map_or(0, |p| p.counter("ticks")),
+        overruns: plant.map_or(0, |p| p.counter("overruns")),
+        events: parts.iter().find(|p| p.role == "detector").map_or(0, |p| p.channel("event").sent),
+        wall_s,
+        ..LoopOutcome::default()
+    };
+    let sent = |role: &str, ch: &str| parts.iter().find(|p| p.role == role).map_or(0, |p| p.channel(ch).sent);
+    let got =
+        |role: &str, ch: &str| parts.iter().find(|p| p.role == role).map_or(0, |p| p.channel(ch).received);
+    o.lost = sent("plant", "state").saturating_sub(got("detector", "state"))
+        + sent("detector", "event").saturating_sub(got("controller", "event"))
+        + sent("controller", "control").saturating_sub(got("plant", "control"));
+    for role in Role::ALL {
+        let t = &threads["threads"][role.name()];
+        let cpu_s = t["cpu_s"].as_f64().unwrap_or(0.0);
+        let pct = if wall_s > 0.0 { 100.0 * cpu_s / wall_s } else { 0.0 };
+        o.cpu_percent += pct;
+        o.processes.insert(
+            role.name().into(),
+            json!({
+                "cpu_percent": crate::results::round3(pct),
+                "cpu_s": cpu_s,
+                // One process holds all three threads: its peak RSS is shared.
+                "rss_kib": threads["vm_hwm_kib"],
+            }),
+        );
+        if let Some(e) = t["error"].as_str() {
+            o.failed.get_or_insert_with(|| format!("{}: {e}", role.name()));
+        }
+        for w in t["warnings"].as_array().into_iter().flatten() {
+            o.warnings.push(format!("{}: {}", role.name(), w.as_str().unwrap_or_default()));
+        }
+    }
+    if !status.success() && o.failed.is_none() {
+        o.failed = Some(format!("the crossbeam loop process ended with {status}: {}", log_text.trim()));
+    }
+    Ok(o)
+}
+
+/// What one thread of the crossbeam loop returns: role, part, result, CPU ns, set-up warnings.
+type ThreadRun = (Role, ProcessPart, Result<(), String>, u64, Vec<String>);
+
+/// The `bench __crossbeam-loop` child: the loop as three threads over
+/// crossbeam channels; writes the parts and `threads.json` into `--out`.
+/// Returns the process exit code.
+pub fn crossbeam_child(args: CrossbeamLoopArgs) -> std::process::ExitCode {
+    use std::process::ExitCode;
+    let config = match args.process.into_config() {
+        Ok(c) => c,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(2);
+        }
+    };
+    if config.transport != TransportKind::InProcess {
+        eprintln!("error: --transport must be in-process, not {}", config.transport);
+        return ExitCode::from(2);
+    }
+    let local = LocalTransport::new(&config.run_id);
+    let t0 = now_ns();
+    let results: Vec<ThreadRun> = std::thread::scope(|s| {
+        let handles: Vec<_> = Role::ALL
+            .into_iter()
+            .map(|role| {
+                let (config, local) = (&config, local.clone());
+                s.spawn(move || {
+                    let warnings = prepare(config, role);
+                    let cpu0 = thread_cpu_ns();
+                    let (part, result) = match role {
+                        Role::Plant => plant_proc::run_with(config, &local).into_text(),
+                        Role::Detector => detector_proc::run_with(config, &local).into_text(),
+                        Role::Controller => controller_proc::run_with(config, &local).into_text(),
+                    };
+                    (role, part, result, thread_cpu_ns().saturating_sub(cpu0), warnings)
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .zip(Role::ALL)
+            .map(|(h, role)| {
+                h.join().unwrap_or_else(|_| {
+                    (role, ProcessPart::new(role.name(), 0), Err("the thread panicked".into()), 0, Vec::new())
+                })
+            })
+            .collect()
+    });
+    let wall_s = now_ns().saturating_sub(t0) as f64 * 1e-9;
+    let mut ok = true;
+    let mut threads = Map::new();
+    for (role, part, result, cpu_ns, warnings) in &results {
+        if let Err(e) = part.write(&config.out_dir) {
+            eprintln!("error: writing the {} part into {}: {e}", role.name(), config.out_dir.display());
+            ok = false;
+        }
+        if let Err(e) = result {
+            eprintln!("error: {}: {e}", role.name());
+            ok = false;
+        }
+        threads.insert(
+            role.name().into(),
+            json!({
+                "cpu_s": *cpu_ns as f64 * 1e-9,
+                "error": result.as_ref().err(),
+                "warnings": warnings,
+            }),
+        );
+    }
+    let summary = json!({ "wall_s": wall_s, "vm_hwm_kib": vm_hwm_kib(), "threads": threads });
+    if let Err(e) = std::fs::write(config.out_dir.join(THREADS_FILE), summary.to_string()) {
+        eprintln!("error: writing {THREADS_FILE}: {e}");
+        ok = false;
+    }
+    if ok { ExitCode::SUCCESS } else { ExitCode::from(1) }
+}
+
+/// This process's peak resident set (`VmHWM` of `/proc/self/status`), KiB.
+fn vm_hwm_kib() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = text.lines().find(|l| l.starts_with("VmHWM:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
+}
+
+/// A bare absolute-deadline timer loop at `rate` for `duration_s`, pinned to `cpu`,
+/// SCHED_FIFO `fifo` if given: (lateness histogram, ticks, overruns).
+pub fn bare_timer(
+    rate: u32,
+    duration_s: f64,
+    fifo: Option<i32>,
+    cpu: usize,
+) -> Result<(LatencyHistogram, u64, u64)> {
+    std::thread::spawn(move || -> Result<(LatencyHistogram, u64, u64)> {
+        let _ = etcosim_ipc::rt::set_timer_slack_ns(1);
+        etcosim_ipc::rt::pin_current_thread(&[cpu]).with_context(|| format!("pinning to CPU {cpu}"))?;
+        if let Some(p) = fifo {
+            etcosim_ipc::rt::set_fifo_priority(p)?;
+        }
+        let period = 1e9 / rate as f64;
+        let ticks = ((duration_s * rate as f64).round() as u64).max(1);
+        let start = now_ns() + 2_000_000;
+        let deadline = |k: u64| start + (k as f64 * period).round() as u64;
+        let mut hist = LatencyHistogram::new();
+        let mut overruns = 0;
+        for k in 0..ticks {
+            let dk = deadline(k);
+            sleep_until_ns(dk)?;
+            let woke = now_ns();
+            hist.record(woke.saturating_sub(dk).max(1));
+            if woke > deadline(k + 1) {
+                overruns += 1;
+            }
+        }
+        Ok((hist, ticks, overruns))
+    })
+    .join()
+    .map_err(|_| anyhow!("the timer thread panicked"))?
+}
+
+/// The row of the same configuration with another metric.
+fn sibling<'a>(rows: &'a [Row], of: &Row, metric: &str) -> Option<&'a Row> {
+    rows.iter().find(|r| {
+        r.metric == metric
+            && r.transport == of.transport
+            && r.placement == of.placement
+            && r.sched == of.sched
+            && r.rule == of.rule
+            && r.rate_hz == of.rate_hz
+    })
+}
+
+/// The loop tables: per rule × placement × scheduler, loop latency, then the
+/// per-hop, timer and resource details; then the bare-timer baseline.
+pub fn print(out: &mut String, rows: &[Row], timers: &[TimerBaseline], machine: &Machine, plan: &Plan) {
+    let (a, _) = machine.cpu_pair();
+    tables::heading(
+        out,
+        "loop: plant → detector → controller → plant, three processes (crossbeam: three threads of one process)",
+        &[
+            machine.describe(),
+            format!(
+                "headline runs {:.0} s each{}; loop latency = state published → control update received at the plant; \
+                 values in µs",
+                plan.loop_duration_s,
+                if plan.variants { format!(", variants {:.0} s", plan.variant_duration_s) } else { String::new() }
+            ),
+            "timer lateness = actual − scheduled wake-up of the plant's clock_nanosleep(TIMER_ABSTIME); overrun = a \
+             tick whose work starts after the next deadline; cpu% = CPU time / wall time per process (100 = one core)"
+                .into(),
+            "ratios: iceoryx2 / baseline (below 1×: iceoryx2 faster); other%: CPU used by everything else \
+             meanwhile; RSS: peak of each process's once-a-second samples (crossbeam: VmHWM of its one process)"
+                .into(),
+            "the launcher (this process, unpinned) polls its children every 10 ms".into(),
+        ],
+    );
+    let mut groups: Vec<(Option<String>, Placement, String)> = Vec::new();
+    for r in rows.iter().filter(|r| r.metric == "loop") {
+        let key = (r.rule.clone(), r.placement, r.sched.clone());
+        if !groups.contains(&key) {
+            groups.push(key);
+        }
+    }
+    for (rule, placement, sched) in groups {
+        let mut group: Vec<&Row> = rows
+            .iter()
+            .filter(|r| r.metric == "loop" && r.rule == rule && r.placement == placement && r.sched == sched)
+            .collect();
+        group.sort_by_key(|r| (r.rate_hz, r.transport));
+        let rule_text = match rule.as_deref() {
+            Some("paper") => Rule::Paper.describe(),
+            _ => Rule::EveryTick.describe(),
+        };
+        let pin = match placement {
+            Placement::SameCore => format!("all three pinned to CPU {a} (--pin same)"),
+            _ => "unpinned".to_string(),
+        };
+        let awake = if sched.ends_with("core kept awake") {
+            format!(
+                "; CPU {a} kept from idling by a SCHED_IDLE spinner (its CPU time is in neither cpu% nor other%)"
+            )
+        } else {
+            String::new()
+        };
+        let sched = sched.trim_end_matches(", core kept awake").to_string();
+        let sched_text = if sched.starts_with("SCHED_FIFO") {
+            format!(
+                "{sched} (plant/detector/controller, --rt-priority {}), mlockall (every mapped page resident: larger RSS)",
+                plan.rt_priority
+            )
+        } else {
+            format!("{sched}, timer slack 1 ns")
+        };
+        let _ = writeln!(out);
+        let _ = writeln!(out, "-- {} · rule: {rule_text}", machine.short());
+        let _ = writeln!(
+            out,
+            "   placement: {pin} · scheduler: {sched_text}{awake} · wait: block (ppoll until data)"
+        );
+        let label = |r: &Row| format!("{} Hz", r.rate_hz.unwrap_or(0));
+        tables::latency_table(out, "loop", &group, &label);
+        let _ = writeln!(
+            out,
+            "{:<9} {:<9} {:>15} {:>15} {:>15} {:>26} {:>16} {:>17} {:>17}",
+            "rate",
+            "transport",
+            "p→d p50/p99",
+            "d→c p50/p99",
+            "c→p p50/p99",
+            "timer p50/p99/max",
+            "overruns",
+            "cpu% p/d/c",
+            "RSS MiB p/d/c"
+        );
+        for r in &group {
+            if r.hist.is_empty() {
+                continue;
+            }
+            let hop = |m: &str| {
+                sibling(rows, r, m)
+                    .map(|s| {
+                        let s = s.summary();
+                        format!("{}/{}", us(s.p50), us(s.p99))
+                    })
+                    .unwrap_or_default()
+            };
+            let timer = sibling(rows, r, "timer_lateness")
+                .map(|s| {
+                    let s = s.summary();
+                    format!("{}/{}/{}", us(s.p50), us(s.p99), us(s.max))
+                })
+                .unwrap_or_default();
+            let overruns = format!(
+                "{} ({:.2}%)",
+                r.extra.get("overruns").and_then(Value::as_u64).unwrap_or(0),
+                r.extra.get("overrun_percent").and_then(Value::as_f64).unwrap_or(0.0)
+            );
+            let procs = r.extra.get("processes").cloned().unwrap_or(Value::Null);
+            let per = |k: &str, scale: f64, dec: usize| {
+                ["plant", "detector", "controller"]
+                    .iter()
+                    .map(|role| format!("{:.dec$}", procs[role][k].as_f64().unwrap_or(0.0) / scale))
+                    .collect::<Vec<_>>()
+                    .join("/")
+            };
+            let rss = if r.transport == BenchTransport::Crossbeam {
+                format!("{:.1} (shared)", procs["plant"]["rss_kib"].as_f64().unwrap_or(0.0) / 1024.0)
+            } else {
+                per("rss_kib", 1024.0, 1)
+            };
+            let _ = writeln!(
+                out,
+                "{:<9} {:<9} {:>15} {:>15} {:>15} {:>26} {:>16} {:>17} {:>17}",
+                label(r),
+                r.transport.name(),
+                hop("plant_to_detector"),
+                hop("detector_to_controller"),
+                hop("controller_to_plant"),
+                timer,
+                overruns,
+                per("cpu_percent", 1.0, 1),
+                rss
+            );
+        }
+        tables::notes(out, &group, &label);
+    }
+    if !timers.is_empty() {
+        let _ = writeln!(out);
+        let _ = writeln!(
+            out,
+            "-- bare timer baseline: clock_nanosleep(TIMER_ABSTIME) loop, no IPC, pinned to CPU {a}, timer slack 1 ns, \
+             {:.1} s per rate",
+            plan.timer_duration_s
+        );
+        let _ = writeln!(
+            out,
+            "{:<9} {:<16} {:>8} {:>8} {:>8} {:>9} {:>9} {:>8} {:>16}",
+            "rate", "scheduler", "min", "p50", "p99", "p99.9", "max", "ticks", "overruns"
+        );
+        for t in timers {
+            let s = &t.lateness_ns;
+            let _ = writeln!(
+                out,
+                "{:<9} {:<16} {:>8} {:>8} {:>8} {:>9} {:>9} {:>8} {:>16}",
+                format!("{} Hz", t.rate_hz),
+                t.sched,
+                us(s.min),
+                us(s.p50),
+                us(s.p99),
+                us(s.p999),
+                us(s.max),
+                t.ticks,
+                format!(
+                    "{} ({:.2}%)",
+                    t.overruns,
+                    if t.ticks > 0 { 100.0 * t.overruns as f64 / t.ticks as f64 } else { 0.0 }
+                )
+            );
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cli::{Cli, Command};
+    use clap::Parser;
+
+    #[test]
+    fn the_plan_gives_headline_runs_then_variants() {
+        let Command::All(o) = Cli::try_parse_from(["bench", "all"]).unwrap().command else { panic!() };
+        let plan = Plan::from_options(&o);
+        let s = specs(&plan);
+        assert_eq!(s.len(), 2 * 4 * 3 + 2 * 2 * 3 + 3);
+        assert!(s.iter().any(|x| x.awake_cpu.is_some() && x.sched_slug() == "fifo-awake"));
+        assert!(s[..24].iter().all(|x| x.placement == Placement::SameCore && x.rt_priority.is_none()));
+        assert!(s.iter().any(|x| x.rt_priority == Some(50) && x.rate_hz == 10_000));
+        assert!(s.iter().any(|x| x.placement == Placement::Unpinned));
+    }
+
+    #[test]
+    fn every_tick_scenarios_are_valid() {
+        let dir = tempfile::tempdir().unwrap();
+        for rate in [1000, 20_000] {
+            let p = every_tick_scenario(dir.path(), rate, 1.0).unwrap();
+            let s = etcosim_core::scenario::Scenario::load(p.to_str().unwrap()).unwrap();
+            assert_eq!(s.timing.rate_hz, rate as f64);
+        }
+    }
+
+    #[test]
+    fn a_bare_timer_runs_on_the_grid() {
+        let (h, ticks, _) = bare_timer(1000, 0.05, None, 0).unwrap();
+        assert_eq!(ticks, 50);
+        assert_eq!(h.len(), 50);
+    }
+}

@@ -1,0 +1,298 @@
+//! What the benchmark writes into its output folder (`bench-results/` by default):
+//!
+//! ```text
+//! summary.json         {"rows": [...], "machine": {...}, "settings": {...}, "targets": [...], ...}
+//! results.csv          one line per row
+//! tables.txt           the tables as printed
+//! hgrm/<row id>.hgrm   one HdrHistogram percentile distribution per row (µs)
+//! hlog/<row id>.hlog   one HdrHistogram interval log per long row (one interval per second)
+//! plots/<part>_histogram.{png,svg}, plots/<part>_percentiles.{png,svg}
+//! ```
+//!
+//! `summary.json`'s rows follow a contract users script against: the keys
+//! `part`, `transport`, `wait`, `placement`, `rate_hz`, `payload_bytes`,
+//! `p50_ns`, `p99_ns`, `p999_ns`, `max_ns`, `count`, `cpu_percent` are always
+//! there (see [`crate::results::Row::to_json`]); more keys may be added.
+//! Each invocation rewrites the folder's summary, CSV and tables with what
+//! it measured, and first removes the `.hgrm`, `.hlog` and plot files an
+//! earlier invocation left, so the folder always describes one run.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::time::{SystemTime, UNIX_EPOCH};
+
+use anyhow::{Context, Result};
+use etcosim_runtime::latency::LatencyHistogram;
+use indicatif::{ProgressBar, ProgressStyle};
+use serde_json::{Value, json};
+
+use crate::results::{BenchTransport, Row};
+
+/// The CSV header of `results.csv`.
+pub const CSV_HEADER: &str = "id,part,metric,transport,wait,placement,sched,rule,rate_hz,payload,payload_bytes,\
+count,min_ns,p50_ns,p90_ns,p99_ns,p999_ns,max_ns,mean_ns,cpu_percent,\
+p50_ratio_uds,p50_ratio_crossbeam,p99_ratio_uds,p99_ratio_crossbeam,error";
+
+/// One interval per this long in the `.hlog` files.
+pub const HLOG_INTERVAL_NS: u64 = 1_000_000_000;
+
+/// An HdrHistogram interval log being built in memory, one interval per
+/// [`HLOG_INTERVAL_NS`]: lines `StartTimestamp,Interval_Length,Interval_Max,
+/// Interval_Compressed_Histogram` (seconds since the log's start, seconds,
+/// ms, base64 of the compressed V2 histogram in ns), as HdrHistogram's
+/// `HistogramLogWriter` writes them.
+#[derive(Debug)]
+pub struct IntervalLog {
+    started_ns: u64,
+    last_ns: u64,
+    current: LatencyHistogram,
+    text: String,
+}
+
+impl IntervalLog {
+    /// A log whose time 0 is CLOCK_MONOTONIC `start_ns`, describing `what`.
+    pub fn new(start_ns: u64, what: &str) -> Self {
+        let now_mono = etcosim_ipc::clock::now_ns();
+        let epoch = SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0)
+            - now_mono.saturating_sub(start_ns) as f64 * 1e-9;
+        let text = format!(
+            "#[Histogram log: {what}, values in ns]\n#[StartTime: {epoch:.3} (seconds since epoch)]\n\
+             #[MaxValueDivisor: 1000000.0 (Interval_Max is in ms)]\n\
+             \"StartTimestamp\",\"Interval_Length\",\"Interval_Max\",\"Interval_Compressed_Histogram\"\n"
+        );
+        IntervalLog { started_ns: start_ns, last_ns: start_ns, current: LatencyHistogram::new(), text }
+    }
+
+    /// Records one value (ns) into the current interval.
+    #[inline]
+    pub fn record(&mut self, ns: u64) {
+        self.current.record(ns);
+    }
+
+    /// Closes the current interval if it is a second old at `now` (CLOCK_MONOTONIC ns).
+    #[inline]
+    pub fn maybe_flush(&mut self, now: u64) {
+        if now.saturating_sub(self.last_ns) >= HLOG_INTERVAL_NS {
+            self.flush(now);
+        }
+    }
+
+    fn flush(&mut self, now: u64) {
+        use std::fmt::Write;
+        let start = self.last_ns.saturating_sub(self.started_ns) as f64 * 1e-9;
+        let length = now.saturating_sub(self.last_ns) as f64 * 1e-9;
+        let max = if self.current.is_empty() { 0.0 } else { self.current.inner().max() as f64 / 1e6 };
+        let _ = writeln!(self.text, "{start:.3},{length:.3},{max:.3},{}", self.current.to_hlog_base64());
+        self.current.reset();
+        self.last_ns = now;
+    }
+
+    /// Closes the last interval (if it holds anything) and returns the log's text.
+    pub fn finish(mut self, now: u64) -> String {
+        if !self.current.is_empty() {
+            self.flush(now);
+        }
+        self.text
+    }
+}
+
+/// A progress bar on stderr; hidden when stderr is not a terminal.
+pub fn progress(len: u64, what: &str) -> ProgressBar {
+    if !std::io::stderr().is_terminal() {
+        return ProgressBar::hidden();
+    }
+    let bar = ProgressBar::new(len);
+    bar.set_style(
+        ProgressStyle::with_template("{prefix:>8} [{bar:30}] {pos}/{len} {msg}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar())
+            .progress_chars("=> "),
+    );
+    bar.set_prefix(what.to_string());
+    bar
+}
+
+/// The output folder.
+#[derive(Debug, Clone)]
+pub struct OutputDir {
+    root: PathBuf,
+}
+
+impl OutputDir {
+    /// Creates `root` and its sub-folders and removes the files an earlier run left there.
+    pub fn prepare(root: &Path) -> Result<Self> {
+        for sub in ["", "hgrm", "hlog", "plots"] {
+            let d = root.join(sub);
+            std::fs::create_dir_all(&d)
+                .with_context(|| format!("creating the output folder {}", d.display()))?;
+        }
+        let stale = |dir: &Path, keep: &dyn Fn(&str) -> bool| {
+            for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+                let name = e.file_name().to_string_lossy().into_owned();
+                if !keep(&name) {
+                    let _ = std::fs::remove_file(e.path());
+                }
+            }
+        };
+        stale(&root.join("hgrm"), &|n| !n.ends_with(".hgrm"));
+        stale(&root.join("hlog"), &|n| !n.ends_with(".hlog"));
+        stale(&root.join("plots"), &|n| {
+            !((n.contains("_histogram.") || n.contains("_percentiles."))
+                && (n.ends_with(".png") || n.ends_with(".svg")))
+        });
+        for f in ["summary.json", "results.csv", "tables.txt"] {
+            let _ = std::fs::remove_file(root.join(f));
+        }
+        Ok(OutputDir { root: root.to_path_buf() })
+    }
+
+    /// The folder.
+    pub fn root(&self) -> &Path {
+        &self.root
+    }
+
+    /// Where the plots go.
+    pub fn plots(&self) -> PathBuf {
+        self.root.join("plots")
+    }
+
+    fn write(&self, rel: &str, bytes: &[u8]) -> Result<()> {
+        etcosim::output::write_atomic(&self.root.join(rel), bytes)
+            .with_context(|| format!("writing {}", self.root.join(rel).display()))
+    }
+
+    /// Writes `hgrm/<id>.hgrm` (values in µs) and, if the row has one,
+    /// `hlog/<id>.hlog`; records both paths in the row's extra keys.
+    pub fn write_row_files(&self, row: &mut Row) -> Result<()> {
+        let id = row.id();
+        let mut text = Vec::new();
+        row.hist.write_hgrm(&mut text, 1000.0)?;
+        let hgrm = format!("hgrm/{id}.hgrm");
+        self.write(&hgrm, &text)?;
+        row.extra.insert("hgrm".into(), json!(hgrm));
+        if let Some(log) = &row.hlog {
+            let hlog = format!("hlog/{id}.hlog");
+            self.write(&hlog, log.as_bytes())?;
+            row.extra.insert("hlog".into(), json!(hlog));
+        }
+        Ok(())
+    }
+
+    /// Writes a histogram that is not a row (the bare-timer baseline) as `hgrm/<name>.hgrm`.
+    pub fn write_hgrm(&self, name: &str, hist: &LatencyHistogram) -> Result<String> {
+        let mut text = Vec::new();
+        hist.write_hgrm(&mut text, 1000.0)?;
+        let rel = format!("hgrm/{name}.hgrm");
+        self.write(&rel, &text)?;
+        Ok(rel)
+    }
+
+    /// Writes `results.csv`.
+    pub fn write_csv(&self, rows: &[Row]) -> Result<()> {
+        let mut out = String::from(CSV_HEADER);
+        out.push('\n');
+        for r in rows {
+            out.push_str(&csv_line(r));
+            out.push('\n');
+        }
+        self.write("results.csv", out.as_bytes())
+    }
+
+    /// Writes `summary.json` with the rows and the other top-level sections.
+    pub fn write_summary(&self, rows: &[Row], mut top: serde_json::Map<String, Value>) -> Result<()> {
+        top.insert("rows".into(), Value::Array(rows.iter().map(Row::to_json).collect()));
+        let mut text = serde_json::to_string_pretty(&Value::Object(top))?;
+        text.push('\n');
+        self.write("summary.json", text.as_bytes())
+    }
+
+    /// Writes `tables.txt`.
+    pub fn write_tables(&self, text: &str) -> Result<()> {
+        self.write("tables.txt", text.as_bytes())
+    }
+}
+
+/// Quotes a CSV field if it needs it.
+fn csv_field(s: &str) -> String {
+    if s.contains([',', '"', '\n']) { format!("\"{}\"", s.replace('"', "\"\"")) } else { s.to_string() }
+}
+
+/// One line of `results.csv` (fields as in [`CSV_HEADER`]; empty when unknown).
+pub fn csv_line(r: &Row) -> String {
+    let s = r.summary();
+    let has = s.count > 0;
+    let n = |v: u64| if has { v.to_string() } else { String::new() };
+    let ratio = |t: BenchTransport, p99: bool| {
+        r.ratios.get(&t).map(|x| format!("{}", if p99 { x.p99 } else { x.p50 })).unwrap_or_default()
+    };
+    let fields = [
+        r.id(),
+        r.part.name().into(),
+        r.metric.clone(),
+        r.transport.name().into(),
+        r.wait.clone(),
+        r.placement.name().into(),
+        r.sched.clone(),
+        r.rule.clone().unwrap_or_default(),
+        r.rate_hz.map(|v| v.to_string()).unwrap_or_default(),
+        r.payload.clone(),
+        r.payload_bytes.to_string(),
+        s.count.to_string(),
+        n(s.min),
+        n(s.p50),
+        n(s.p90),
+        n(s.p99),
+        n(s.p999),
+        n(s.max),
+        if has { format!("{:.1}", s.mean) } else { String::new() },
+        r.cpu_percent.map(|c| format!("{c:.2}")).unwrap_or_default(),
+        ratio(BenchTransport::Uds, false),
+        ratio(BenchTransport::Crossbeam, false),
+        ratio(BenchTransport::Uds, true),
+        ratio(BenchTransport::Crossbeam, true),
+        r.error.clone().unwrap_or_default(),
+    ];
+    fields.iter().map(|f| csv_field(f)).collect::<Vec<_>>().join(",")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::results::{Part, Placement};
+
+    #[test]
+    fn interval_logs_have_one_line_per_second() {
+        let mut log = IntervalLog::new(0, "test");
+        for i in 0..35u64 {
+            log.record(1000 + i);
+            log.maybe_flush(i * 100_000_000);
+        }
+        let text = log.finish(3_500_000_000);
+        let data: Vec<&str> = text.lines().filter(|l| !l.starts_with('#') && !l.starts_with('"')).collect();
+        assert_eq!(data.len(), 4, "{text}");
+        assert!(text.contains(
+            "\"StartTimestamp\",\"Interval_Length\",\"Interval_Max\",\"Interval_Compressed_Histogram\""
+        ));
+        let last = data[3].split(',').nth(3).unwrap();
+        assert!(!LatencyHistogram::from_hlog_base64(last).unwrap().is_empty());
+    }
+
+    #[test]
+    fn csv_lines_match_the_header() {
+        let mut r = Row::new(
+            Part::Payload,
+            "one_way",
+            BenchTransport::Uds,
+            "block",
+            Placement::SameCore,
+            "SCHED_OTHER",
+            "a, b",
+            8,
+        );
+        r.hist.record(5);
+        r.error = Some("x \"y\"".into());
+        let line = csv_line(&r);
+        assert!(line.contains("\"a, b\"") && line.contains("\"x \"\"y\"\"\""), "{line}");
+        let unquoted = line.replace("\"a, b\"", "ab");
+        assert_eq!(unquoted.split(',').count(), CSV_HEADER.split(',').count());
+    }
+}

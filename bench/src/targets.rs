@@ -1,0 +1,223 @@
+//! The targets, checked against the rows that were measured.
+//!
+//! Nothing here tunes anything: each target names the row it reads and
+//! says met, missed (by how much) or not measured. Lines marked
+//! "reference" are the same target applied to a variant, for context.
+
+use std::fmt::Write;
+
+use serde::Serialize;
+use serde_json::Value;
+
+use crate::results::{BenchTransport, Part, Placement, Row};
+use crate::tables::us;
+
+/// One target and its verdict.
+#[derive(Clone, Debug, Serialize)]
+pub struct Target {
+    /// What is asked, e.g. "iceoryx2 hop, block, same core: one-way p50 ≤ 5 µs".
+    pub target: String,
+    /// What was measured, e.g. "3.9 µs".
+    pub measured: String,
+    /// `Some(true)` met, `Some(false)` missed, `None` not measured.
+    pub met: Option<bool>,
+    /// The id of the row it was read from.
+    pub row: Option<String>,
+}
+
+fn find(rows: &[Row], f: impl Fn(&Row) -> bool) -> Option<&Row> {
+    rows.iter().find(|r| f(r) && !r.hist.is_empty())
+}
+
+fn hop<'a>(rows: &'a [Row], wait: &str, placement: Placement) -> Option<&'a Row> {
+    find(rows, |r| {
+        r.part == Part::Hop
+            && r.transport == BenchTransport::Iceoryx2
+            && r.metric == "one_way"
+            && r.wait == wait
+            && r.placement == placement
+    })
+}
+
+/// `other`, `fifo` or `fifo-awake` of a loop row's scheduler text.
+fn sched_kind(sched: &str) -> &'static str {
+    match (sched.starts_with("SCHED_FIFO"), sched.ends_with("core kept awake")) {
+        (true, true) => "fifo-awake",
+        (true, false) => "fifo",
+        _ => "other",
+    }
+}
+
+fn loop_row<'a>(rows: &'a [Row], rule: &str, rate: u32, sched: &str) -> Option<&'a Row> {
+    find(rows, |r| {
+        r.part == Part::Loop
+            && r.transport == BenchTransport::Iceoryx2
+            && r.metric == "loop"
+            && r.rule.as_deref() == Some(rule)
+            && r.rate_hz == Some(rate)
+            && r.placement == Placement::SameCore
+            && sched_kind(&r.sched) == sched
+    })
+}
+
+fn not_measured(target: String) -> Target {
+    Target { target, measured: "not measured".into(), met: None, row: None }
+}
+
+/// Evaluates every target on `rows`.
+pub fn evaluate(rows: &[Row]) -> Vec<Target> {
+    let mut out = Vec::new();
+    let t = "iceoryx2 hop, block, same core: one-way p50 ≤ 5 µs".to_string();
+    out.push(match hop(rows, "block", Placement::SameCore) {
+        Some(r) => {
+            let p50 = r.summary().p50;
+            Target {
+                target: t,
+                measured: format!("{} µs", us(p50)),
+                met: Some(p50 <= 5_000),
+                row: Some(r.id()),
+            }
+        }
+        None => not_measured(t),
+    });
+    for placement in [Placement::SameCore, Placement::SplitCores] {
+        let t =
+            format!("iceoryx2 hop, {}: spin-then-block p50 within 1.5× of busy-poll p50", placement.name());
+        out.push(match (hop(rows, "spin-then-block", placement), hop(rows, "busy-poll", placement)) {
+            (Some(s), Some(b)) => {
+                let (sp, bp) = (s.summary().p50, b.summary().p50);
+                let ratio = sp as f64 / bp.max(1) as f64;
+                let block = hop(rows, "block", placement)
+                    .map(|r| format!(" (block: {} µs)", us(r.summary().p50)))
+                    .unwrap_or_default();
+                Target {
+                    target: t,
+                    measured: format!("{} µs vs {} µs = {ratio:.2}×{block}", us(sp), us(bp)),
+                    met: Some(ratio <= 1.5),
+                    row: Some(s.id()),
+                }
+            }
+            _ => not_measured(t),
+        });
+    }
+    for (rule, sched, reference) in [
+        ("every-tick", "other", ""),
+        ("every-tick", "fifo", " (reference: SCHED_FIFO)"),
+        ("every-tick", "fifo-awake", " (reference: SCHED_FIFO, core kept awake)"),
+        ("paper", "other", " (reference: paper's rule)"),
+    ] {
+        let t = format!("iceoryx2 loop {rule} 1 kHz, pinned, block: p50 ≤ 15 µs and p99 ≤ 60 µs{reference}");
+        match loop_row(rows, rule, 1000, sched) {
+            Some(r) => {
+                let s = r.summary();
+                out.push(Target {
+                    target: t,
+                    measured: format!("p50 {} µs, p99 {} µs", us(s.p50), us(s.p99)),
+                    met: Some(s.p50 <= 15_000 && s.p99 <= 60_000),
+                    row: Some(r.id()),
+                });
+            }
+            None if reference.is_empty() => out.push(not_measured(t)),
+            None => {}
+        }
+    }
+    for (sched, reference) in [("other", ""), ("fifo", " (reference: SCHED_FIFO)")] {
+        let t = format!("iceoryx2 loop every-tick 10 kHz, pinned, block: overruns ≤ 1 %{reference}");
+        match loop_row(rows, "every-tick", 10_000, sched) {
+            Some(r) => {
+                let pct = r.extra.get("overrun_percent").and_then(Value::as_f64).unwrap_or(f64::NAN);
+                let n = r.extra.get("overruns").and_then(Value::as_u64).unwrap_or(0);
+                let ticks = r.extra.get("ticks").and_then(Value::as_u64).unwrap_or(0);
+                // One host stall of d ms alone makes d·rate/1000 ticks overrun.
+                let stall = find(rows, |x| {
+                    x.metric == "timer_lateness"
+                        && x.part == Part::Loop
+                        && x.transport == r.transport
+                        && x.rule == r.rule
+                        && x.rate_hz == r.rate_hz
+                        && x.sched == r.sched
+                        && x.placement == r.placement
+                })
+                .map(|x| {
+                    let max = x.summary().max;
+                    format!(
+                        "; the longest timer stall, {:.1} ms, alone accounts for ~{} of them",
+                        max as f64 / 1e6,
+                        (max / 100_000).min(n)
+                    )
+                })
+                .unwrap_or_default();
+                out.push(Target {
+                    target: t,
+                    measured: format!("{n} of {ticks} ticks = {pct:.2} %{stall}"),
+                    met: Some(pct <= 1.0),
+                    row: Some(r.id()),
+                });
+            }
+            None if reference.is_empty() => out.push(not_measured(t)),
+            None => {}
+        }
+    }
+    for (metric, reference) in [("one_way", ""), ("round_trip", " (reference: round trip)")] {
+        let t = format!("64 KiB {metric}: iceoryx2 p50 at least 5× lower than Unix sockets{reference}");
+        let get = |tr: BenchTransport| {
+            find(rows, |r| {
+                r.part == Part::Payload && r.metric == metric && r.transport == tr && r.payload_bytes > 65536
+            })
+        };
+        match (get(BenchTransport::Iceoryx2), get(BenchTransport::Uds)) {
+            (Some(i), Some(u)) => {
+                let (ip, up) = (i.summary().p50, u.summary().p50);
+                let factor = up as f64 / ip.max(1) as f64;
+                out.push(Target {
+                    target: t,
+                    measured: format!("uds {} µs / iceoryx2 {} µs = {factor:.2}×", us(up), us(ip)),
+                    met: Some(factor >= 5.0),
+                    row: Some(i.id()),
+                });
+            }
+            _ if reference.is_empty() => out.push(not_measured(t)),
+            _ => {}
+        }
+    }
+    out
+}
+
+/// Prints the targets.
+pub fn print(out: &mut String, targets: &[Target]) {
+    let _ = writeln!(out);
+    let _ = writeln!(out, "== targets ==");
+    for t in targets {
+        let verdict = match t.met {
+            Some(true) => "MET   ",
+            Some(false) => "MISSED",
+            None => "n/a   ",
+        };
+        let _ = writeln!(out, "{verdict} {}: {}", t.target, t.measured);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn targets_without_rows_are_not_measured() {
+        let t = evaluate(&[]);
+        assert!(t.iter().all(|t| t.met.is_none()));
+        assert!(t.len() >= 5);
+        let mut row = Row::new(
+            Part::Hop,
+            "one_way",
+            BenchTransport::Iceoryx2,
+            "block",
+            Placement::SameCore,
+            "SCHED_OTHER",
+            "s",
+            288,
+        );
+        row.hist.record(4_000);
+        let t = evaluate(&[row]);
+        assert_eq!(t[0].met, Some(true), "{:?}", t[0]);
+    }
+}
