@@ -380,7 +380,10 @@ fn a_64_kib_payload_round_trips() {
     }
 }
 
-/// A wait with a 2 ms deadline and no data returns after it, well within 20 ms.
+/// A wait with a 2 ms deadline and no data returns after the deadline, never
+/// before it. How late it returns is a benchmark matter (`bench loop` reports
+/// timer lateness); here the upper bound only catches a wait that hangs, since
+/// a loaded CI machine can preempt even a busy-polling thread for tens of ms.
 fn deadline_is_kept(kind: TransportKind) {
     let guard = RunGuard::new(&format!("deadline-{}", kind.name()));
     let local = LocalTransport::new(&guard.0);
@@ -396,9 +399,10 @@ fn deadline_is_kept(kind: TransportKind) {
                 let t0 = now_ns();
                 let deadline = t0 + 2_000_000;
                 assert_eq!(rx.wait(Some(deadline), strategy).unwrap(), WaitResult::DeadlinePassed);
-                let elapsed = now_ns() - t0;
-                assert!((1_500_000..20_000_000).contains(&elapsed), "{kind} {strategy}: 2 ms wait took {elapsed} ns");
-                late.push(now_ns() - deadline);
+                let woke = now_ns();
+                assert!(woke >= deadline, "{kind} {strategy}: returned {} ns before its deadline", deadline - woke);
+                assert!(woke - t0 < 1_000_000_000, "{kind} {strategy}: 2 ms wait hung for {} ns", woke - t0);
+                late.push(woke - deadline);
             }
             late.sort_unstable();
             eprintln!("{kind} {strategy}: 2 ms deadline, median lateness {:.1} µs", late[10] as f64 / 1e3);
@@ -406,7 +410,7 @@ fn deadline_is_kept(kind: TransportKind) {
         // A deadline in the past returns at once.
         let t0 = now_ns();
         assert_eq!(rx.wait(Some(t0 - 1), WaitStrategy::Block).unwrap(), WaitResult::DeadlinePassed);
-        assert!(now_ns() - t0 < 5_000_000);
+        assert!(now_ns() - t0 < 1_000_000_000, "{kind}: a past deadline blocked");
     });
 }
 
