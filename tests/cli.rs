@@ -135,7 +135,10 @@ fn three_processes_started_by_hand_merge_into_a_report() {
     assert_eq!(r["run_id"], run.id.as_str());
     assert_eq!(r["ticks"], 1000);
     assert_eq!(r["messages"]["state"]["lost"], 0);
-    assert_eq!(r["events"]["count"], r["ideal"]["events"]["count"]);
+    // Realtime: a late update may move an event across the horizon, so allow one either way.
+    let (got, ideal) =
+        (r["events"]["count"].as_i64().unwrap(), r["ideal"]["events"]["count"].as_i64().unwrap());
+    assert!(ideal >= 2 && (got - ideal).abs() <= 1, "{got} events, ideal {ideal}");
     assert!(run.leftovers().is_empty());
     let out = etcosim().args(["report", "/nonexistent-run-folder"]).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
