@@ -50,12 +50,22 @@ fn a_one_minute_soak_with_a_kill_every_10_s_passes() {
     assert!(gaps.iter().all(|g| g["recovered"] == true), "{gaps:?}");
     assert_eq!(v["lost_outside_gaps"], 0);
     assert_eq!(v["ticks"], 60_000);
-    // The plant outlived the warm-up at least once, so its memory was checked.
-    assert!(v["memory"].as_object().unwrap().values().any(|m| m["checked"] == true), "{v:#}");
-    // One interval of loop latency per 10 s (restarts append to the same log).
-    let hlog = std::fs::read_to_string(run.dir().join("loop.hlog")).unwrap();
-    let intervals = hlog.lines().filter(|l| !l.starts_with('#') && !l.starts_with('"')).count();
-    assert!(intervals >= 4, "{intervals} intervals in loop.hlog");
+    // The launcher samples every incarnation, so every process's memory is judged.
+    for p in ["launcher", "plant", "detector", "controller"] {
+        assert_eq!(v["memory"][p]["checked"], true, "{p}: {v:#}");
+    }
+    assert!(v["memory"]["plant"]["incarnations"].as_u64().unwrap() >= 2, "{v:#}");
+    let rss = std::fs::read_to_string(run.dir().join("rss.csv")).unwrap();
+    assert!(rss.starts_with("t_s,process,incarnation,pid,age_s,rss_kib\n") && rss.lines().count() > 20);
+    assert_eq!(v["iceoryx2_files"]["checked"], true, "{v:#}");
+    // The loop kept working after the restarts, and loop.hlog holds all of it:
+    // one interval per 10 s, restarted plants appending to the same log.
+    assert!(v["loop_updates_after_warmup"].as_u64().unwrap() > 20, "{v:#}");
+    let intervals = v["hlog_intervals"].as_u64().unwrap();
+    assert!(intervals >= 5, "{intervals} intervals in loop.hlog");
+    assert!(
+        v["loop_latency_ns"]["count"].as_u64().unwrap() >= v["loop_updates_after_warmup"].as_u64().unwrap()
+    );
     assert!(run.leftovers().is_empty(), "leftovers {:?}", run.leftovers());
 }
 

@@ -8,12 +8,17 @@
 //! - nothing was lost outside the recorded gaps (no sequence gaps inside any
 //!   live stream, and no losses at all if nothing was killed),
 //! - every kill was recovered (the replacement started its loop),
-//! - the resident memory of every process that outlived the warm-up grew by
-//!   less than the limit (1 MB) between the end of the warm-up (the first
-//!   minute) and the end.
+//! - the resident memory of each role (every incarnation of it) and of the
+//!   launcher grew by less than the limit (1 MB) after the warm-up (the
+//!   first minute): the launcher samples `/proc/<pid>/status` of every live
+//!   process every 2 s, so killed incarnations are measured too,
+//! - the run's iceoryx2 files did not pile up over the restarts,
+//! - the loop kept carrying updates after the warm-up (a soak of a loop that
+//!   went quiet tests nothing; the default scenario keeps events coming).
 //!
 //! It writes the run folder of `etcosim run` plus `loop.hlog` (loop latency,
-//! one interval per 10 s) and `soak.json` (the verdict and its evidence).
+//! one interval per 10 s, across every plant incarnation), `rss.csv` (the
+//! memory samples) and `soak.json` (the verdict and its evidence).
 
 use crate::cmd::run::{RunArgs, launch, print_summary};
 use crate::launcher::Supervisor;
@@ -24,15 +29,20 @@ use anyhow::anyhow;
 use clap::Args;
 use etcosim_core::report::Report;
 use etcosim_core::rng::Xoshiro256;
+use etcosim_ipc::names::RunId;
 use etcosim_runtime::duration::{Seconds, parse_duration};
+use etcosim_runtime::latency::LatencyHistogram;
 use serde_json::{Value, json};
+use std::collections::HashMap;
 use std::path::PathBuf;
 use std::time::Instant;
 
 /// Arguments of `etcosim soak`.
 #[derive(Args, Debug, Clone)]
 pub struct SoakArgs {
-    /// Built-in scenario name or TOML file (default: example1-static).
+    /// Built-in scenario name or TOML file (default: example2-persistent, whose
+    /// events never stop; the paper's disturbances let the state decay until
+    /// the rules stop firing).
     pub scenario: Option<String>,
     /// How long to run, e.g. 1h, 60s.
     #[arg(long, value_parser = parse_duration, default_value = "1h")]
@@ -82,6 +92,31 @@ struct Kill {
     incarnation: u32,
 }
 
+/// One resident-memory sample, taken by the launcher.
+#[derive(Clone, Debug)]
+struct RssSample {
+    /// Seconds since the soak started.
+    t_s: f64,
+    /// `launcher`, `plant`, `detector` or `controller`.
+    process: &'static str,
+    incarnation: u32,
+    pid: u32,
+    /// Seconds since this incarnation was first seen alive.
+    age_s: f64,
+    kib: u64,
+}
+
+/// How often the launcher samples memory and the run's iceoryx2 files.
+const SAMPLE_EVERY_S: f64 = 2.0;
+/// Samples younger than this (a process mapping its ports) are not judged.
+const SETTLE_S: f64 = 3.0;
+
+/// Resident set size of `pid` in KiB.
+fn rss_of(pid: u32) -> Option<u64> {
+    let text = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    etcosim_runtime::usage::parse_status_kib(&text, "VmRSS:")
+}
+
 /// Runs `etcosim soak`.
 pub fn run(args: SoakArgs) -> CmdResult {
     if let Some(k) = args.kill_every
@@ -92,8 +127,12 @@ pub fn run(args: SoakArgs) -> CmdResult {
             k
         )));
     }
-    let scenario =
-        args.scenario.clone().unwrap_or_else(|| etcosim_core::scenario::DEFAULT_SCENARIO.to_string());
+    let scenario = args.scenario.clone().unwrap_or_else(|| etcosim_core::scenario::SOAK_SCENARIO.to_string());
+    // The soak needs the run id up front to watch the run's iceoryx2 files.
+    let run_id = match &args.run_id {
+        Some(r) => RunId::new(r).map_err(|e| bad_input(anyhow!("--run-id: {e}")))?,
+        None => RunId::unique("soak").map_err(|e| anyhow!("making a run id: {e}"))?,
+    };
     let out = match &args.out {
         Some(o) => o.clone(),
         None => output::run_dir(None, &scenario.replace(['/', '.'], "_"), "soak")?,
@@ -110,15 +149,14 @@ pub fn run(args: SoakArgs) -> CmdResult {
         "10s".into(),
         "--out".into(),
         out.display().to_string(),
+        "--run-id".into(),
+        run_id.as_str().to_string(),
     ];
     if let Some(p) = &args.pin {
         run_args.extend(["--pin".into(), p.clone()]);
     }
     if let Some(p) = args.rt_priority {
         run_args.extend(["--rt-priority".into(), p.to_string()]);
-    }
-    if let Some(r) = &args.run_id {
-        run_args.extend(["--run-id".into(), r.clone()]);
     }
     if args.no_plots {
         run_args.push("--no-plots".into());
@@ -131,9 +169,45 @@ pub fn run(args: SoakArgs) -> CmdResult {
     let mut kills: Vec<Kill> = Vec::new();
     let start = Instant::now();
     let mut next_kill = args.kill_every.map(|k| k.0 * rng.uniform(0.5, 1.5));
+    let mut rss: Vec<RssSample> = Vec::new();
+    let mut shm_files: Vec<(f64, usize)> = Vec::new();
+    let mut first_seen: HashMap<(&'static str, u32), f64> = HashMap::new();
+    let mut next_sample = 0.0;
     let mut chaos = |sup: &mut Supervisor| {
         let now = start.elapsed().as_secs_f64();
         bar.set_position(now.min(total) as u64);
+        let live = sup.live_children();
+        for (role, _, inc) in &live {
+            first_seen.entry((role.name(), *inc)).or_insert(now);
+        }
+        if now >= next_sample {
+            next_sample = now + SAMPLE_EVERY_S;
+            let me = std::process::id();
+            if let Some(kib) = etcosim_runtime::usage::rss_kib() {
+                rss.push(RssSample {
+                    t_s: now,
+                    process: "launcher",
+                    incarnation: 0,
+                    pid: me,
+                    age_s: now,
+                    kib,
+                });
+            }
+            for (role, pid, inc) in &live {
+                if let Some(kib) = rss_of(*pid) {
+                    let age_s = now - first_seen[&(role.name(), *inc)];
+                    rss.push(RssSample {
+                        t_s: now,
+                        process: role.name(),
+                        incarnation: *inc,
+                        pid: *pid,
+                        age_s,
+                        kib,
+                    });
+                }
+            }
+            shm_files.push((now, etcosim_ipc::cleanup::leftover_files(Some(&run_id)).len()));
+        }
         let (Some(every), Some(at)) = (args.kill_every, next_kill) else { return };
         // Leave the last two seconds alone so the last kill can recover.
         if now < at || now > total - 2.0 {
@@ -157,7 +231,9 @@ pub fn run(args: SoakArgs) -> CmdResult {
     bar.finish_and_clear();
 
     let warmup = args.warmup.map_or_else(|| if total >= 180.0 { 60.0 } else { total / 3.0 }, |w| w.0);
-    let verdict = judge(&outcome.report, &kills, warmup, args.rss_limit_kib);
+    write_rss_csv(&outcome.dir.join("rss.csv"), &rss)?;
+    let hlog = read_hlog(&outcome.dir.join("loop.hlog"));
+    let verdict = judge(&outcome.report, &kills, warmup, args.rss_limit_kib, &rss, &shm_files, &hlog);
     output::write_json(&outcome.dir.join("soak.json"), &verdict)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&verdict)?);
@@ -172,8 +248,104 @@ pub fn run(args: SoakArgs) -> CmdResult {
     }
 }
 
+/// Per process (the launcher and each role over all its incarnations): the
+/// highest settled RSS in the warm-up against the highest after it. A leak
+/// inside an incarnation and a leak across restarts both raise the second.
+fn judge_memory(rss: &[RssSample], warmup_s: f64, limit_kib: u64, reasons: &mut Vec<String>) -> Value {
+    let mut memory = serde_json::Map::new();
+    for process in ["launcher", "plant", "detector", "controller"] {
+        let all: Vec<&RssSample> = rss.iter().filter(|s| s.process == process).collect();
+        let settled: Vec<&RssSample> = all.iter().copied().filter(|s| s.age_s >= SETTLE_S).collect();
+        let before = settled.iter().filter(|s| s.t_s <= warmup_s).map(|s| s.kib).max();
+        let after: Vec<u64> = settled.iter().filter(|s| s.t_s > warmup_s).map(|s| s.kib).collect();
+        let baseline = before.or_else(|| after.first().copied());
+        let peak = after.iter().copied().max();
+        let growth = match (baseline, peak) {
+            (Some(b), Some(p)) if after.len() >= 2 => Some(p as i64 - b as i64),
+            _ => None,
+        };
+        if let Some(g) = growth
+            && g >= limit_kib as i64
+        {
+            reasons.push(format!("{process} grew by {g} KiB after the warm-up (limit {limit_kib} KiB)"));
+        }
+        let mut incarnations: Vec<u32> = all.iter().map(|s| s.incarnation).collect();
+        incarnations.dedup();
+        memory.insert(
+            process.to_string(),
+            json!({
+                "rss_baseline_kib": baseline,
+                "rss_peak_after_warmup_kib": peak,
+                "rss_end_kib": all.last().map(|s| s.kib),
+                "growth_kib": growth,
+                "samples": all.len(),
+                "incarnations": incarnations.len(),
+                "checked": growth.is_some(),
+            }),
+        );
+    }
+    Value::Object(memory)
+}
+
+/// The run's iceoryx2 files over time. A restart briefly adds the new
+/// incarnation's files before the dead one's are cleaned up, so a pile-up is
+/// judged on the quietest of the last samples, against the warm-up's most.
+fn judge_shm_files(samples: &[(f64, usize)], warmup_s: f64, reasons: &mut Vec<String>) -> Value {
+    let warm = samples.iter().filter(|(t, _)| *t <= warmup_s).map(|s| s.1).max();
+    let after: Vec<usize> = samples.iter().filter(|(t, _)| *t > warmup_s).map(|s| s.1).collect();
+    let tail = &after[after.len() - after.len().div_ceil(4)..];
+    let end = tail.iter().copied().min();
+    if let (Some(w), Some(e)) = (warm, end)
+        && e > w
+    {
+        reasons.push(format!("the run's iceoryx2 files grew from {w} to {e} over the restarts"));
+    }
+    json!({
+        "max_in_warmup": warm,
+        "max_after_warmup": after.iter().copied().max(),
+        "min_at_the_end": end,
+        "samples": samples.len(),
+        "checked": warm.is_some() && end.is_some(),
+    })
+}
+
+/// The intervals of `loop.hlog`: start (CLOCK_MONOTONIC s) and histogram.
+/// A missing file or a line that does not parse counts as no interval.
+fn read_hlog(path: &std::path::Path) -> Vec<(f64, LatencyHistogram)> {
+    let Ok(text) = std::fs::read_to_string(path) else { return Vec::new() };
+    text.lines()
+        .filter(|l| !l.starts_with('#') && !l.starts_with('"'))
+        .filter_map(|l| {
+            let mut f = l.splitn(4, ',');
+            let start: f64 = f.next()?.parse().ok()?;
+            let h = LatencyHistogram::from_hlog_base64(f.nth(2)?).ok()?;
+            Some((start, h))
+        })
+        .collect()
+}
+
+fn write_rss_csv(path: &std::path::Path, rss: &[RssSample]) -> Result<(), Failure> {
+    let mut text = String::from("t_s,process,incarnation,pid,age_s,rss_kib\n");
+    for s in rss {
+        text.push_str(&format!(
+            "{:.3},{},{},{},{:.3},{}\n",
+            s.t_s, s.process, s.incarnation, s.pid, s.age_s, s.kib
+        ));
+    }
+    output::write_atomic(path, text.as_bytes())?;
+    Ok(())
+}
+
 /// The verdict and its evidence.
-fn judge(r: &Report, kills: &[Kill], warmup_s: f64, rss_limit_kib: u64) -> Value {
+fn judge(
+    r: &Report,
+    kills: &[Kill],
+    warmup_s: f64,
+    rss_limit_kib: u64,
+    rss: &[RssSample],
+    shm_files: &[(f64, usize)],
+    hlog: &[(f64, LatencyHistogram)],
+) -> Value {
     let mut reasons: Vec<String> = Vec::new();
     let gaps: Vec<Value> = r.extra.get("gaps").and_then(|g| g.as_array()).cloned().unwrap_or_default();
     // Every kill is matched by a recovered gap of that process and incarnation.
@@ -202,40 +374,22 @@ fn judge(r: &Report, kills: &[Kill], warmup_s: f64, rss_limit_kib: u64) -> Value
     if r.status != "ok" {
         reasons.push(format!("the run failed: {}", r.error.clone().unwrap_or_default()));
     }
-    // Memory: per process, the incarnation that ran to the end, from the end of the warm-up on.
-    let mut memory = serde_json::Map::new();
-    if let Some(procs) = r.extra.get("processes").and_then(|p| p.as_object()) {
-        for (role, p) in procs {
-            let samples: Vec<(f64, u64)> = p["rss_samples_kib"]
-                .as_array()
-                .map(|a| a.iter().filter_map(|s| Some((s[0].as_f64()?, s[1].as_u64()?))).collect())
-                .unwrap_or_default();
-            // The samples of the last incarnation: times restart at 0 after a restart.
-            let last_start = samples.windows(2).rposition(|w| w[1].0 < w[0].0).map_or(0, |i| i + 1);
-            let tail = &samples[last_start..];
-            let at_warmup = tail.iter().find(|(t, _)| *t >= warmup_s).map(|s| s.1);
-            let end = tail.last().map(|s| s.1);
-            let growth = match (at_warmup, end) {
-                (Some(a), Some(e)) => Some(e as i64 - a as i64),
-                _ => None,
-            };
-            if let Some(g) = growth
-                && g >= rss_limit_kib as i64
-            {
-                reasons.push(format!("{role} grew by {g} KiB after the warm-up (limit {rss_limit_kib} KiB)"));
-            }
-            memory.insert(
-                role.clone(),
-                json!({
-                    "rss_first_kib": tail.first().map(|s| s.1),
-                    "rss_after_warmup_kib": at_warmup,
-                    "rss_end_kib": end,
-                    "growth_kib": growth,
-                    "samples": tail.len(),
-                    "checked": growth.is_some(),
-                }),
-            );
+    let memory = judge_memory(rss, warmup_s, rss_limit_kib, &mut reasons);
+    let shm = judge_shm_files(shm_files, warmup_s, &mut reasons);
+    // The loop over the whole soak, every plant incarnation, from loop.hlog.
+    let mut whole = LatencyHistogram::new();
+    let mut after_warmup = 0;
+    let mut silent_intervals = 0;
+    let t0 = hlog.first().map_or(0.0, |(t, _)| *t);
+    for (t, h) in hlog {
+        whole.add(h);
+        if t - t0 >= warmup_s {
+            after_warmup += h.len();
+            silent_intervals += usize::from(h.is_empty());
         }
+    }
+    if r.duration_s > warmup_s && after_warmup == 0 {
+        reasons.push("the loop carried no control update after the warm-up: nothing was soaked".to_string());
     }
     json!({
         "pass": reasons.is_empty(),
@@ -252,8 +406,13 @@ fn judge(r: &Report, kills: &[Kill], warmup_s: f64, rss_limit_kib: u64) -> Value
         "warmup_s": warmup_s,
         "rss_limit_kib": rss_limit_kib,
         "memory": memory,
-        "loop_latency_ns": r.latency_ns.get("loop"),
+        "rss_csv": "rss.csv",
+        "iceoryx2_files": shm,
+        "loop_latency_ns": whole.summary(),
+        "loop_updates_after_warmup": after_warmup,
         "hlog": "loop.hlog",
+        "hlog_intervals": hlog.len(),
+        "silent_hlog_intervals_after_warmup": silent_intervals,
     })
 }
 
@@ -272,15 +431,34 @@ fn print_verdict(v: &Value) {
         for (role, m) in mem {
             let kib = |v: &Value| v.as_i64().map_or("–".to_string(), |k| format!("{k} KiB"));
             println!(
-                "  {role:<10} RSS {} → {} after warm-up → {} at the end (growth {}{})",
-                kib(&m["rss_first_kib"]),
-                kib(&m["rss_after_warmup_kib"]),
+                "  {role:<10} RSS {} in the warm-up, at most {} after it, {} at the end: growth {} ({} incarnations, {} samples{})",
+                kib(&m["rss_baseline_kib"]),
+                kib(&m["rss_peak_after_warmup_kib"]),
                 kib(&m["rss_end_kib"]),
                 kib(&m["growth_kib"]),
-                if m["checked"] == true { "" } else { ", not checked: restarted after the warm-up" }
+                m["incarnations"],
+                m["samples"],
+                if m["checked"] == true { "" } else { ", not checked: too few samples" }
             );
         }
     }
+    let f = &v["iceoryx2_files"];
+    println!(
+        "  iceoryx2 files of the run: at most {} in the warm-up, {} at the end",
+        f["max_in_warmup"], f["min_at_the_end"]
+    );
+    let l = &v["loop_latency_ns"];
+    let us = |x: &Value| x.as_f64().map_or("–".to_string(), |n| format!("{:.1} µs", n / 1e3));
+    println!(
+        "  loop over the whole soak: {} updates, p50 {}, p99 {}, p99.9 {}, max {}; {} of {} 10-s intervals after the warm-up silent",
+        l["count"],
+        us(&l["p50"]),
+        us(&l["p99"]),
+        us(&l["p999"]),
+        us(&l["max"]),
+        v["silent_hlog_intervals_after_warmup"],
+        v["hlog_intervals"]
+    );
     if v["pass"] == true {
         println!("verdict: PASS");
     } else {
@@ -288,5 +466,93 @@ fn print_verdict(v: &Value) {
         for r in v["reasons"].as_array().into_iter().flatten() {
             println!("  - {}", r.as_str().unwrap_or_default());
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample(t_s: f64, process: &'static str, incarnation: u32, age_s: f64, kib: u64) -> RssSample {
+        RssSample { t_s, process, incarnation, pid: 1, age_s, kib }
+    }
+
+    #[test]
+    fn memory_growth_across_restarts_is_caught() {
+        // Every incarnation lives 20 s and starts 600 KiB bigger than the last.
+        let rss: Vec<RssSample> = (0..10)
+            .flat_map(|inc| {
+                (0..10).map(move |k| {
+                    sample(
+                        inc as f64 * 20.0 + 2.0 * k as f64,
+                        "plant",
+                        inc,
+                        2.0 * k as f64,
+                        9000 + 600 * inc as u64,
+                    )
+                })
+            })
+            .collect();
+        let mut reasons = Vec::new();
+        let m = judge_memory(&rss, 60.0, 1024, &mut reasons);
+        assert_eq!(m["plant"]["checked"], true);
+        assert_eq!(m["plant"]["incarnations"], 10);
+        // Baseline: incarnation 2 (the last one settled in the first minute); peak: incarnation 9.
+        assert_eq!(m["plant"]["growth_kib"], 7 * 600);
+        assert!(reasons.len() == 1 && reasons[0].starts_with("plant grew by 4200 KiB"), "{reasons:?}");
+        assert_eq!(m["detector"]["checked"], false, "no samples, nothing judged");
+    }
+
+    #[test]
+    fn start_up_growth_and_flat_memory_pass() {
+        // Each incarnation maps its ports in the first seconds (unsettled), then stays flat.
+        let rss: Vec<RssSample> = (0..4)
+            .flat_map(|inc| {
+                (0..30).map(move |k| {
+                    let age = k as f64;
+                    sample(inc as f64 * 30.0 + age, "detector", inc, age, if age < 2.0 { 4000 } else { 9300 })
+                })
+            })
+            .collect();
+        let mut reasons = Vec::new();
+        let m = judge_memory(&rss, 60.0, 1024, &mut reasons);
+        assert_eq!(m["detector"]["growth_kib"], 0);
+        assert!(reasons.is_empty(), "{reasons:?}");
+    }
+
+    #[test]
+    fn piling_iceoryx2_files_fail_and_restart_spikes_do_not() {
+        let spiky: Vec<(f64, usize)> =
+            (0..40).map(|k| (k as f64 * 2.0, if k % 7 == 3 { 84 } else { 76 })).collect();
+        let mut reasons = Vec::new();
+        judge_shm_files(&spiky, 20.0, &mut reasons);
+        assert!(reasons.is_empty(), "{reasons:?}");
+        let piling: Vec<(f64, usize)> = (0..40).map(|k| (k as f64 * 2.0, 76 + k / 5)).collect();
+        judge_shm_files(&piling, 20.0, &mut reasons);
+        assert_eq!(
+            reasons,
+            vec!["the run's iceoryx2 files grew from 78 to 82 over the restarts".to_string()]
+        );
+    }
+
+    #[test]
+    fn hlog_lines_are_read_back_and_junk_is_skipped() {
+        let mut h = LatencyHistogram::new();
+        h.record(20_000);
+        h.record(30_000);
+        let dir = std::env::temp_dir().join(format!("etcosim-soak-hlog-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("loop.hlog");
+        let text = format!(
+            "#[comment]\n\"StartTimestamp\",\"Interval_Length\"\n100.0,10.0,0.03,{}\n110.0,10.0,0.0,not-base64\n",
+            h.to_hlog_base64()
+        );
+        std::fs::write(&path, text).unwrap();
+        let read = read_hlog(&path);
+        std::fs::remove_dir_all(&dir).unwrap();
+        assert_eq!(read.len(), 1);
+        assert_eq!(read[0].0, 100.0);
+        assert_eq!(read[0].1.len(), 2);
+        assert!(read_hlog(&dir.join("missing")).is_empty());
     }
 }

@@ -8,6 +8,11 @@ use super::{
 /// The scenario `etcosim run` and `etcosim sim` use when none is given.
 pub const DEFAULT_SCENARIO: &str = "example1-static";
 
+/// The scenario `etcosim soak` uses when none is given: the loop must keep
+/// working for hours, and the paper's disturbances (bounded by `γ3(|x|)`) let
+/// the state decay until it underflows and the rules stop firing.
+pub const SOAK_SCENARIO: &str = "example2-persistent";
+
 /// Every built-in scenario with its one-line description, in listing order.
 pub const BUILTINS: &[(&str, &str)] = &[
     (
@@ -28,6 +33,10 @@ pub const BUILTINS: &[(&str, &str)] = &[
     ("example3-discrete", "Example 3, Section 4.2 event-count-decaying rule (κ̂ = 10, θ = 5, Δ = 1 s)"),
     ("example3-relative", "Example 3, baseline: relative rule |e| ≥ 0.088|x|"),
     ("example3-periodic", "Example 3, baseline: periodic sampling every 0.01 s"),
+    (
+        "example2-persistent",
+        "Example 2, Section 3 rule, persistent w = 0.1·sin t (outside the theory's bound): events never stop; the soak's default",
+    ),
     ("linear-relative", "Linear plant (Tabuada's example), relative rule |e| ≥ 0.1|x|, w ≤ 0.05|x|"),
     ("linear-periodic", "Linear plant (Tabuada's example), periodic sampling every 0.05 s"),
 ];
@@ -77,6 +86,13 @@ fn tabuada_linear() -> PlantSpec {
 /// Builds the built-in scenario `name`.
 pub(crate) fn lookup(name: &str) -> Option<Scenario> {
     let description = BUILTINS.iter().find(|(n, _)| *n == name)?.1.to_string();
+    if name == SOAK_SCENARIO {
+        let mut s = lookup("example2-static")?;
+        s.name = name.to_string();
+        s.description = description;
+        s.disturbance = DisturbanceSpec::Sin { amplitude: 0.1, omega: 1.0, phase: 0.0 };
+        return Some(s);
+    }
     let (plant_name, rule_name) = name.split_once('-')?;
     let plant = match plant_name {
         "example1" => example_plant(Example::One),

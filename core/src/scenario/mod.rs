@@ -26,7 +26,7 @@ mod builtin;
 mod reader;
 mod text;
 
-pub use builtin::{BUILTINS, DEFAULT_SCENARIO};
+pub use builtin::{BUILTINS, DEFAULT_SCENARIO, SOAK_SCENARIO};
 
 use crate::closed_loop::LoopModel;
 use crate::controller::ControllerModel;
