@@ -28,15 +28,15 @@ pub const BUILTINS: &[(&str, &str)] = &[
     ("example2-discrete", "Example 2, Section 4.2 event-count-decaying rule (κ̂ = 50, θ = 1, Δ = 4 s)"),
     ("example2-relative", "Example 2, baseline: relative rule |e| ≥ 0.26|x|"),
     ("example2-periodic", "Example 2, baseline: periodic sampling every 0.1 s"),
+    (
+        "example2-persistent",
+        "Example 2, Section 3 rule, persistent w = 0.1·sin t (outside the theory's bound): events never stop; the soak's default",
+    ),
     ("example3-static", "Example 3 (infinity-norm design), Section 3 rule (ex3_tc), λ = 1"),
     ("example3-continuous", "Example 3, Section 4.1 time-decaying rule (κ = 10, ζ = 1)"),
     ("example3-discrete", "Example 3, Section 4.2 event-count-decaying rule (κ̂ = 10, θ = 5, Δ = 1 s)"),
     ("example3-relative", "Example 3, baseline: relative rule |e| ≥ 0.088|x|"),
     ("example3-periodic", "Example 3, baseline: periodic sampling every 0.01 s"),
-    (
-        "example2-persistent",
-        "Example 2, Section 3 rule, persistent w = 0.1·sin t (outside the theory's bound): events never stop; the soak's default",
-    ),
     ("linear-relative", "Linear plant (Tabuada's example), relative rule |e| ≥ 0.1|x|, w ≤ 0.05|x|"),
     ("linear-periodic", "Linear plant (Tabuada's example), periodic sampling every 0.05 s"),
 ];
