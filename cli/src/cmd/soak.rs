@@ -34,6 +34,7 @@ use etcosim_runtime::duration::{Seconds, parse_duration};
 use etcosim_runtime::latency::LatencyHistogram;
 use serde_json::{Value, json};
 use std::collections::HashMap;
+use std::io::Write;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -111,6 +112,47 @@ const SAMPLE_EVERY_S: f64 = 2.0;
 /// Samples younger than this (a process mapping its ports) are not judged.
 const SETTLE_S: f64 = 3.0;
 
+/// The processes whose memory is judged, in report order.
+const PROCESSES: [&str; 4] = ["launcher", "plant", "detector", "controller"];
+
+/// What the memory verdict needs from one process's samples, kept as they
+/// arrive (the samples themselves go to `rss.csv`), so the launcher's own
+/// memory does not grow with the length of the soak.
+#[derive(Clone, Debug, Default)]
+struct MemoryTrack {
+    samples: usize,
+    incarnations: usize,
+    last_incarnation: Option<u32>,
+    /// Highest settled RSS in the warm-up.
+    warmup_max: Option<u64>,
+    /// First and highest settled RSS after the warm-up, and how many.
+    after_first: Option<u64>,
+    after_max: Option<u64>,
+    after_count: usize,
+    end: Option<u64>,
+}
+
+impl MemoryTrack {
+    fn add(&mut self, s: &RssSample, warmup_s: f64) {
+        self.samples += 1;
+        self.end = Some(s.kib);
+        if self.last_incarnation != Some(s.incarnation) {
+            self.incarnations += 1;
+            self.last_incarnation = Some(s.incarnation);
+        }
+        if s.age_s < SETTLE_S {
+            return;
+        }
+        if s.t_s <= warmup_s {
+            self.warmup_max = self.warmup_max.max(Some(s.kib));
+        } else {
+            self.after_first.get_or_insert(s.kib);
+            self.after_max = self.after_max.max(Some(s.kib));
+            self.after_count += 1;
+        }
+    }
+}
+
 /// Resident set size of `pid` in KiB.
 fn rss_of(pid: u32) -> Option<u64> {
     let text = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
@@ -128,6 +170,8 @@ pub fn run(args: SoakArgs) -> CmdResult {
         )));
     }
     let scenario = args.scenario.clone().unwrap_or_else(|| etcosim_core::scenario::SOAK_SCENARIO.to_string());
+    let total = args.duration.0;
+    let warmup = args.warmup.map_or_else(|| if total >= 180.0 { 60.0 } else { total / 3.0 }, |w| w.0);
     // The soak needs the run id up front to watch the run's iceoryx2 files.
     let run_id = match &args.run_id {
         Some(r) => RunId::new(r).map_err(|e| bad_input(anyhow!("--run-id: {e}")))?,
@@ -137,6 +181,12 @@ pub fn run(args: SoakArgs) -> CmdResult {
         Some(o) => o.clone(),
         None => output::run_dir(None, &scenario.replace(['/', '.'], "_"), "soak")?,
     };
+    std::fs::create_dir_all(&out).map_err(|e| anyhow!("creating {}: {e}", out.display()))?;
+    let rss_path = out.join("rss.csv");
+    let mut rss_csv = std::io::BufWriter::new(
+        std::fs::File::create(&rss_path).map_err(|e| anyhow!("creating {}: {e}", rss_path.display()))?,
+    );
+    writeln!(rss_csv, "t_s,process,incarnation,pid,age_s,rss_kib")?;
     let mut run_args = vec![
         scenario.clone(),
         "--duration".into(),
@@ -163,13 +213,26 @@ pub fn run(args: SoakArgs) -> CmdResult {
     }
     let run = RunArgs::from_args(run_args).map_err(|e| bad_input(anyhow!("{}", e.to_string().trim())))?;
 
-    let total = args.duration.0;
     let bar = progress(total.ceil() as u64, "soak", args.json);
     let mut rng = Xoshiro256::seed(args.seed);
     let mut kills: Vec<Kill> = Vec::new();
     let start = Instant::now();
     let mut next_kill = args.kill_every.map(|k| k.0 * rng.uniform(0.5, 1.5));
-    let mut rss: Vec<RssSample> = Vec::new();
+    let mut memory: [MemoryTrack; 4] = Default::default();
+    let mut csv_failed = false;
+    let mut record = |s: RssSample| {
+        if let Some(i) = PROCESSES.iter().position(|p| *p == s.process) {
+            memory[i].add(&s, warmup);
+        }
+        // A failed write loses evidence, not the run (the verdict is kept in
+        // memory); the summary says so at the end.
+        csv_failed |= writeln!(
+            rss_csv,
+            "{:.3},{},{},{},{:.3},{}",
+            s.t_s, s.process, s.incarnation, s.pid, s.age_s, s.kib
+        )
+        .is_err();
+    };
     let mut shm_files: Vec<(f64, usize)> = Vec::new();
     let mut first_seen: HashMap<(&'static str, u32), f64> = HashMap::new();
     let mut next_sample = 0.0;
@@ -184,19 +247,12 @@ pub fn run(args: SoakArgs) -> CmdResult {
             next_sample = now + SAMPLE_EVERY_S;
             let me = std::process::id();
             if let Some(kib) = etcosim_runtime::usage::rss_kib() {
-                rss.push(RssSample {
-                    t_s: now,
-                    process: "launcher",
-                    incarnation: 0,
-                    pid: me,
-                    age_s: now,
-                    kib,
-                });
+                record(RssSample { t_s: now, process: "launcher", incarnation: 0, pid: me, age_s: now, kib });
             }
             for (role, pid, inc) in &live {
                 if let Some(kib) = rss_of(*pid) {
                     let age_s = now - first_seen[&(role.name(), *inc)];
-                    rss.push(RssSample {
+                    record(RssSample {
                         t_s: now,
                         process: role.name(),
                         incarnation: *inc,
@@ -230,10 +286,12 @@ pub fn run(args: SoakArgs) -> CmdResult {
     let outcome = launch(&run, &mut chaos)?;
     bar.finish_and_clear();
 
-    let warmup = args.warmup.map_or_else(|| if total >= 180.0 { 60.0 } else { total / 3.0 }, |w| w.0);
-    write_rss_csv(&outcome.dir.join("rss.csv"), &rss)?;
+    if csv_failed || rss_csv.flush().is_err() {
+        eprintln!("warning: {} is incomplete (a write failed)", rss_path.display());
+    }
+    drop(rss_csv);
     let hlog = read_hlog(&outcome.dir.join("loop.hlog"));
-    let verdict = judge(&outcome.report, &kills, warmup, args.rss_limit_kib, &rss, &shm_files, &hlog);
+    let verdict = judge(&outcome.report, &kills, warmup, args.rss_limit_kib, &memory, &shm_files, &hlog);
     output::write_json(&outcome.dir.join("soak.json"), &verdict)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&verdict)?);
@@ -251,17 +309,12 @@ pub fn run(args: SoakArgs) -> CmdResult {
 /// Per process (the launcher and each role over all its incarnations): the
 /// highest settled RSS in the warm-up against the highest after it. A leak
 /// inside an incarnation and a leak across restarts both raise the second.
-fn judge_memory(rss: &[RssSample], warmup_s: f64, limit_kib: u64, reasons: &mut Vec<String>) -> Value {
+fn judge_memory(tracks: &[MemoryTrack; 4], limit_kib: u64, reasons: &mut Vec<String>) -> Value {
     let mut memory = serde_json::Map::new();
-    for process in ["launcher", "plant", "detector", "controller"] {
-        let all: Vec<&RssSample> = rss.iter().filter(|s| s.process == process).collect();
-        let settled: Vec<&RssSample> = all.iter().copied().filter(|s| s.age_s >= SETTLE_S).collect();
-        let before = settled.iter().filter(|s| s.t_s <= warmup_s).map(|s| s.kib).max();
-        let after: Vec<u64> = settled.iter().filter(|s| s.t_s > warmup_s).map(|s| s.kib).collect();
-        let baseline = before.or_else(|| after.first().copied());
-        let peak = after.iter().copied().max();
-        let growth = match (baseline, peak) {
-            (Some(b), Some(p)) if after.len() >= 2 => Some(p as i64 - b as i64),
+    for (process, m) in PROCESSES.iter().zip(tracks) {
+        let baseline = m.warmup_max.or(m.after_first);
+        let growth = match (baseline, m.after_max) {
+            (Some(b), Some(p)) if m.after_count >= 2 => Some(p as i64 - b as i64),
             _ => None,
         };
         if let Some(g) = growth
@@ -269,17 +322,15 @@ fn judge_memory(rss: &[RssSample], warmup_s: f64, limit_kib: u64, reasons: &mut 
         {
             reasons.push(format!("{process} grew by {g} KiB after the warm-up (limit {limit_kib} KiB)"));
         }
-        let mut incarnations: Vec<u32> = all.iter().map(|s| s.incarnation).collect();
-        incarnations.dedup();
         memory.insert(
             process.to_string(),
             json!({
                 "rss_baseline_kib": baseline,
-                "rss_peak_after_warmup_kib": peak,
-                "rss_end_kib": all.last().map(|s| s.kib),
+                "rss_peak_after_warmup_kib": m.after_max,
+                "rss_end_kib": m.end,
                 "growth_kib": growth,
-                "samples": all.len(),
-                "incarnations": incarnations.len(),
+                "samples": m.samples,
+                "incarnations": m.incarnations,
                 "checked": growth.is_some(),
             }),
         );
@@ -324,25 +375,13 @@ fn read_hlog(path: &std::path::Path) -> Vec<(f64, LatencyHistogram)> {
         .collect()
 }
 
-fn write_rss_csv(path: &std::path::Path, rss: &[RssSample]) -> Result<(), Failure> {
-    let mut text = String::from("t_s,process,incarnation,pid,age_s,rss_kib\n");
-    for s in rss {
-        text.push_str(&format!(
-            "{:.3},{},{},{},{:.3},{}\n",
-            s.t_s, s.process, s.incarnation, s.pid, s.age_s, s.kib
-        ));
-    }
-    output::write_atomic(path, text.as_bytes())?;
-    Ok(())
-}
-
 /// The verdict and its evidence.
 fn judge(
     r: &Report,
     kills: &[Kill],
     warmup_s: f64,
     rss_limit_kib: u64,
-    rss: &[RssSample],
+    memory: &[MemoryTrack; 4],
     shm_files: &[(f64, usize)],
     hlog: &[(f64, LatencyHistogram)],
 ) -> Value {
@@ -374,7 +413,7 @@ fn judge(
     if r.status != "ok" {
         reasons.push(format!("the run failed: {}", r.error.clone().unwrap_or_default()));
     }
-    let memory = judge_memory(rss, warmup_s, rss_limit_kib, &mut reasons);
+    let memory = judge_memory(memory, rss_limit_kib, &mut reasons);
     let shm = judge_shm_files(shm_files, warmup_s, &mut reasons);
     // The loop over the whole soak, every plant incarnation, from loop.hlog.
     let mut whole = LatencyHistogram::new();
@@ -473,6 +512,14 @@ fn print_verdict(v: &Value) {
 mod tests {
     use super::*;
 
+    fn tracks(rss: &[RssSample], warmup_s: f64) -> [MemoryTrack; 4] {
+        let mut t: [MemoryTrack; 4] = Default::default();
+        for s in rss {
+            t[PROCESSES.iter().position(|p| *p == s.process).unwrap()].add(s, warmup_s);
+        }
+        t
+    }
+
     fn sample(t_s: f64, process: &'static str, incarnation: u32, age_s: f64, kib: u64) -> RssSample {
         RssSample { t_s, process, incarnation, pid: 1, age_s, kib }
     }
@@ -494,7 +541,7 @@ mod tests {
             })
             .collect();
         let mut reasons = Vec::new();
-        let m = judge_memory(&rss, 60.0, 1024, &mut reasons);
+        let m = judge_memory(&tracks(&rss, 60.0), 1024, &mut reasons);
         assert_eq!(m["plant"]["checked"], true);
         assert_eq!(m["plant"]["incarnations"], 10);
         // Baseline: incarnation 2 (the last one settled in the first minute); peak: incarnation 9.
@@ -515,7 +562,7 @@ mod tests {
             })
             .collect();
         let mut reasons = Vec::new();
-        let m = judge_memory(&rss, 60.0, 1024, &mut reasons);
+        let m = judge_memory(&tracks(&rss, 60.0), 1024, &mut reasons);
         assert_eq!(m["detector"]["growth_kib"], 0);
         assert!(reasons.is_empty(), "{reasons:?}");
     }
