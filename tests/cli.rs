@@ -1,6 +1,6 @@
 //! The command line: listing and showing scenarios, help, exit codes.
 
-use crate::util::etcosim;
+use crate::util::{Run, etcosim};
 
 #[test]
 fn scenarios_lists_one_per_line_name_first() {
@@ -64,6 +64,18 @@ fn usage_errors_exit_2() {
     let out = etcosim().args(["sim", "no-such-scenario"]).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown scenario \"no-such-scenario\""));
+}
+
+#[test]
+fn a_cpu_the_machine_lacks_is_bad_input_and_leaves_no_run_folder() {
+    let run = Run::new("badpin");
+    let out = run.etcosim(&["run", "--duration", "1s", "--pin", "plant=0,detector=1000"]);
+    assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--pin") && err.contains("CPU 1000 is not available"), "{err}");
+    assert!(!err.contains("error: error:"), "{err}");
+    assert!(!run.dir().exists(), "a run folder was left behind");
+    assert!(run.leftovers().is_empty());
 }
 
 #[test]

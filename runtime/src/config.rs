@@ -138,6 +138,9 @@ impl ProcessArgs {
         }
         scenario.validate()?;
         let pin = self.pin.as_deref().map(PinPlan::parse).transpose().map_err(ConfigError::Argument)?;
+        if let (Some(plan), Ok(allowed)) = (&pin, rt::current_affinity()) {
+            plan.check_available(&allowed).map_err(ConfigError::Argument)?;
+        }
         let wait =
             WaitStrategy::parse(&self.wait).map_err(|e| ConfigError::Argument(format!("--wait: {e}")))?;
         let transport = TransportKind::parse(&self.transport)
@@ -191,6 +194,19 @@ impl PinPlan {
             per.push((role, PinSpec::parse(cpus).map_err(|e| e.to_string())?));
         }
         Ok(PinPlan::PerRole(per))
+    }
+
+    /// Checks that every CPU named exists in `allowed` (the affinity the
+    /// processes inherit): a CPU the machine lacks is bad input, not a warning.
+    pub fn check_available(&self, allowed: &[usize]) -> Result<(), String> {
+        let specs: Vec<&PinSpec> = match self {
+            PinPlan::All(s) => vec![s],
+            PinPlan::PerRole(v) => v.iter().map(|(_, s)| s).collect(),
+        };
+        for spec in specs {
+            spec.resolve(allowed).map_err(|e| e.to_string())?;
+        }
+        Ok(())
     }
 
     /// The CPU set for `role`, if it is pinned.
@@ -296,6 +312,9 @@ mod tests {
     #[test]
     fn pin_plans_parse() {
         assert_eq!(PinPlan::parse("same").unwrap(), PinPlan::All(PinSpec::Same));
+        assert!(PinPlan::parse("same").unwrap().check_available(&[0, 1]).is_ok());
+        let err = PinPlan::parse("plant=0,detector=7").unwrap().check_available(&[0, 1]).unwrap_err();
+        assert!(err.contains("--pin value") && err.contains("CPU 7") && err.contains("[0, 1]"), "{err}");
         assert_eq!(PinPlan::parse("0,1").unwrap(), PinPlan::All(PinSpec::Cpus(vec![0, 1])));
         let p = PinPlan::parse("plant=0,detector=1,controller=1").unwrap();
         assert_eq!(p.for_role(Role::Plant), Some(&PinSpec::Cpus(vec![0])));

@@ -128,7 +128,12 @@ pub fn launch(args: &RunArgs, on_poll: &mut dyn FnMut(&mut Supervisor)) -> Resul
     output::write_atomic(&scenario_file, scenario.to_toml().as_bytes())?;
     let common = child_args(args, &scenario_file, &run_id, &dir);
     // Check every argument the children will get before starting any of them.
-    validate_child_args(&common)?;
+    if let Err(e) = validate_child_args(&common) {
+        // Bad input leaves no half-made run folder behind.
+        let _ = std::fs::remove_file(&scenario_file);
+        let _ = std::fs::remove_dir(&dir);
+        return Err(e);
+    }
 
     // A crashed launcher may have left dead nodes behind: clean them up first.
     let _ = etcosim_ipc::cleanup::cleanup_dead_nodes();
@@ -190,7 +195,10 @@ fn validate_child_args(common: &[String]) -> Result<(), Failure> {
         p: ProcessArgs,
     }
     let argv = std::iter::once("etcosim".to_string()).chain(common.iter().cloned());
-    let probe = Probe::try_parse_from(argv).map_err(|e| bad_input(anyhow!("{}", e.to_string().trim())))?;
+    let probe = Probe::try_parse_from(argv).map_err(|e| {
+        let msg = e.to_string();
+        bad_input(anyhow!("{}", msg.trim().trim_start_matches("error: ")))
+    })?;
     probe.p.into_config().map_err(bad_input)?;
     Ok(())
 }
