@@ -32,3 +32,17 @@ fn every_file_in_the_folder_is_a_builtin() {
         assert!(BUILTINS.iter().any(|(n, _)| *n == stem), "{name} is not a built-in");
     }
 }
+
+#[test]
+fn a_file_that_exists_but_is_not_text_is_named_as_unreadable_not_unknown() {
+    let dir = folder();
+    let e = Scenario::load(dir.to_str().unwrap()).unwrap_err().to_string();
+    assert!(e.contains("cannot be read"), "{e}");
+    let path = std::env::temp_dir().join(format!("etcosim-core-{}-binary.toml", std::process::id()));
+    std::fs::write(&path, [0x66, 0xff, 0xfe, 0x00, 0x80]).unwrap();
+    let e = Scenario::load(path.to_str().unwrap()).unwrap_err().to_string();
+    let _ = std::fs::remove_file(&path);
+    assert!(e.contains("cannot be read") && e.contains("not UTF-8"), "{e}");
+    let e = Scenario::load("/no/such/dir/x.toml").unwrap_err().to_string();
+    assert!(e.contains("unknown scenario"), "{e}");
+}

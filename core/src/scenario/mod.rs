@@ -63,6 +63,14 @@ pub enum ScenarioError {
     /// No built-in scenario of that name and no such file.
     #[error("unknown scenario {0:?}: not a built-in (see `etcosim scenarios`) and no such file")]
     Unknown(String),
+    /// The file exists but cannot be read as text.
+    #[error("scenario file {path:?} cannot be read: {reason}")]
+    Unreadable {
+        /// The path given.
+        path: String,
+        /// Why (permission, a directory, not UTF-8…).
+        reason: String,
+    },
 }
 
 impl ScenarioError {
@@ -496,7 +504,16 @@ impl Scenario {
                     .unwrap_or_default();
                 Scenario::from_toml(&text, &stem)
             }
-            Err(_) => Err(ScenarioError::Unknown(name_or_path.to_string())),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {
+                Err(ScenarioError::Unknown(name_or_path.to_string()))
+            }
+            Err(e) => {
+                let reason = match e.kind() {
+                    std::io::ErrorKind::InvalidData => "it is not UTF-8 text".to_string(),
+                    _ => e.to_string(),
+                };
+                Err(ScenarioError::Unreadable { path: name_or_path.to_string(), reason })
+            }
         }
     }
 
