@@ -371,13 +371,17 @@ pub fn print_summary(r: &Report, dir: &Path) {
     }
     if let Some(gaps) = r.extra.get("gaps").and_then(|g| g.as_array()) {
         for g in gaps {
+            // A process that was not restarted has no end to its gap.
+            let after = match (g["restarted"].as_bool(), g["duration_s"].as_f64()) {
+                (Some(true), Some(d)) => format!("down {d:.3} s, restarted"),
+                (Some(true), None) => "restarted, not back in the loop before the end".to_string(),
+                _ => "not restarted".to_string(),
+            };
             println!(
-                "gap: {} {} at {:.2} s, down {} s{}",
+                "gap: {} {} at {:.2} s, {after}",
                 g["process"].as_str().unwrap_or("?"),
                 g["cause"].as_str().unwrap_or(""),
                 g["at_s"].as_f64().unwrap_or(0.0),
-                g["duration_s"].as_f64().map_or("?".into(), |d| format!("{d:.2}")),
-                if g["restarted"].as_bool() == Some(true) { ", restarted" } else { "" }
             );
         }
     }
