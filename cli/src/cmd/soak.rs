@@ -470,12 +470,13 @@ fn print_verdict(v: &Value) {
         for (role, m) in mem {
             let kib = |v: &Value| v.as_i64().map_or("–".to_string(), |k| format!("{k} KiB"));
             println!(
-                "  {role:<10} RSS {} in the warm-up, at most {} after it, {} at the end: growth {} ({} incarnations, {} samples{})",
+                "  {role:<10} RSS {} in the warm-up, at most {} after it, {} in the last sample: growth {} ({} incarnation{}, {} samples{})",
                 kib(&m["rss_baseline_kib"]),
                 kib(&m["rss_peak_after_warmup_kib"]),
                 kib(&m["rss_end_kib"]),
                 kib(&m["growth_kib"]),
                 m["incarnations"],
+                if m["incarnations"] == 1 { "" } else { "s" },
                 m["samples"],
                 if m["checked"] == true { "" } else { ", not checked: too few samples" }
             );
