@@ -29,6 +29,10 @@
 //! Exit codes: 0 success; 1 a row failed (all results are still written);
 //! 2 bad arguments; 130 interrupted (what was measured is written).
 
+// Doc comments on clap arguments are also their --help text, where `<scenario>`
+// and `[:ns]` are placeholders, not HTML or links.
+#![allow(rustdoc::invalid_html_tags, rustdoc::broken_intra_doc_links)]
+
 mod cli;
 mod control_loop;
 mod hop;

@@ -6,6 +6,10 @@
 //!
 //! Exit codes: 0 success, 1 the run failed, 2 bad input.
 
+// Doc comments on clap arguments are also their --help text, where `<scenario>`
+// and `[:ns]` are placeholders, not HTML or links.
+#![allow(rustdoc::invalid_html_tags, rustdoc::broken_intra_doc_links)]
+
 pub mod cmd;
 pub mod launcher;
 pub mod merge;

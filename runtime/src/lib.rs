@@ -16,6 +16,10 @@
 //! - [`records`]: per-event records streamed to CSV during the run, so memory
 //!   stays flat however long a soak runs.
 
+// Doc comments on clap arguments are also their --help text, where `<scenario>`
+// and `[:ns]` are placeholders, not HTML or links.
+#![allow(rustdoc::invalid_html_tags, rustdoc::broken_intra_doc_links)]
+
 pub mod config;
 pub mod duration;
 pub mod exit;
