@@ -65,3 +65,22 @@ fn example3_runs_in_realtime() {
 fn linear_plant_runs_in_realtime() {
     realtime_run("linear-relative");
 }
+
+#[test]
+fn a_reused_run_folder_holds_only_the_last_run() {
+    // The processes append to their records; a second run into the same
+    // folder must not merge the first run's events into its report.
+    let run = Run::new("reuse");
+    for (duration, ticks) in [("2s", 2000), ("1s", 1000)] {
+        let out = run.etcosim(&["run", "example1-periodic", "--duration", duration]);
+        assert_success(&out, &format!("run of {duration}"));
+        let r = run.report();
+        assert_eq!(r["ticks"], ticks);
+        assert_eq!(r["messages"]["state"]["sent"], ticks);
+        let events = r["events"]["count"].as_u64().unwrap();
+        assert_eq!(Some(events), r["ideal"]["events"]["count"].as_u64(), "{duration}: {r:#}");
+        let rows = std::fs::read_to_string(run.dir().join("events.csv")).unwrap().lines().count() - 1;
+        assert_eq!(rows as u64, events, "{duration}: events.csv rows");
+    }
+    assert!(run.leftovers().is_empty());
+}

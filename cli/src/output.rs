@@ -43,6 +43,57 @@ pub fn run_dir(out: Option<&Path>, scenario: &str, mode: &str) -> Result<PathBuf
     Ok(dir)
 }
 
+/// Whether `name` is a file an earlier run of the loop left in its folder and
+/// the next run would merge or append to: a process's `<role>-<n>.part` and
+/// `<role>-<n>.live`, `detector-events-<n>.csv`, `plant-controls.csv`,
+/// `plant.checkpoint`, `loop.hlog` and `<role>.log`; or one of the run's
+/// outputs (`report.json`, `events.csv`, `trajectory.csv`, the `.hgrm` files).
+fn is_earlier_run_file(name: &str) -> bool {
+    const ROLES: [&str; 3] = ["plant", "detector", "controller"];
+    const FIXED: [&str; 7] = [
+        "plant-controls.csv",
+        "plant.checkpoint",
+        "loop.hlog",
+        "report.json",
+        "events.csv",
+        "trajectory.csv",
+        "timer_lateness.hgrm",
+    ];
+    let numbered = |stem: &str, prefix: &str| {
+        stem.strip_prefix(prefix).is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()))
+    };
+    if FIXED.contains(&name) || (name.starts_with("latency_") && name.ends_with(".hgrm")) {
+        return true;
+    }
+    if let Some(stem) = name.strip_suffix(".csv")
+        && numbered(stem, "detector-events-")
+    {
+        return true;
+    }
+    ROLES.iter().any(|role| {
+        name.strip_suffix(".log") == Some(*role)
+            || [".part", ".live"]
+                .iter()
+                .any(|ext| name.strip_suffix(ext).is_some_and(|stem| numbered(stem, &format!("{role}-"))))
+    })
+}
+
+/// Removes what an earlier run left in `dir` (see [`is_earlier_run_file`]):
+/// the processes append to their records and the launcher merges every part
+/// it finds, so a reused `--out` folder would otherwise mix two runs into one
+/// report. Other files are left alone. Returns how many files were removed.
+pub fn clear_earlier_run(dir: &Path) -> Result<usize> {
+    let mut removed = 0;
+    for entry in fs::read_dir(dir).with_context(|| format!("reading {}", dir.display()))?.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if entry.file_type().is_ok_and(|t| t.is_file()) && is_earlier_run_file(&name) {
+            fs::remove_file(entry.path()).with_context(|| format!("removing {}", entry.path().display()))?;
+            removed += 1;
+        }
+    }
+    Ok(removed)
+}
+
 /// Writes a file atomically (temporary file, then rename), so a reader never
 /// sees a half-written report even if the process is killed mid-write.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
@@ -92,6 +143,46 @@ pub fn fmt_s(v: Option<f64>) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn an_earlier_runs_files_are_cleared_and_nothing_else() {
+        let dir = std::env::temp_dir().join(format!("etcosim-clear-{}", std::process::id()));
+        fs::create_dir_all(&dir).unwrap();
+        let earlier = [
+            "plant-0.part",
+            "controller-42.live",
+            "detector-3.part",
+            "detector-events-7.csv",
+            "plant-controls.csv",
+            "plant.checkpoint",
+            "loop.hlog",
+            "plant.log",
+            "report.json",
+            "events.csv",
+            "trajectory.csv",
+            "latency_loop.hgrm",
+            "timer_lateness.hgrm",
+        ];
+        let kept =
+            ["notes.txt", "plant-x.part", "detector-events-.csv", "my.log", "scenario.toml", "rss.csv"];
+        for f in earlier.iter().chain(&kept) {
+            fs::write(dir.join(f), b"x").unwrap();
+        }
+        fs::create_dir(dir.join("plant-1.part")).ok();
+        let removed = clear_earlier_run(&dir).unwrap();
+        let left: Vec<String> = fs::read_dir(&dir)
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .collect();
+        let _ = fs::remove_dir_all(&dir);
+        assert_eq!(removed, earlier.len());
+        for f in kept {
+            assert!(left.iter().any(|l| l == f), "{f} was removed");
+        }
+        assert!(left.iter().any(|l| l == "plant-1.part"), "a directory was removed");
+        assert_eq!(left.len(), kept.len() + 1, "{left:?}");
+    }
 
     #[test]
     fn timestamp_has_the_documented_shape() {

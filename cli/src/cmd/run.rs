@@ -124,16 +124,24 @@ pub fn launch(args: &RunArgs, on_poll: &mut dyn FnMut(&mut Supervisor)) -> Resul
         None => RunId::unique("run").map_err(|e| anyhow!("making a run id: {e}"))?,
     };
     let dir = output::run_dir(args.out.as_deref(), &scenario.name, args.mode.name())?;
-    let scenario_file = dir.join("scenario.toml");
-    output::write_atomic(&scenario_file, scenario.to_toml().as_bytes())?;
-    let common = child_args(args, &scenario_file, &run_id, &dir);
-    // Check every argument the children will get before starting any of them.
-    if let Err(e) = validate_child_args(&common) {
+    // Check every argument the children will get before starting any of them,
+    // and before touching what an earlier run left in the folder.
+    let pending = dir.join(".scenario.toml.pending");
+    output::write_atomic(&pending, scenario.to_toml().as_bytes())?;
+    if let Err(e) = validate_child_args(&child_args(args, &pending, &run_id, &dir)) {
         // Bad input leaves no half-made run folder behind.
-        let _ = std::fs::remove_file(&scenario_file);
+        let _ = std::fs::remove_file(&pending);
         let _ = std::fs::remove_dir(&dir);
         return Err(e);
     }
+    let cleared = output::clear_earlier_run(&dir)?;
+    if cleared > 0 {
+        eprintln!("note: {} held an earlier run; removed its {cleared} files", dir.display());
+    }
+    let scenario_file = dir.join("scenario.toml");
+    std::fs::rename(&pending, &scenario_file)
+        .with_context(|| format!("writing {}", scenario_file.display()))?;
+    let common = child_args(args, &scenario_file, &run_id, &dir);
 
     // A crashed launcher may have left dead nodes behind: clean them up first.
     let _ = etcosim_ipc::cleanup::cleanup_dead_nodes();
