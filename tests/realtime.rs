@@ -71,9 +71,31 @@ fn a_reused_run_folder_holds_only_the_last_run() {
     // The processes append to their records; a second run into the same
     // folder must not merge the first run's events into its report.
     let run = Run::new("reuse");
+    let plots = |dir: &std::path::Path| -> Vec<String> {
+        std::fs::read_dir(dir)
+            .unwrap()
+            .flatten()
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|n| n.ends_with(".png") || n.ends_with(".svg"))
+            .collect()
+    };
+    // The first run draws its figures, the later ones do not: none may be left.
+    let out = crate::util::etcosim()
+        .args(["run", "example1-periodic", "--duration", "2s", "--run-id", run.id.as_str(), "--out"])
+        .arg(run.dir())
+        .output()
+        .unwrap();
+    assert_success(&out, "the first run, with plots");
+    let drawn = plots(&run.dir());
+    assert!(drawn.len() >= 10, "{drawn:?}");
+    for f in &drawn {
+        let stem = f.rsplit_once('.').unwrap().0;
+        assert!(etcosim::cmd::plots::RUN_PLOTS.contains(&stem), "{f} is not in RUN_PLOTS");
+    }
     for (duration, ticks) in [("2s", 2000), ("1s", 1000)] {
         let out = run.etcosim(&["run", "example1-periodic", "--duration", duration]);
         assert_success(&out, &format!("run of {duration}"));
+        assert!(plots(&run.dir()).is_empty(), "figures of an earlier run were left");
         let r = run.report();
         assert_eq!(r["ticks"], ticks);
         assert_eq!(r["messages"]["state"]["sent"], ticks);

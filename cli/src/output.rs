@@ -47,7 +47,8 @@ pub fn run_dir(out: Option<&Path>, scenario: &str, mode: &str) -> Result<PathBuf
 /// the next run would merge or append to: a process's `<role>-<n>.part` and
 /// `<role>-<n>.live`, `detector-events-<n>.csv`, `plant-controls.csv`,
 /// `plant.checkpoint`, `loop.hlog` and `<role>.log`; or one of the run's
-/// outputs (`report.json`, `events.csv`, `trajectory.csv`, the `.hgrm` files).
+/// outputs (`report.json`, `events.csv`, `trajectory.csv`, the `.hgrm` files,
+/// the figures of [`crate::cmd::plots::RUN_PLOTS`]).
 fn is_earlier_run_file(name: &str) -> bool {
     const ROLES: [&str; 3] = ["plant", "detector", "controller"];
     const FIXED: [&str; 7] = [
@@ -63,6 +64,12 @@ fn is_earlier_run_file(name: &str) -> bool {
         stem.strip_prefix(prefix).is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()))
     };
     if FIXED.contains(&name) || (name.starts_with("latency_") && name.ends_with(".hgrm")) {
+        return true;
+    }
+    if let Some((stem, ext)) = name.rsplit_once('.')
+        && ["png", "svg"].contains(&ext)
+        && crate::cmd::plots::RUN_PLOTS.contains(&stem)
+    {
         return true;
     }
     if let Some(stem) = name.strip_suffix(".csv")
@@ -162,9 +169,18 @@ mod tests {
             "trajectory.csv",
             "latency_loop.hgrm",
             "timer_lateness.hgrm",
+            "l2_gain.svg",
+            "latency_histogram.png",
         ];
-        let kept =
-            ["notes.txt", "plant-x.part", "detector-events-.csv", "my.log", "scenario.toml", "rss.csv"];
+        let kept = [
+            "figure.png",
+            "notes.txt",
+            "plant-x.part",
+            "detector-events-.csv",
+            "my.log",
+            "scenario.toml",
+            "rss.csv",
+        ];
         for f in earlier.iter().chain(&kept) {
             fs::write(dir.join(f), b"x").unwrap();
         }

@@ -37,6 +37,10 @@ pub struct RunSeries {
 /// buckets (low ns, high ns, count).
 pub type LatencySeries = (String, Vec<(f64, f64)>, Vec<(f64, f64, u64)>);
 
+/// The file stems [`run_plots`] writes (each as `.png` and `.svg`).
+pub const RUN_PLOTS: [&str; 6] =
+    ["trajectory", "control", "intervals", "l2_gain", "latency_percentiles", "latency_histogram"];
+
 /// Writes the figures of one run into `dir`: trajectory with events, the held
 /// control, the inter-event histogram, the L2-gain check (example plants) and,
 /// for process runs, the latency percentile curves and histogram.
