@@ -152,6 +152,21 @@ fn three_processes_started_by_hand_merge_into_a_report() {
         (r["events"]["count"].as_i64().unwrap(), r["ideal"]["events"]["count"].as_i64().unwrap());
     assert!(ideal >= 2 && (got - ideal).abs() <= 1, "{got} events, ideal {ideal}");
     assert!(run.leftovers().is_empty());
+    // A process of another run writing into the same folder is refused, not merged.
+    let other = crate::util::Run::new("bh2");
+    let stray = etcosim()
+        .args(["__role", "controller", "--scenario", "example1-static", "--incarnation", "5"])
+        .args(["--connect-timeout", "200ms", "--run-id", other.id.as_str(), "--out"])
+        .arg(&dir)
+        .stderr(std::process::Stdio::null())
+        .status()
+        .unwrap();
+    assert!(!stray.success(), "a controller with no peers timed out");
+    let out = etcosim().args(["report", "--no-plots"]).arg(&dir).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("controller-5.part is from run") && err.contains("own --out folder"), "{err}");
+    assert!(other.leftovers().is_empty());
     let out = etcosim().args(["report", "/nonexistent-run-folder"]).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
 }

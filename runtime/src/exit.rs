@@ -92,7 +92,11 @@ pub fn over_transport<J: OverTransport>(
 }
 
 /// Writes `part` into the run folder and turns `result` into an exit code.
-pub fn finish(config: &ProcessConfig, part: ProcessPart, result: Result<(), String>) -> ExitCode {
+pub fn finish(config: &ProcessConfig, mut part: ProcessPart, result: Result<(), String>) -> ExitCode {
+    // Every part names its run, so a merge can refuse parts of another run.
+    if part.run_id.is_empty() {
+        part.run_id = config.run_id.as_str().to_string();
+    }
     let role = part.role.clone();
     let write = std::fs::create_dir_all(&config.out_dir).and_then(|_| part.write(&config.out_dir));
     if let Err(e) = &write {

@@ -37,6 +37,17 @@ pub fn run(args: ReportArgs) -> CmdResult {
         bad_input(anyhow!("{}: no plant part (plant-0.part) in this folder", args.dir.display()))
     })?;
     let run_id = RunId::new(&plant.run_id).map_err(|e| anyhow!("the plant part's run id: {e}"))?;
+    // Parts of another run in the same folder would be merged into this one.
+    if let Some(other) = parts.all.iter().find(|p| !p.run_id.is_empty() && p.run_id != plant.run_id) {
+        return Err(bad_input(anyhow!(
+            "{}: {}-{}.part is from run {:?}, the plant's from run {:?}: start each by-hand run with its own --out folder",
+            args.dir.display(),
+            other.role,
+            other.incarnation,
+            other.run_id,
+            plant.run_id
+        )));
+    }
     let mode = if plant.mode.is_empty() { "realtime".to_string() } else { plant.mode.clone() };
     let wall_s = plant.stopped_ns.saturating_sub(plant.started_ns) as f64 * 1e-9;
     // The last incarnation of each process tells how the run ended.
