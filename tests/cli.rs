@@ -61,6 +61,15 @@ fn usage_errors_exit_2() {
     let out =
         etcosim().args(["reproduce", "--disturbance", "gale", "--out", "/nonexistent/x"]).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
+    // An --out folder that cannot be made is bad input, found before any work.
+    for cmd in [&["run", "--duration", "1s"][..], &["sim"], &["reproduce"], &["soak", "--duration", "5s"]] {
+        let out = etcosim().args(cmd).args(["--out", "/proc/etcosim-cannot-be-here"]).output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "{cmd:?}");
+        assert!(
+            String::from_utf8_lossy(&out.stderr).contains("--out /proc/etcosim-cannot-be-here"),
+            "{cmd:?}"
+        );
+    }
     let out = etcosim().args(["sim", "no-such-scenario"]).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("unknown scenario \"no-such-scenario\""));

@@ -34,13 +34,21 @@ pub fn timestamp() -> String {
 }
 
 /// The run folder: `--out DIR` if given, else `runs/<scenario>-<mode>-<timestamp>`.
-pub fn run_dir(out: Option<&Path>, scenario: &str, mode: &str) -> Result<PathBuf> {
-    let dir = match out {
-        Some(d) => d.to_path_buf(),
-        None => PathBuf::from("runs").join(format!("{scenario}-{mode}-{}", timestamp())),
-    };
-    fs::create_dir_all(&dir).with_context(|| format!("creating run folder {}", dir.display()))?;
-    Ok(dir)
+/// A folder named by `--out` that cannot be made is bad input (exit 2).
+pub fn run_dir(out: Option<&Path>, scenario: &str, mode: &str) -> Result<PathBuf, crate::Failure> {
+    match out {
+        Some(d) => {
+            fs::create_dir_all(d).map_err(|e| {
+                crate::bad_input(anyhow::anyhow!("--out {}: cannot make the run folder: {e}", d.display()))
+            })?;
+            Ok(d.to_path_buf())
+        }
+        None => {
+            let dir = PathBuf::from("runs").join(format!("{scenario}-{mode}-{}", timestamp()));
+            fs::create_dir_all(&dir).with_context(|| format!("creating run folder {}", dir.display()))?;
+            Ok(dir)
+        }
+    }
 }
 
 /// Whether `name` is a file an earlier run of the loop left in its folder and

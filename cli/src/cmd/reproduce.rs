@@ -61,6 +61,8 @@ pub fn run(args: ReproduceArgs) -> CmdResult {
         disturbance: disturbance.clone(),
         ..ReproduceOptions::default()
     };
+    // The folder first: a bad --out fails before the computing, not after.
+    let dir = output::run_dir(args.out.as_deref(), "reproduce", "paper")?;
     let bar = progress(paper::run_count(&opts) as u64, "reproduce", args.json);
     let started = Instant::now();
     let result = paper::reproduce(&opts, &|| bar.inc(1));
@@ -142,7 +144,6 @@ pub fn run(args: ReproduceArgs) -> CmdResult {
             }
         }
     }
-    let dir = output::run_dir(args.out.as_deref(), "reproduce", "paper")?;
     let rows: Vec<_> = result.rows.iter().map(row_json).collect();
     output::write_json(
         &dir.join("reproduce.json"),

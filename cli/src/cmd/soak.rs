@@ -177,11 +177,7 @@ pub fn run(args: SoakArgs) -> CmdResult {
         Some(r) => RunId::new(r).map_err(|e| bad_input(anyhow!("--run-id: {e}")))?,
         None => RunId::unique("soak").map_err(|e| anyhow!("making a run id: {e}"))?,
     };
-    let out = match &args.out {
-        Some(o) => o.clone(),
-        None => output::run_dir(None, &scenario.replace(['/', '.'], "_"), "soak")?,
-    };
-    std::fs::create_dir_all(&out).map_err(|e| anyhow!("creating {}: {e}", out.display()))?;
+    let out = output::run_dir(args.out.as_deref(), &scenario.replace(['/', '.'], "_"), "soak")?;
     let rss_path = out.join("rss.csv");
     let mut rss_csv = std::io::BufWriter::new(
         std::fs::File::create(&rss_path).map_err(|e| anyhow!("creating {}: {e}", rss_path.display()))?,
