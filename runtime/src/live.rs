@@ -15,6 +15,7 @@
 //!   resumes from the last complete tick.
 
 use etcosim_core::{Input, MAX_INPUT, MAX_STATE, State};
+use std::cell::Cell;
 use std::fs::OpenOptions;
 use std::os::fd::AsRawFd;
 use std::path::{Path, PathBuf};
@@ -155,7 +156,8 @@ impl LiveSnapshot {
     }
 }
 
-/// Slots of the checkpoint: sequence, tick, time, integrals, pacing, then x and u.
+/// Slots of one checkpoint block: sequence, tick, time, integrals, pacing,
+/// then x and u. The file holds two blocks (see [`Checkpoint`]).
 const CK_SEQ: usize = 0;
 const CK_MAGIC: usize = 1;
 const CK_TICK: usize = 2;
@@ -166,7 +168,8 @@ const CK_PERIOD: usize = 6;
 const CK_INCARNATION: usize = 7;
 const CK_X: usize = 8;
 const CK_U: usize = CK_X + MAX_STATE;
-const CK_SLOTS: usize = CK_U + MAX_INPUT;
+const CK_BLOCK: usize = CK_U + MAX_INPUT;
+const CK_SLOTS: usize = 2 * CK_BLOCK;
 
 /// The plant's state at the end of a tick.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -190,9 +193,15 @@ pub struct PlantCheckpoint {
 }
 
 /// The plant's checkpoint file, written every tick.
+///
+/// Two blocks, written in turn, each under its own sequence lock (odd while
+/// it is written): a `kill -9` in the middle of a write tears only the block
+/// being written, and the other still holds the tick before.
 pub struct Checkpoint {
     map: MappedSlots,
     path: PathBuf,
+    /// How many checkpoints this writer wrote (which block is next).
+    written: Cell<u64>,
 }
 
 impl Checkpoint {
@@ -200,7 +209,7 @@ impl Checkpoint {
     pub fn open(dir: &Path) -> std::io::Result<Self> {
         let path = dir.join("plant.checkpoint");
         let map = MappedSlots::open(&path, CK_SLOTS, false)?;
-        Ok(Self { map, path })
+        Ok(Self { map, path, written: Cell::new(0) })
     }
 
     /// Where it lives.
@@ -208,14 +217,17 @@ impl Checkpoint {
         &self.path
     }
 
-    /// Writes a checkpoint (sequence lock: odd while writing).
+    /// Writes a checkpoint into the block not holding the last one.
     #[inline]
     pub fn write(&self, c: &PlantCheckpoint) {
-        let seq = self.map.slot(CK_SEQ);
+        let n = self.written.get();
+        self.written.set(n + 1);
+        let base = (n % 2) as usize * CK_BLOCK;
+        let seq = self.map.slot(base + CK_SEQ);
         let s = seq.load(Ordering::Relaxed);
         seq.store(s | 1, Ordering::Relaxed);
         fence(Ordering::Release);
-        let put = |i: usize, v: u64| self.map.slot(i).store(v, Ordering::Relaxed);
+        let put = |i: usize, v: u64| self.map.slot(base + i).store(v, Ordering::Relaxed);
         put(CK_MAGIC, MAGIC);
         put(CK_TICK, c.tick);
         put(CK_Z, c.z_energy.to_bits());
@@ -233,16 +245,22 @@ impl Checkpoint {
         seq.store((s | 1) + 1, Ordering::Release);
     }
 
-    /// The last complete checkpoint, if one was ever written.
+    /// The latest complete checkpoint, if one was ever written.
     pub fn read(&self) -> Option<PlantCheckpoint> {
-        for _ in 0..1000 {
-            let seq = self.map.slot(CK_SEQ);
+        [0, CK_BLOCK].into_iter().filter_map(|base| self.read_block(base)).max_by_key(|c| c.tick)
+    }
+
+    /// One block, if it is complete. A block that stays odd was torn by a
+    /// writer that died in the middle; a few retries cover a live writer.
+    fn read_block(&self, base: usize) -> Option<PlantCheckpoint> {
+        let get = |i: usize| self.map.slot(base + i).load(Ordering::Relaxed);
+        let seq = self.map.slot(base + CK_SEQ);
+        for _ in 0..100 {
             let before = seq.load(Ordering::Acquire);
             if before & 1 == 1 {
                 std::hint::spin_loop();
                 continue;
             }
-            let get = |i: usize| self.map.slot(i).load(Ordering::Relaxed);
             if get(CK_MAGIC) != MAGIC {
                 return None;
             }
@@ -315,5 +333,33 @@ mod tests {
         drop(ck);
         let again = Checkpoint::open(dir.path()).unwrap();
         assert_eq!(again.read(), Some(c));
+    }
+
+    #[test]
+    fn a_write_torn_by_a_kill_leaves_the_tick_before() {
+        let dir = tempfile::tempdir().unwrap();
+        let ck = Checkpoint::open(dir.path()).unwrap();
+        let at = |tick: u64| PlantCheckpoint {
+            tick,
+            x: state_from(&[tick as f64, 1.0]),
+            u: Input::zeros(),
+            z_energy: 0.0,
+            w_energy: 0.0,
+            start_ns: 7,
+            period_ns: 1e6,
+            incarnation: 0,
+        };
+        for k in 0..5 {
+            ck.write(&at(k));
+            assert_eq!(ck.read().map(|c| c.tick), Some(k), "the latest of the two blocks");
+        }
+        // Tick 5 goes to block 1; the writer dies with the block half written:
+        // its sequence stays odd and its tick is already the new one.
+        let seq = ck.map.slot(CK_BLOCK + CK_SEQ);
+        seq.store(seq.load(Ordering::Relaxed) | 1, Ordering::Relaxed);
+        ck.map.slot(CK_BLOCK + CK_TICK).store(5, Ordering::Relaxed);
+        drop(ck);
+        let reader = Checkpoint::open(dir.path()).unwrap();
+        assert_eq!(reader.read(), Some(at(4)));
     }
 }
