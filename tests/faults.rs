@@ -137,6 +137,24 @@ fn restart_on_failure_recovers_every_process_and_accounts_exactly() {
     assert!(sent < 8000 && sent > 7000, "the dead plant sent nothing: {state}");
     assert!(lost < 1000, "{state}");
     assert!(r["stale_ticks"].as_u64().unwrap() >= 8000 - sent, "{r}");
+    // The replacement detector numbers its events on from the update the
+    // plant held (one fewer if the dead one's last event was lost in flight).
+    let text = std::fs::read_to_string(run.dir().join("events.csv")).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let inc_col = header.iter().position(|c| *c == "detector_incarnation").unwrap();
+    let rows: Vec<(u64, u64)> = lines
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (f[0].parse().unwrap(), f[inc_col].parse().unwrap())
+        })
+        .collect();
+    let last0 = rows.iter().filter(|r| r.1 == 0).map(|r| r.0).max().unwrap();
+    let first1 = rows.iter().filter(|r| r.1 == 1).map(|r| r.0).min().unwrap();
+    assert!(
+        first1 == last0 + 1 || first1 == last0,
+        "detector 0 ended at event {last0}, detector 1 began at {first1}"
+    );
     assert!(run.leftovers().is_empty(), "leftovers {:?}", run.leftovers());
 }
 

@@ -236,12 +236,23 @@ pub struct Event {
 pub struct DetectorStep {
     rule: RuleModel,
     last: Option<LastEvent>,
+    /// Index of the first event this detector records (0 unless it continues
+    /// the count of a detector it replaces).
+    first_index: u64,
 }
 
 impl DetectorStep {
     /// A detector that has not seen a sample yet.
     pub fn new(rule: RuleModel) -> Self {
-        Self { rule, last: None }
+        Self { rule, last: None, first_index: 0 }
+    }
+
+    /// A detector replacing one that died after `events` events: its first
+    /// sample is still an event (it holds no `x(t_i)`), numbered `events`, so a
+    /// rule that decays with the event count (Section 4.2) goes on decaying
+    /// instead of starting over.
+    pub fn continuing(rule: RuleModel, events: u64) -> Self {
+        Self { rule, last: None, first_index: events }
     }
 
     /// The rule.
@@ -275,7 +286,7 @@ impl DetectorStep {
 
     /// Records an event at `(t, x)` detected at `tick` (used after localisation).
     pub fn record(&mut self, tick: u64, t: f64, x: State) -> Event {
-        let index = self.last.map_or(0, |l| l.index + 1);
+        let index = self.last.map_or(self.first_index, |l| l.index + 1);
         self.last = Some(LastEvent { t, x, index });
         Event { index, tick, t, x }
     }
@@ -761,6 +772,27 @@ mod tests {
         assert!(d.observe(1, 0.001, &x).is_none());
         let e1 = d.observe(250, 0.25, &x).unwrap();
         assert_eq!(e1.index, 1);
+    }
+
+    #[test]
+    fn a_continuing_detector_numbers_on_and_keeps_the_decayed_allowance() {
+        let s = Scenario::builtin("example1-discrete").unwrap();
+        let rule = s.loop_model().rule;
+        let first_fire = |d: &mut DetectorStep| {
+            let x0 = s.x0_state();
+            let e0 = d.observe(0, 0.0, &x0).unwrap();
+            let later = (1..5000u64).find_map(|k| {
+                let x = x0 * (1.0 - 1e-3 * k as f64);
+                d.observe(k, k as f64 * 1e-3, &x)
+            });
+            (e0, later.expect("the error grows until the rule fires"))
+        };
+        let (f0, f1) = first_fire(&mut DetectorStep::new(rule.clone()));
+        let (c0, c1) = first_fire(&mut DetectorStep::continuing(rule, 5));
+        assert_eq!((f0.index, f1.index), (0, 1));
+        assert_eq!((c0.index, c1.index), (5, 6));
+        // κ̂θ^i/i! has decayed by event 5: the continuing detector fires sooner.
+        assert!(c1.tick < f1.tick, "continuing fired at {}, fresh at {}", c1.tick, f1.tick);
     }
 
     #[test]

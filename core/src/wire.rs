@@ -87,7 +87,8 @@ pub struct StateSample {
     pub w: [f64; MAX_DIST],
     /// Input held going into the tick.
     pub u: [f64; MAX_INPUT],
-    /// Event index of the control update the plant is holding (`u64::MAX`: none yet).
+    /// Event index of the control update the plant is holding (`u64::MAX`: none
+    /// yet). A restarted detector continues the event count from it.
     pub applied_event: u64,
     /// Hop stamps (only `state_sent_ns` is set).
     pub stamps: HopStamps,

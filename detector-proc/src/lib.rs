@@ -117,6 +117,11 @@ fn detect<T: Transport>(
             live.set(Counter::StateReceived, state_in.received());
             live.set(Counter::SequenceGaps, state_in.gaps());
             record_since(&mut plant_to_detector, s.stamps.state_sent_ns, recv);
+            if incarnation > 0 && detector.last().is_none() && s.applied_event != u64::MAX {
+                // A replacement detector: its first sample is an event (it has no
+                // x(t_i)), numbered on from the update the plant is holding.
+                detector = DetectorStep::continuing(config.scenario.loop_model().rule, s.applied_event + 1);
+            }
             let n = (s.n as usize).min(MAX_STATE);
             let mut x = State::zeros();
             x.as_mut_slice()[..n].copy_from_slice(&s.x[..n]);

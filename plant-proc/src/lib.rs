@@ -128,6 +128,8 @@ struct PlantLoop<'c, T: Transport> {
     switches: Vec<(f64, Input)>,
     overruns: u64,
     stale_ticks: u64,
+    /// Event index of the update being held (`u64::MAX`: none yet).
+    held_event: u64,
     live: LiveCounters,
     checkpoint: Checkpoint,
     part: ProcessPart,
@@ -192,6 +194,7 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
             switches: Vec::with_capacity(16),
             overruns: 0,
             stale_ticks: 0,
+            held_event: u64::MAX,
             live: LiveCounters::create(&config.out_dir, Role::Plant.name(), config.incarnation)?,
             checkpoint: Checkpoint::open(&config.out_dir)?,
             part: ProcessPart {
@@ -350,6 +353,7 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
             self.plant.advance();
         }
         self.stale_ticks += due - ck.tick;
+        self.held_event = ck.held_event;
         self.part.notes.push((
             now_ns(),
             format!(
@@ -371,6 +375,7 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
             start_ns,
             period_ns,
             incarnation: self.config.incarnation,
+            held_event: self.held_event,
         });
     }
 
@@ -405,7 +410,7 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
         let (x, z, w, u) =
             (*self.plant.state(), self.plant.output_now(), self.plant.disturbance_now(), *self.plant.input());
         let (run_hash, t, incarnation) = (self.run_hash, self.plant.time(), self.config.incarnation);
-        let applied = self.control_in.received();
+        let applied = self.held_event;
         let reached = self.state_tx.send_with(|m: &mut StateSample| {
             m.header.run_id = run_hash;
             m.header.seq = seq;
@@ -509,6 +514,7 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
                 continue;
             }
             self.control_in.accept_from(c.header.incarnation, c.header.seq);
+            self.held_event = c.event_index;
             let f = fraction(recv);
             let mut u = Input::zeros();
             let m = (c.m as usize).min(MAX_INPUT);

@@ -166,7 +166,8 @@ const CK_W: usize = 4;
 const CK_START: usize = 5;
 const CK_PERIOD: usize = 6;
 const CK_INCARNATION: usize = 7;
-const CK_X: usize = 8;
+const CK_HELD_EVENT: usize = 8;
+const CK_X: usize = 9;
 const CK_U: usize = CK_X + MAX_STATE;
 const CK_BLOCK: usize = CK_U + MAX_INPUT;
 const CK_SLOTS: usize = 2 * CK_BLOCK;
@@ -190,6 +191,8 @@ pub struct PlantCheckpoint {
     pub period_ns: f64,
     /// Incarnation that wrote it.
     pub incarnation: u32,
+    /// Event index of the update being held (`u64::MAX`: none yet).
+    pub held_event: u64,
 }
 
 /// The plant's checkpoint file, written every tick.
@@ -235,6 +238,7 @@ impl Checkpoint {
         put(CK_START, c.start_ns);
         put(CK_PERIOD, c.period_ns.to_bits());
         put(CK_INCARNATION, c.incarnation as u64);
+        put(CK_HELD_EVENT, c.held_event);
         for i in 0..MAX_STATE {
             put(CK_X + i, c.x[i].to_bits());
         }
@@ -281,6 +285,7 @@ impl Checkpoint {
                 start_ns: get(CK_START),
                 period_ns: f64::from_bits(get(CK_PERIOD)),
                 incarnation: get(CK_INCARNATION) as u32,
+                held_event: get(CK_HELD_EVENT),
             };
             fence(Ordering::Acquire);
             if seq.load(Ordering::Acquire) == before {
@@ -328,6 +333,7 @@ mod tests {
             start_ns: 99,
             period_ns: 1e6,
             incarnation: 1,
+            held_event: 17,
         };
         ck.write(&c);
         drop(ck);
@@ -348,6 +354,7 @@ mod tests {
             start_ns: 7,
             period_ns: 1e6,
             incarnation: 0,
+            held_event: u64::MAX,
         };
         for k in 0..5 {
             ck.write(&at(k));
