@@ -117,6 +117,7 @@ impl Supervisor {
             .spawn()
             .with_context(|| format!("starting the {} process ({})", role.name(), self.spec.exe.display()))?;
         self.pids.push((role, incarnation, child.id()));
+        tracing::info!(role = role.name(), incarnation, pid = child.id(), "started");
         Ok(child)
     }
 
@@ -131,6 +132,7 @@ impl Supervisor {
         loop {
             on_poll(self);
             if let Some(signal) = interrupted() {
+                tracing::info!(signal, "interrupted; stopping the processes");
                 self.stop_all();
                 return Ending::Interrupted { signal };
             }
@@ -142,6 +144,7 @@ impl Supervisor {
             for (i, (role, child, _)) in self.children.iter_mut().enumerate() {
                 let Ok(Some(status)) = child.try_wait() else { continue };
                 if *role == Role::Plant && status.success() {
+                    tracing::info!("the plant finished its ticks; draining the others");
                     self.wait_for_drain();
                     return Ending::Completed;
                 }
@@ -155,6 +158,7 @@ impl Supervisor {
                     (self.children[i].0, self.children[i].1.id(), self.children[i].2);
                 let cause = describe(status);
                 let noticed_ns = now_ns();
+                tracing::info!(role = role.name(), incarnation, pid, %cause, "process died");
                 // Let the survivors notice at once that the dead node's ports are gone.
                 let _ = etcosim_ipc::cleanup::cleanup_dead_nodes();
                 // A restarted plant resumes from its checkpoint (realtime only).

@@ -10,9 +10,7 @@ use std::time::{SystemTime, UNIX_EPOCH};
 
 /// Logging through `tracing`, quiet by default (`RUST_LOG=info` or `debug` for more).
 pub fn init_logging() {
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
-    let _ = tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).try_init();
+    etcosim_runtime::config::init_tracing();
 }
 
 /// UTC timestamp `YYYYmmdd-HHMMSS` for default folder names.

@@ -73,6 +73,7 @@ fn control<T: Transport>(
     let mut control_tx = transport.sender::<ControlUpdate>(Channel::Control.name())?;
     event_rx.wait_connected(1, config.connect_timeout)?;
     greet(&mut control_tx, run_hash, config.connect_timeout)?;
+    tracing::info!(incarnation = config.incarnation, "connected; greeted the plant");
     part.started_ns = now_ns();
 
     std::fs::create_dir_all(&config.out_dir)?;

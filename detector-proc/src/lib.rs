@@ -89,6 +89,7 @@ fn detect<T: Transport>(
     state_rx.wait_connected(1, config.connect_timeout)?;
     event_tx.wait_connected(1, config.connect_timeout)?;
     greet(&mut verdict_tx, run_hash, config.connect_timeout)?;
+    tracing::info!(incarnation = config.incarnation, "connected; greeted the plant");
     part.started_ns = now_ns();
 
     let live = LiveCounters::create(&config.out_dir, Role::Detector.name(), config.incarnation)?;

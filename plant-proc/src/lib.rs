@@ -221,6 +221,7 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
             .map_err(PlantError::Startup)?;
         await_greeting(&mut self.control_rx, timeout, "controller", wait, |_| {})
             .map_err(PlantError::Startup)?;
+        tracing::info!("detector and controller greeted; the ticks start in 2 ms");
         Ok(())
     }
 

@@ -258,10 +258,25 @@ impl Role {
     }
 }
 
+/// Logging through `tracing` to stderr, quiet by default: `RUST_LOG=info`
+/// (or `debug`, or `etcosim=info,…`) for more. Only the first call counts.
+pub fn init_tracing() {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+    // No colour codes in the <role>.log files the launcher points stderr at.
+    let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(ansi)
+        .try_init();
+}
+
 /// Prepares the process: logging, shutdown handlers, dying with the launcher,
 /// timer slack, pinning, SCHED_FIFO and locked memory as asked. Returns the
 /// warnings for what could not be done (the process goes on without it).
 pub fn prepare(config: &ProcessConfig, role: Role) -> Vec<String> {
+    init_tracing();
     etcosim_ipc::init_logging();
     let mut warnings = Vec::new();
     if let Err(e) = etcosim_ipc::shutdown::install_shutdown_handlers() {

@@ -99,6 +99,7 @@ pub fn finish(config: &ProcessConfig, mut part: ProcessPart, result: Result<(), 
     }
     let role = part.role.clone();
     let write = std::fs::create_dir_all(&config.out_dir).and_then(|_| part.write(&config.out_dir));
+    tracing::info!(role = %role, incarnation = part.incarnation, status = %part.status, "wrote its part of the report");
     if let Err(e) = &write {
         eprintln!(
             "error: {role}: cannot write its part of the report into {}: {e}",
