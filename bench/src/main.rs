@@ -129,7 +129,14 @@ fn run_parts(o: &Options, parts: &[Part]) -> Result<ExitCode> {
     // Dead nodes of an earlier, killed run would count as receivers.
     let _ = etcosim_ipc::cleanup::cleanup_dead_nodes();
     let machine = Machine::detect();
-    let out = OutputDir::prepare(&o.out)?;
+    let out = match OutputDir::prepare(&o.out) {
+        Ok(out) => out,
+        Err(e) => {
+            // A folder the user named that cannot be made is bad input.
+            eprintln!("error: --out {}: {e:#}", o.out.display());
+            return Ok(ExitCode::from(2));
+        }
+    };
     let started = Instant::now();
     let started_at = etcosim::output::timestamp();
     let names: Vec<&str> = parts.iter().map(|p| p.name()).collect();
