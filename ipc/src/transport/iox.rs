@@ -364,9 +364,9 @@ impl<T: Payload> Receiver<T> for Iox2Receiver<T> {
         }
         let r = poll_fds(&[self.listener_fd], wake_on_shutdown, timeout_ns)
             .map_err(|e| IpcError::os(KIND, "ppoll the listener of", &self.endpoint, e))?;
-        if r.data(0) {
-            self.drain_notifications()?;
-        } else if r.hup(0) {
+        // A notification that woke us is left for the next call's drain: the
+        // caller takes the sample first, one syscall sooner.
+        if !r.data(0) && r.hup(0) {
             return Err(IpcError::backend(KIND, "wait on", &self.endpoint, "the listener's socket hung up"));
         }
         Ok(())
