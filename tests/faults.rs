@@ -101,6 +101,9 @@ fn kill_9_of_the_controller_stops_the_run_and_names_it() {
 fn restart_on_failure_recovers_every_process_and_accounts_exactly() {
     let run = Run::new("rs");
     let mut launcher = spawn_run(&run, &["--duration", "8s", "--restart", "on-failure"]);
+    let _ = child_pid(launcher.id(), "plant", &run);
+    std::thread::sleep(Duration::from_millis(300));
+    let files_before = run.leftovers();
     for (role, inc) in [("controller", 0), ("detector", 0), ("plant", 0)] {
         let pid = child_pid(launcher.id(), role, &run);
         std::thread::sleep(Duration::from_millis(700));
@@ -112,6 +115,24 @@ fn restart_on_failure_recovers_every_process_and_accounts_exactly() {
             std::thread::sleep(Duration::from_millis(20));
         }
     }
+    // Within a second or two of the last restart the run holds as many
+    // iceoryx2 files as before the first kill: nothing of a dead incarnation stays.
+    let deadline = Instant::now() + Duration::from_secs(3);
+    let mut files_now = run.leftovers();
+    while files_now.len() != files_before.len() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(100));
+        files_now = run.leftovers();
+    }
+    // Per kind (.connection, .data, .port_tag…): which kind piled up.
+    let kinds = |v: &[std::path::PathBuf]| -> std::collections::BTreeMap<String, usize> {
+        let mut m = std::collections::BTreeMap::new();
+        for p in v {
+            let ext = p.extension().map_or(String::new(), |e| e.to_string_lossy().into_owned());
+            *m.entry(ext).or_insert(0) += 1;
+        }
+        m
+    };
+    assert_eq!(kinds(&files_now), kinds(&files_before), "files of dead incarnations stayed");
     let status = wait_with_timeout(&mut launcher, Duration::from_secs(30));
     let r = run.report();
     assert!(status.success(), "recovered run: {status:?} {r:#}");

@@ -123,6 +123,9 @@ fn control<T: Transport>(
         }
         if let Some(rss) = rss.maybe_sample(now_ns(), &mut part.rss_samples) {
             live.set(Counter::RssKib, rss);
+            // Updates are sparse: drop a killed plant's connection within a
+            // second rather than at the next event (see the detector).
+            let _ = control_tx.receiver_count();
         }
         if stopping() {
             break;

@@ -167,6 +167,15 @@ fn detect<T: Transport>(
         }
         if let Some(rss) = rss.maybe_sample(now_ns(), &mut part.rss_samples) {
             live.set(Counter::RssKib, rss);
+            // A publisher drops a dead subscriber's connection (a file in
+            // /dev/shm) only when it updates its connections. In realtime the
+            // verdict channel carries only the greeting and events may be
+            // sparse: update once a second, or a killed peer's connection
+            // stays until the next send or until we die.
+            if !lockstep {
+                let _ = verdict_tx.receiver_count();
+            }
+            let _ = event_tx.receiver_count();
         }
         if stopping() {
             break;
