@@ -101,8 +101,17 @@ fn kill_9_of_the_controller_stops_the_run_and_names_it() {
 fn restart_on_failure_recovers_every_process_and_accounts_exactly() {
     let run = Run::new("rs");
     let mut launcher = spawn_run(&run, &["--duration", "8s", "--restart", "on-failure"]);
+    // The files of a loop in full swing: every connection made, ticks running.
     let _ = child_pid(launcher.id(), "plant", &run);
-    std::thread::sleep(Duration::from_millis(300));
+    let ticking = Instant::now() + Duration::from_secs(10);
+    let ticks = || {
+        etcosim_runtime::live::LiveCounters::read(&run.dir().join("plant-0.live"))
+            .map_or(0, |s| s.get(etcosim_runtime::live::Counter::Ticks))
+    };
+    while ticks() < 100 {
+        assert!(Instant::now() < ticking, "the plant does not tick");
+        std::thread::sleep(Duration::from_millis(10));
+    }
     let files_before = run.leftovers();
     for (role, inc) in [("controller", 0), ("detector", 0), ("plant", 0)] {
         let pid = child_pid(launcher.id(), role, &run);
