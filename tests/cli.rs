@@ -84,6 +84,12 @@ fn a_cpu_the_machine_lacks_is_bad_input_and_leaves_no_run_folder() {
     assert!(err.contains("--pin") && err.contains("CPU 1000 is not available"), "{err}");
     assert!(!err.contains("error: error:"), "{err}");
     assert!(!run.dir().exists(), "a run folder was left behind");
+    // A folder the user made beforehand is theirs: it stays, empty as it was.
+    std::fs::create_dir_all(run.dir()).unwrap();
+    let out = run.etcosim(&["run", "--duration", "1s", "--pin", "plant=0,detector=1000"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(run.dir().is_dir(), "the user's folder was removed");
+    assert_eq!(std::fs::read_dir(run.dir()).unwrap().count(), 0, "bad input left files");
     assert!(run.leftovers().is_empty());
 }
 

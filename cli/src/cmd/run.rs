@@ -123,15 +123,19 @@ pub fn launch(args: &RunArgs, on_poll: &mut dyn FnMut(&mut Supervisor)) -> Resul
         Some(r) => RunId::new(r).map_err(|e| bad_input(anyhow!("--run-id: {e}")))?,
         None => RunId::unique("run").map_err(|e| anyhow!("making a run id: {e}"))?,
     };
+    let existed = args.out.as_deref().is_some_and(|d| d.exists());
     let dir = output::run_dir(args.out.as_deref(), &scenario.name, args.mode.name())?;
     // Check every argument the children will get before starting any of them,
     // and before touching what an earlier run left in the folder.
     let pending = dir.join(".scenario.toml.pending");
     output::write_atomic(&pending, scenario.to_toml().as_bytes())?;
     if let Err(e) = validate_child_args(&child_args(args, &pending, &run_id, &dir)) {
-        // Bad input leaves no half-made run folder behind.
+        // Bad input leaves no half-made run folder behind (a folder the user
+        // made beforehand stays, even if empty).
         let _ = std::fs::remove_file(&pending);
-        let _ = std::fs::remove_dir(&dir);
+        if !existed {
+            let _ = std::fs::remove_dir(&dir);
+        }
         return Err(e);
     }
     let cleared = output::clear_earlier_run(&dir)?;
