@@ -145,6 +145,9 @@ pub struct TimerBaseline {
     pub overruns: u64,
     /// Lateness percentiles, ns.
     pub lateness_ns: LatencySummary,
+    /// CPU time of the timer thread / wall time of its loop (100 = one core): what
+    /// waking at this rate costs on this machine before any work is done.
+    pub cpu_percent: f64,
     /// The `.hgrm` file.
     pub hgrm: String,
 }
@@ -316,7 +319,7 @@ pub fn run(plan: &Plan, machine: &Machine, out: &OutputDir) -> Result<(Vec<Row>,
         }
         for fifo in polices {
             match bare_timer(rate, plan.timer_duration_s, fifo, cpu) {
-                Ok((hist, ticks, overruns)) => {
+                Ok(BareTimer { hist, ticks, overruns, cpu_percent }) => {
                     let sched = fifo.map_or("SCHED_OTHER".to_string(), |p| format!("SCHED_FIFO {p}"));
                     let name =
                         format!("timer-bare-{rate}hz-{}", if fifo.is_some() { "fifo" } else { "other" });
@@ -327,6 +330,7 @@ pub fn run(plan: &Plan, machine: &Machine, out: &OutputDir) -> Result<(Vec<Row>,
                         ticks,
                         overruns,
                         lateness_ns: hist.summary(),
+                        cpu_percent,
                         hgrm,
                     });
                 }
@@ -790,15 +794,22 @@ fn vm_hwm_kib() -> Option<u64> {
     line.split_whitespace().nth(1)?.parse().ok()
 }
 
+/// What one bare-timer run measured.
+pub struct BareTimer {
+    /// Wake-up lateness (actual − scheduled), ns.
+    pub hist: LatencyHistogram,
+    /// Ticks run.
+    pub ticks: u64,
+    /// Ticks that woke after the next deadline.
+    pub overruns: u64,
+    /// CPU time of the timer thread / wall time of its loop, percent of one core.
+    pub cpu_percent: f64,
+}
+
 /// A bare absolute-deadline timer loop at `rate` for `duration_s`, pinned to `cpu`,
-/// SCHED_FIFO `fifo` if given: (lateness histogram, ticks, overruns).
-pub fn bare_timer(
-    rate: u32,
-    duration_s: f64,
-    fifo: Option<i32>,
-    cpu: usize,
-) -> Result<(LatencyHistogram, u64, u64)> {
-    std::thread::spawn(move || -> Result<(LatencyHistogram, u64, u64)> {
+/// SCHED_FIFO `fifo` if given.
+pub fn bare_timer(rate: u32, duration_s: f64, fifo: Option<i32>, cpu: usize) -> Result<BareTimer> {
+    std::thread::spawn(move || -> Result<BareTimer> {
         let _ = etcosim_ipc::rt::set_timer_slack_ns(1);
         etcosim_ipc::rt::pin_current_thread(&[cpu]).with_context(|| format!("pinning to CPU {cpu}"))?;
         if let Some(p) = fifo {
@@ -810,7 +821,9 @@ pub fn bare_timer(
         let deadline = |k: u64| start + (k as f64 * period).round() as u64;
         let mut hist = LatencyHistogram::new();
         let mut overruns = 0;
-        for k in 0..ticks {
+        sleep_until_ns(start)?;
+        let (wall0, cpu0) = (now_ns(), thread_cpu_ns());
+        for k in 1..=ticks {
             let dk = deadline(k);
             sleep_until_ns(dk)?;
             let woke = now_ns();
@@ -819,7 +832,9 @@ pub fn bare_timer(
                 overruns += 1;
             }
         }
-        Ok((hist, ticks, overruns))
+        let (wall, cpu_ns) = (now_ns().saturating_sub(wall0), thread_cpu_ns().saturating_sub(cpu0));
+        let cpu_percent = if wall > 0 { 100.0 * cpu_ns as f64 / wall as f64 } else { 0.0 };
+        Ok(BareTimer { hist, ticks, overruns, cpu_percent })
     })
     .join()
     .map_err(|_| anyhow!("the timer thread panicked"))?
@@ -981,14 +996,14 @@ pub fn print(out: &mut String, rows: &[Row], timers: &[TimerBaseline], machine: 
         );
         let _ = writeln!(
             out,
-            "{:<9} {:<16} {:>8} {:>8} {:>8} {:>9} {:>9} {:>8} {:>16}",
-            "rate", "scheduler", "min", "p50", "p99", "p99.9", "max", "ticks", "overruns"
+            "{:<9} {:<16} {:>8} {:>8} {:>8} {:>9} {:>9} {:>8} {:>16} {:>6}",
+            "rate", "scheduler", "min", "p50", "p99", "p99.9", "max", "ticks", "overruns", "cpu%"
         );
         for t in timers {
             let s = &t.lateness_ns;
             let _ = writeln!(
                 out,
-                "{:<9} {:<16} {:>8} {:>8} {:>8} {:>9} {:>9} {:>8} {:>16}",
+                "{:<9} {:<16} {:>8} {:>8} {:>8} {:>9} {:>9} {:>8} {:>16} {:>6.1}",
                 format!("{} Hz", t.rate_hz),
                 t.sched,
                 us(s.min),
@@ -1001,9 +1016,15 @@ pub fn print(out: &mut String, rows: &[Row], timers: &[TimerBaseline], machine: 
                     "{} ({:.2}%)",
                     t.overruns,
                     if t.ticks > 0 { 100.0 * t.overruns as f64 / t.ticks as f64 } else { 0.0 }
-                )
+                ),
+                t.cpu_percent
             );
         }
+        let _ = writeln!(
+            out,
+            "   cpu% of the bare timer: what waking at that rate costs before any work; the plant's cpu% in the \
+             loop tables above includes it"
+        );
     }
 }
 
@@ -1037,8 +1058,9 @@ mod tests {
 
     #[test]
     fn a_bare_timer_runs_on_the_grid() {
-        let (h, ticks, _) = bare_timer(1000, 0.05, None, 0).unwrap();
-        assert_eq!(ticks, 50);
-        assert_eq!(h.len(), 50);
+        let t = bare_timer(1000, 0.05, None, 0).unwrap();
+        assert_eq!(t.ticks, 50);
+        assert_eq!(t.hist.len(), 50);
+        assert!(t.cpu_percent > 0.0 && t.cpu_percent <= 100.0, "cpu {}%", t.cpu_percent);
     }
 }

@@ -64,8 +64,9 @@ fn not_measured(target: String) -> Target {
     Target { target, measured: "not measured".into(), met: None, row: None }
 }
 
-/// Evaluates every target on `rows`.
-pub fn evaluate(rows: &[Row]) -> Vec<Target> {
+/// Evaluates every target on `rows`; `bare_timer_cpu_1khz` is the CPU share of
+/// a bare 1 kHz timer loop (the floor under the plant's), printed as context.
+pub fn evaluate(rows: &[Row], bare_timer_cpu_1khz: Option<f64>) -> Vec<Target> {
     let mut out = Vec::new();
     let t = "iceoryx2 hop, block, same core: one-way p50 ≤ 5 µs".to_string();
     out.push(match hop(rows, "block", Placement::SameCore) {
@@ -117,6 +118,16 @@ pub fn evaluate(rows: &[Row]) -> Vec<Target> {
                     row: Some(r.id()),
                 });
             }
+            None if reference.is_empty() => out.push(not_measured(t)),
+            None => {}
+        }
+    }
+    for (rule, reference) in [("paper", ""), ("every-tick", " (reference: every tick)")] {
+        let t = format!(
+            "iceoryx2 loop {rule} 1 kHz, pinned, block: each process < 5 % of a core and < 20 MB resident{reference}"
+        );
+        match loop_row(rows, rule, 1000, "other") {
+            Some(r) => out.push(resources(t, r, bare_timer_cpu_1khz)),
             None if reference.is_empty() => out.push(not_measured(t)),
             None => {}
         }
@@ -183,6 +194,29 @@ pub fn evaluate(rows: &[Row]) -> Vec<Target> {
     out
 }
 
+/// The CPU and resident-memory target of one loop row (its `processes` extra).
+fn resources(target: String, r: &Row, bare_timer_cpu: Option<f64>) -> Target {
+    let procs = r.extra.get("processes");
+    let mut parts = Vec::new();
+    let mut met = true;
+    for role in ["plant", "detector", "controller"] {
+        let p = procs.and_then(|p| p.get(role));
+        let cpu = p.and_then(|p| p["cpu_percent"].as_f64());
+        let rss = p.and_then(|p| p["rss_kib"].as_f64()).map(|k| k / 1024.0);
+        match (cpu, rss) {
+            (Some(c), Some(m)) => {
+                met &= c < 5.0 && m < 20.0;
+                parts.push(format!("{role} {c:.1} % {m:.1} MiB"));
+            }
+            _ => return not_measured(target),
+        }
+    }
+    let floor = bare_timer_cpu
+        .map(|c| format!(" (a bare 1 kHz timer loop alone: {c:.1} % of a core)"))
+        .unwrap_or_default();
+    Target { target, measured: format!("{}{floor}", parts.join(", ")), met: Some(met), row: Some(r.id()) }
+}
+
 /// Prints the targets.
 pub fn print(out: &mut String, targets: &[Target]) {
     let _ = writeln!(out);
@@ -203,7 +237,7 @@ mod tests {
 
     #[test]
     fn targets_without_rows_are_not_measured() {
-        let t = evaluate(&[]);
+        let t = evaluate(&[], None);
         assert!(t.iter().all(|t| t.met.is_none()));
         assert!(t.len() >= 5);
         let mut row = Row::new(
@@ -217,7 +251,46 @@ mod tests {
             288,
         );
         row.hist.record(4_000);
-        let t = evaluate(&[row]);
+        let t = evaluate(&[row], None);
         assert_eq!(t[0].met, Some(true), "{:?}", t[0]);
+    }
+
+    #[test]
+    fn the_resource_target_reads_every_process_and_fails_on_any() {
+        let row = |plant_cpu: f64| {
+            let mut r = Row::new(
+                Part::Loop,
+                "loop",
+                BenchTransport::Iceoryx2,
+                "block",
+                Placement::SameCore,
+                "SCHED_OTHER",
+                "state",
+                288,
+            );
+            r.rule = Some("paper".into());
+            r.rate_hz = Some(1000);
+            r.hist.record(100_000);
+            r.extra.insert(
+                "processes".into(),
+                serde_json::json!({
+                    "plant": {"cpu_percent": plant_cpu, "rss_kib": 11_000},
+                    "detector": {"cpu_percent": 1.0, "rss_kib": 9_000},
+                    "controller": {"cpu_percent": 0.1, "rss_kib": 8_000},
+                }),
+            );
+            r
+        };
+        let pick = |t: Vec<Target>| {
+            t.into_iter().find(|t| t.target.contains("paper 1 kHz") && t.target.contains("resident")).unwrap()
+        };
+        let ok = pick(evaluate(&[row(4.9)], Some(3.1)));
+        assert_eq!(ok.met, Some(true), "{ok:?}");
+        assert!(ok.measured.contains("plant 4.9 %") && ok.measured.contains("3.1 %"), "{}", ok.measured);
+        let over = pick(evaluate(&[row(5.3)], None));
+        assert_eq!(over.met, Some(false), "{over:?}");
+        let mut missing = row(1.0);
+        missing.extra.remove("processes");
+        assert_eq!(pick(evaluate(&[missing], None)).met, None);
     }
 }

@@ -132,6 +132,13 @@ fn a_quick_run_writes_the_documented_results_and_leaves_nothing_behind() {
     }
     assert!(summary["machine"]["cpu_model"].is_string());
     assert!(summary["targets"].as_array().is_some_and(|t| !t.is_empty()));
+    // The bare timer's own CPU share: the floor under the plant's.
+    let timers = summary["timer_baseline"].as_array().expect("timer_baseline");
+    assert!(!timers.is_empty());
+    for t in timers {
+        let cpu = t["cpu_percent"].as_f64().unwrap_or_else(|| panic!("timer without cpu_percent: {t}"));
+        assert!(cpu > 0.0 && cpu <= 100.0, "{t}");
+    }
 
     // The interval logs of the loop runs: HdrHistogram's column header, one line per second.
     let loop_rows = rows.iter().filter(|r| r["part"] == "loop" && r["metric"] == "loop");
