@@ -4,10 +4,20 @@
 //! interval for a scalar plant, a disc for a planar one, as in the paper).
 //! Each run is independent and results are returned in input order, so a
 //! sweep gives the same numbers whatever the number of threads.
+//!
+//! [`sweep_grid`] runs a scenario from many initial states on the tick grid
+//! (the same [`simulate_grid`] as `etcosim sim` and the lockstep processes),
+//! and [`summarise`] reduces the runs to what a table cell shows: the mean
+//! number of samples and mean minimum inter-event time (the paper's
+//! statistics), the worst case over all runs, and the L2 check per run.
 
 use crate::State;
+use crate::closed_loop::{GridOptions, simulate_grid};
+use crate::metrics::{L2Check, interval_stats, l2_certificate};
 use crate::rng::Xoshiro256;
+use crate::scenario::Scenario;
 use rayon::prelude::*;
+use serde::Serialize;
 
 /// `count` initial states uniform in the `n`-ball of radius `radius`, seeded.
 pub fn uniform_ball(n: usize, count: usize, radius: f64, seed: u64) -> Vec<State> {
@@ -47,6 +57,133 @@ where
     items.par_iter().map(job).collect()
 }
 
+/// One run of a sweep, reduced to what its summary needs.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GridRun {
+    /// Initial state.
+    pub x0: State,
+    /// Event times, s.
+    pub event_times: Vec<f64>,
+    /// The paper's L2 check (eq_ex_gamma) over the whole run, where the plant has a certificate.
+    pub l2_holds: Option<bool>,
+    /// Tick at which the state stopped being finite, if it did.
+    pub diverged_at: Option<u64>,
+}
+
+/// Runs `scenario`'s loop on the tick grid from each of `x0s` in parallel
+/// (results in input order); `done` is called after each run (progress).
+pub fn sweep_grid(
+    scenario: &Scenario,
+    x0s: &[State],
+    opts: &GridOptions,
+    done: impl Fn() + Sync,
+) -> Vec<GridRun> {
+    let model = scenario.loop_model();
+    let opts = GridOptions { trajectory_every: 0, ..*opts };
+    par_map(x0s, |x0| {
+        let out = simulate_grid(&model, *x0, &opts);
+        let l2_holds =
+            l2_certificate(scenario, x0).map(|c| L2Check::new(c, out.z_energy, out.w_energy).holds);
+        done();
+        GridRun {
+            x0: *x0,
+            event_times: out.events.iter().map(|e| e.event.t).collect(),
+            l2_holds,
+            diverged_at: out.diverged_at,
+        }
+    })
+}
+
+/// The runs of a sweep up to one horizon.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct HorizonSummary {
+    /// Horizon, s: events at `t < horizon` count.
+    pub horizon_s: f64,
+    /// Runs summarised (those that did not diverge).
+    pub runs: usize,
+    /// Mean number of samples (events) per run.
+    pub samples_mean: f64,
+    /// Fewest samples of any run.
+    pub samples_min: usize,
+    /// Most samples of any run.
+    pub samples_max: usize,
+    /// Mean over runs of each run's minimum inter-event time (the paper's
+    /// statistic); runs with fewer than two events are left out.
+    pub min_interval_mean_s: Option<f64>,
+    /// The smallest inter-event time of any run: the worst case a timing budget must meet.
+    pub min_interval_min_s: Option<f64>,
+    /// The initial state of that run (first `n` entries).
+    pub worst_x0: Option<Vec<f64>>,
+    /// Mean over runs of each run's mean inter-event time.
+    pub mean_interval_mean_s: Option<f64>,
+    /// Runs with fewer than two events before the horizon.
+    pub runs_without_interval: usize,
+}
+
+/// A whole sweep, as `etcosim sim --monte-carlo` reports it.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct SweepSummary {
+    /// Initial conditions run.
+    pub initial_conditions: usize,
+    /// Radius of the ball they were drawn from.
+    pub radius: f64,
+    /// Seed of the draw.
+    pub seed: u64,
+    /// Per horizon, in increasing order.
+    pub horizons: Vec<HorizonSummary>,
+    /// Runs whose plant has an L2 certificate (the paper's examples).
+    pub l2_checked: usize,
+    /// Of those, runs in which `∫|z|² ≤ Γ²∫|w|² + μ(x0)` held.
+    pub l2_holds: usize,
+    /// Runs whose state stopped being finite (left out of the horizons).
+    pub diverged: usize,
+    /// Initial states of the first few diverged runs (first `n` entries).
+    pub diverged_x0: Vec<Vec<f64>>,
+}
+
+/// Reduces the runs of a sweep (states of dimension `n`) to its summary.
+pub fn summarise(runs: &[GridRun], n: usize, radius: f64, seed: u64, horizons: &[f64]) -> SweepSummary {
+    let head = |x: &State| x.as_slice()[..n].to_vec();
+    let finite: Vec<&GridRun> = runs.iter().filter(|r| r.diverged_at.is_none()).collect();
+    let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
+    let horizons = horizons
+        .iter()
+        .map(|&horizon_s| {
+            let stats: Vec<_> =
+                finite.iter().map(|r| (r, interval_stats(&r.event_times, horizon_s))).collect();
+            let counts: Vec<usize> = stats.iter().map(|(_, s)| s.count).collect();
+            let mins: Vec<f64> = stats.iter().filter_map(|(_, s)| s.min_interval).collect();
+            let means: Vec<f64> = stats.iter().filter_map(|(_, s)| s.mean_interval).collect();
+            let worst = stats
+                .iter()
+                .filter_map(|(r, s)| s.min_interval.map(|m| (m, &r.x0)))
+                .min_by(|a, b| a.0.total_cmp(&b.0));
+            HorizonSummary {
+                horizon_s,
+                runs: stats.len(),
+                samples_mean: counts.iter().sum::<usize>() as f64 / counts.len().max(1) as f64,
+                samples_min: counts.iter().copied().min().unwrap_or(0),
+                samples_max: counts.iter().copied().max().unwrap_or(0),
+                min_interval_mean_s: mean(&mins),
+                min_interval_min_s: worst.map(|w| w.0),
+                worst_x0: worst.map(|w| head(w.1)),
+                mean_interval_mean_s: mean(&means),
+                runs_without_interval: stats.len() - mins.len(),
+            }
+        })
+        .collect();
+    SweepSummary {
+        initial_conditions: runs.len(),
+        radius,
+        seed,
+        horizons,
+        l2_checked: runs.iter().filter(|r| r.l2_holds.is_some()).count(),
+        l2_holds: runs.iter().filter(|r| r.l2_holds == Some(true)).count(),
+        diverged: runs.len() - finite.len(),
+        diverged_x0: runs.iter().filter(|r| r.diverged_at.is_some()).take(10).map(|r| head(&r.x0)).collect(),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -69,5 +206,62 @@ mod tests {
         let v: Vec<u64> = (0..1000).collect();
         let out = par_map(&v, |x| x * 2);
         assert!(out.iter().enumerate().all(|(i, &y)| y == 2 * i as u64));
+    }
+
+    fn run(x0: f64, times: &[f64], l2: Option<bool>, diverged: bool) -> GridRun {
+        let mut x = State::zeros();
+        x[0] = x0;
+        GridRun { x0: x, event_times: times.to_vec(), l2_holds: l2, diverged_at: diverged.then_some(7) }
+    }
+
+    #[test]
+    fn the_summary_gives_means_the_worst_run_and_leaves_diverged_runs_out() {
+        let runs = [
+            run(0.5, &[0.0, 0.3, 0.6, 1.5], Some(true), false),
+            run(-0.2, &[0.0, 0.1, 0.5], Some(false), false),
+            run(0.9, &[0.0], Some(true), false),
+            run(0.7, &[0.0, 0.001], None, true),
+        ];
+        let s = summarise(&runs, 1, 1.0, 4, &[1.0, 2.0]);
+        assert_eq!((s.initial_conditions, s.diverged, s.l2_checked, s.l2_holds), (4, 1, 3, 2));
+        assert_eq!(s.diverged_x0, vec![vec![0.7]]);
+        let h1 = &s.horizons[0];
+        // Before 1 s: 3, 3 and 1 samples; minima 0.3 and 0.1; the third run has none.
+        assert_eq!((h1.runs, h1.samples_min, h1.samples_max), (3, 1, 3));
+        assert!((h1.samples_mean - 7.0 / 3.0).abs() < 1e-12);
+        assert!((h1.min_interval_mean_s.unwrap() - 0.2).abs() < 1e-12);
+        assert!((h1.min_interval_min_s.unwrap() - 0.1).abs() < 1e-12);
+        assert_eq!(h1.worst_x0, Some(vec![-0.2]));
+        assert_eq!(h1.runs_without_interval, 1);
+        assert!((h1.mean_interval_mean_s.unwrap() - (0.3 + 0.25) / 2.0).abs() < 1e-12);
+        // Before 2 s the first run's 0.9 s interval counts too.
+        assert_eq!(s.horizons[1].samples_max, 4);
+        assert!((s.horizons[1].mean_interval_mean_s.unwrap() - (0.5 + 0.25) / 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_sweep_matches_single_runs_from_the_same_states() {
+        let s = Scenario::load("example1-static").unwrap();
+        let opts = GridOptions {
+            h: s.timing.h(),
+            substeps: s.timing.substeps,
+            ticks: 3000,
+            localize: false,
+            trajectory_every: 5,
+        };
+        let x0s = uniform_ball(1, 6, 1.0, 9);
+        let calls = std::sync::atomic::AtomicUsize::new(0);
+        let runs = sweep_grid(&s, &x0s, &opts, || {
+            calls.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        });
+        assert_eq!(calls.into_inner(), 6);
+        for (r, x0) in runs.iter().zip(&x0s) {
+            let single = simulate_grid(&s.loop_model(), *x0, &opts);
+            let times: Vec<f64> = single.events.iter().map(|e| e.event.t).collect();
+            assert_eq!((r.x0, &r.event_times), (*x0, &times));
+            assert!(times.len() > 5, "{times:?}");
+            let cert = l2_certificate(&s, x0).unwrap();
+            assert_eq!(r.l2_holds, Some(L2Check::new(cert, single.z_energy, single.w_energy).holds));
+        }
     }
 }
