@@ -94,6 +94,51 @@ fn a_cpu_the_machine_lacks_is_bad_input_and_leaves_no_run_folder() {
 }
 
 #[test]
+fn sim_monte_carlo_sweeps_the_ball_of_initial_states_on_the_tick_grid() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = etcosim()
+        .args(["sim", "example1-static", "--duration", "10s", "--no-plots", "--json"])
+        .args(["--monte-carlo", "--initial-conditions", "16", "--seed", "3", "--out"])
+        .arg(tmp.path())
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let m = &r["monte_carlo"];
+    assert_eq!(
+        (m["initial_conditions"].as_u64(), m["seed"].as_u64(), m["diverged"].as_u64()),
+        (Some(16), Some(3), Some(0))
+    );
+    // The Section 3 rule guarantees the L2 check from every initial state.
+    assert_eq!((m["l2_checked"].as_u64(), m["l2_holds"].as_u64()), (Some(16), Some(16)));
+    let h = &m["horizons"][0];
+    assert_eq!((h["horizon_s"].as_f64(), h["runs"].as_u64()), (Some(10.0), Some(16)));
+    // Table 1 of the paper: 40 samples in 10 s, minimum inter-event time 0.24 s.
+    let samples = h["samples_mean"].as_f64().unwrap();
+    assert!((38.0..=42.0).contains(&samples), "{h}");
+    let (mean_min, worst) =
+        (h["min_interval_mean_s"].as_f64().unwrap(), h["min_interval_min_s"].as_f64().unwrap());
+    assert!(worst <= mean_min && (0.2..0.28).contains(&mean_min), "{h}");
+    assert_eq!(h["worst_x0"].as_array().map(Vec::len), Some(1));
+    // The same file on disk.
+    let disk: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(tmp.path().join("report.json")).unwrap()).unwrap();
+    assert_eq!(disk["monte_carlo"], *m);
+    // Its options are bad input without --monte-carlo or out of range.
+    for bad in [&["--seed", "3"][..], &["--monte-carlo", "--initial-conditions", "0"]] {
+        let out = etcosim()
+            .args(["sim", "--no-plots", "--out"])
+            .arg(tmp.path().join("bad"))
+            .args(bad)
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2), "{bad:?}");
+        assert!(String::from_utf8_lossy(&out.stderr).contains(bad[bad.len() - 2]), "{bad:?}");
+        assert!(!tmp.path().join("bad").exists());
+    }
+}
+
+#[test]
 fn sim_writes_the_run_folder_with_plots() {
     let tmp = tempfile::tempdir().unwrap();
     let out = etcosim()

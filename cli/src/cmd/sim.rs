@@ -1,11 +1,12 @@
 //! `etcosim sim`: the loop in-process on the tick grid, same run folder as `run`.
 
-use crate::output::{self, fmt_s};
+use crate::output::{self, fmt_s, progress};
 use crate::{CmdResult, Failure, bad_input};
 use anyhow::anyhow;
 use clap::Args;
 use etcosim_core::closed_loop::{GridOptions, SimOutcome, simulate_grid};
 use etcosim_core::metrics::{L2Check, interval_stats, l2_certificate, tau_bound};
+use etcosim_core::montecarlo::{SweepSummary, summarise, sweep_grid, uniform_ball};
 
 use etcosim_core::report::{Divergence, L2Summary, Report};
 use etcosim_core::scenario::{DEFAULT_SCENARIO, Scenario};
@@ -39,6 +40,20 @@ pub struct SimArgs {
     /// Print report.json to stdout instead of the summary.
     #[arg(long)]
     pub json: bool,
+    /// Also run the scenario from many initial states drawn uniformly from the
+    /// ball of its [initial_conditions] (count, radius, seed), in parallel on
+    /// the same tick grid, and report per horizon the mean and worst-case
+    /// samples and inter-event times and how many runs passed the L2 check
+    /// (report.json key `monte_carlo`).
+    #[arg(long)]
+    pub monte_carlo: bool,
+    /// Number of initial states for --monte-carlo, 1..=1000000 (default: the
+    /// scenario's initial_conditions.count, 100 for the built-ins).
+    #[arg(long, requires = "monte_carlo", value_parser = clap::value_parser!(u64).range(1..=1_000_000))]
+    pub initial_conditions: Option<u64>,
+    /// Seed of the --monte-carlo draw (default: the scenario's initial_conditions.seed).
+    #[arg(long, requires = "monte_carlo")]
+    pub seed: Option<u64>,
 }
 
 /// Loads a scenario by name or path and applies `--duration` / `--rate`.
@@ -58,17 +73,34 @@ pub fn load_scenario(
     Ok(s)
 }
 
-/// Runs the scenario on the tick grid (what `sim` does, and the ideal of `run`).
-pub fn simulate(s: &Scenario, localize: bool, trajectory: bool) -> SimOutcome {
+/// The tick grid of a scenario (what `sim` runs, and the ideal of `run`).
+fn grid_options(s: &Scenario, localize: bool, trajectory: bool) -> GridOptions {
     let ticks = s.timing.ticks();
-    let opts = GridOptions {
+    GridOptions {
         h: s.timing.h(),
         substeps: s.timing.substeps,
         ticks,
         localize,
         trajectory_every: if trajectory { (ticks / 20_000).max(1) } else { 0 },
-    };
-    simulate_grid(&s.loop_model(), s.x0_state(), &opts)
+    }
+}
+
+/// Runs the scenario on the tick grid (what `sim` does, and the ideal of `run`).
+pub fn simulate(s: &Scenario, localize: bool, trajectory: bool) -> SimOutcome {
+    simulate_grid(&s.loop_model(), s.x0_state(), &grid_options(s, localize, trajectory))
+}
+
+/// `--monte-carlo`: the scenario from `count` initial states of its ball, on all cores.
+fn monte_carlo(s: &Scenario, args: &SimArgs, horizons: &[f64]) -> SweepSummary {
+    let ic = &s.initial_conditions;
+    let count = args.initial_conditions.map_or(ic.count, |c| c as usize);
+    let seed = args.seed.unwrap_or(ic.seed);
+    let n = s.plant.n();
+    let x0s = uniform_ball(n, count, ic.radius, seed);
+    let bar = progress(count as u64, "monte carlo", args.json);
+    let runs = sweep_grid(s, &x0s, &grid_options(s, args.localize, false), || bar.inc(1));
+    bar.finish_and_clear();
+    summarise(&runs, n, ic.radius, seed, horizons)
 }
 
 /// The report fields every mode shares, from a scenario and the events it produced.
@@ -136,6 +168,10 @@ pub fn run(args: SimArgs) -> CmdResult {
     if args.localize {
         report.extra.insert("localized".into(), serde_json::Value::Bool(true));
     }
+    let sweep = args.monte_carlo.then(|| monte_carlo(&s, &args, &horizons));
+    if let Some(m) = &sweep {
+        report.extra.insert("monte_carlo".into(), serde_json::to_value(m)?);
+    }
     if let Some(tick) = out.diverged_at {
         let t = tick as f64 * s.timing.h();
         report.status = "failed".into();
@@ -148,7 +184,11 @@ pub fn run(args: SimArgs) -> CmdResult {
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
-        print_summary(&report, &dir);
+        print_summary(&report);
+        if let Some(m) = &sweep {
+            print_sweep(m, report.l2.as_ref().is_some_and(|l| l.guaranteed), report.tau_bound_s);
+        }
+        println!("wrote {}", dir.display());
     }
     if let Some(e) = &report.error {
         return Err(Failure::RunFailed(anyhow!("{e}; report up to that tick in {}", dir.display())));
@@ -186,7 +226,7 @@ pub fn write_run_folder(
     Ok(())
 }
 
-fn print_summary(r: &Report, dir: &Path) {
+fn print_summary(r: &Report) {
     println!(
         "{} ({} rule, {} disturbance), mode {}: {} ticks at {} Hz",
         r.scenario, r.rule, r.disturbance, r.mode, r.ticks, r.rate_hz
@@ -210,5 +250,51 @@ fn print_summary(r: &Report, dir: &Path) {
             if l2.guaranteed { "" } else { " (not guaranteed by the paper for this rule)" }
         );
     }
-    println!("wrote {}", dir.display());
+}
+
+fn print_sweep(m: &SweepSummary, guaranteed: bool, tau: Option<f64>) {
+    println!(
+        "monte carlo: {} initial states uniform in |x0| ≤ {} (seed {}), tick grid",
+        m.initial_conditions, m.radius, m.seed
+    );
+    println!(
+        "  {:>9} {:>5} {:>9} {:>11} {:>13} {:>13} {:>13}   (inter-event times)",
+        "horizon", "runs", "samples", "min..max", "min (mean)", "min (worst)", "mean"
+    );
+    for h in &m.horizons {
+        println!(
+            "  {:>9} {:>5} {:>9.1} {:>11} {:>13} {:>13} {:>13}",
+            format!("{} s", h.horizon_s),
+            h.runs,
+            h.samples_mean,
+            format!("{}..{}", h.samples_min, h.samples_max),
+            fmt_s(h.min_interval_mean_s),
+            fmt_s(h.min_interval_min_s),
+            fmt_s(h.mean_interval_mean_s)
+        );
+    }
+    if let Some(h) = m.horizons.last()
+        && let Some(x0) = &h.worst_x0
+    {
+        println!("  worst inter-event time from x0 = {x0:?}");
+        if let (Some(tau), Some(worst)) = (tau, h.min_interval_min_s) {
+            let verdict = if worst >= tau { "respects" } else { "VIOLATES" };
+            println!(
+                "  worst {} {verdict} the paper's lower bound τ = {}",
+                fmt_s(Some(worst)),
+                fmt_s(Some(tau))
+            );
+        }
+    }
+    if m.l2_checked > 0 {
+        println!(
+            "  L2 check held in {} of {} runs{}",
+            m.l2_holds,
+            m.l2_checked,
+            if guaranteed { "" } else { " (not guaranteed by the paper for this rule)" }
+        );
+    }
+    if m.diverged > 0 {
+        println!("  {} runs diverged (left out above), e.g. from x0 = {:?}", m.diverged, m.diverged_x0[0]);
+    }
 }

@@ -217,7 +217,8 @@ pub(crate) fn write(s: &Scenario) -> String {
 
     let ic = &s.initial_conditions;
     let _ = writeln!(w, "[initial_conditions]");
-    let _ = writeln!(w, "# Monte Carlo sweeps: count initial states uniform in the ball |x0| ≤ radius");
+    let _ = writeln!(w, "# Monte Carlo sweeps (etcosim sim --monte-carlo; reproduce uses the radius):");
+    let _ = writeln!(w, "# count initial states uniform in the ball |x0| ≤ radius, drawn with seed");
     let _ = writeln!(w, "count = {}", ic.count);
     let _ = writeln!(w, "radius = {}", num(ic.radius));
     let _ = writeln!(w, "seed = {}", ic.seed);
