@@ -175,6 +175,37 @@ pub fn lock_memory() -> Result<(), RtError> {
     Ok(())
 }
 
+/// Where Linux takes PM QoS CPU-latency requests.
+pub const CPU_LATENCY_QOS: &str = "/dev/cpu_dma_latency";
+
+/// A PM QoS CPU-latency request of 0 µs, in force while this value lives
+/// (the kernel drops it when the file closes, also when the process is
+/// killed). With it the cpuidle governor picks the polling idle state on
+/// every CPU of the machine, so a wake-up no longer pays for leaving a halted
+/// (virtual) CPU: what cyclictest does unless told `--laptop`. The price is
+/// that idle CPUs spin; that time is idle time to this machine and shows in
+/// no process's CPU share, but a hypervisor sees busy vCPUs. Root only
+/// (the device is mode 600).
+#[derive(Debug)]
+pub struct PollIdle {
+    _request: std::fs::File,
+}
+
+impl PollIdle {
+    /// Opens [`CPU_LATENCY_QOS`] and asks for 0 µs.
+    pub fn hold() -> Result<PollIdle, RtError> {
+        use std::io::Write;
+        let what = || format!("requesting 0 µs CPU latency through {CPU_LATENCY_QOS}");
+        let mut f = std::fs::OpenOptions::new()
+            .write(true)
+            .open(CPU_LATENCY_QOS)
+            .map_err(|error| RtError::Os { what: what(), error })?;
+        // The kernel takes a binary s32 in µs (or a hex string).
+        f.write_all(&0i32.to_ne_bytes()).map_err(|error| RtError::Os { what: what(), error })?;
+        Ok(PollIdle { _request: f })
+    }
+}
+
 /// A `--pin` value.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum PinSpec {
@@ -327,5 +358,43 @@ mod tests {
         if let Err(e) = r {
             assert!(e.is_not_permitted(), "{e}");
         }
+    }
+
+    /// How often every CPU has entered its polling idle state, if the cpuidle
+    /// driver has one (state0 named POLL).
+    fn poll_idle_entries() -> Option<u64> {
+        let mut total = None;
+        for cpu in current_affinity().ok()? {
+            let dir = format!("/sys/devices/system/cpu/cpu{cpu}/cpuidle/state0");
+            if std::fs::read_to_string(format!("{dir}/name")).ok()?.trim() != "POLL" {
+                return None;
+            }
+            let n: u64 = std::fs::read_to_string(format!("{dir}/usage")).ok()?.trim().parse().ok()?;
+            total = Some(total.unwrap_or(0) + n);
+        }
+        total
+    }
+
+    #[test]
+    fn holding_the_poll_idle_request_makes_idle_cpus_poll() {
+        let held = match PollIdle::hold() {
+            Ok(h) => h,
+            Err(e) => {
+                // Not root: refused with a message naming the device, and nothing else to check.
+                assert!(e.is_not_permitted() && e.to_string().contains(CPU_LATENCY_QOS), "{e}");
+                return;
+            }
+        };
+        let Some(before) = poll_idle_entries() else { return };
+        // Some CPU idles within two seconds even with other tests running; while
+        // the request is held it polls instead of halting.
+        let deadline = std::time::Instant::now() + std::time::Duration::from_secs(2);
+        let mut after = before;
+        while after == before && std::time::Instant::now() < deadline {
+            std::thread::sleep(std::time::Duration::from_millis(20));
+            after = poll_idle_entries().unwrap_or(before);
+        }
+        drop(held);
+        assert!(after > before, "no CPU entered the polling idle state while the request was held");
     }
 }
