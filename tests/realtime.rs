@@ -4,9 +4,9 @@
 use crate::util::{Run, assert_success};
 use serde_json::Value;
 
-fn realtime_run(scenario: &str) -> Value {
+fn realtime_run(scenario: &str, extra: &[&str]) -> Value {
     let run = Run::new("rt");
-    let out = run.etcosim(&["run", scenario, "--duration", "2s"]);
+    let out = run.etcosim(&[&["run", scenario, "--duration", "2s"][..], extra].concat());
     assert_success(&out, &format!("realtime run of {scenario}"));
     let r = run.report();
     assert_eq!(r["mode"], "realtime");
@@ -45,7 +45,7 @@ fn realtime_run(scenario: &str) -> Value {
 
 #[test]
 fn example1_runs_in_realtime() {
-    let r = realtime_run("example1-static");
+    let r = realtime_run("example1-static", &[]);
     // The default scenario's rule fires about every 0.25 s.
     let n = r["events"]["count"].as_u64().unwrap();
     assert!((5..=12).contains(&n), "{n} events in 2 s");
@@ -53,17 +53,25 @@ fn example1_runs_in_realtime() {
 
 #[test]
 fn example2_runs_in_realtime() {
-    realtime_run("example2-static");
+    realtime_run("example2-static", &[]);
 }
 
 #[test]
 fn example3_runs_in_realtime() {
-    realtime_run("example3-static");
+    realtime_run("example3-static", &[]);
 }
 
 #[test]
-fn linear_plant_runs_in_realtime() {
-    realtime_run("linear-relative");
+fn linear_plant_runs_in_realtime_with_idle_cpus_polling() {
+    let r = realtime_run("linear-relative", &["--idle-poll"]);
+    // Held (root) or refused with a warning naming the device, never both or neither.
+    let setup = &r["setup"];
+    let warning = setup["idle_poll_warning"].as_str();
+    match setup["idle_poll"].as_bool() {
+        Some(true) => assert!(warning.is_none(), "{setup}"),
+        Some(false) => assert!(warning.is_some_and(|w| w.contains("/dev/cpu_dma_latency")), "{setup}"),
+        None => panic!("no idle_poll in {setup}"),
+    }
 }
 
 #[test]

@@ -112,6 +112,9 @@ pub struct LoopSpec {
     /// (it yields at once to any other task): shows what the vCPU's
     /// wake-from-idle costs the loop.
     pub awake_cpu: Option<usize>,
+    /// Hold a 0 µs PM QoS CPU-latency request during the run (what
+    /// `etcosim run --idle-poll` does): idle CPUs poll instead of halting.
+    pub idle_poll: bool,
 }
 
 impl LoopSpec {
@@ -121,13 +124,25 @@ impl LoopSpec {
             None => "SCHED_OTHER".to_string(),
             Some(p) => format!("SCHED_FIFO {}/{}/{}", p, p + 1, p + 2),
         };
-        if self.awake_cpu.is_some() { format!("{base}, core kept awake") } else { base }
+        if self.awake_cpu.is_some() {
+            format!("{base}, core kept awake")
+        } else if self.idle_poll {
+            format!("{base}, idle poll")
+        } else {
+            base
+        }
     }
 
-    /// Short form for ids: `other`, `fifo`, `fifo-awake`.
+    /// Short form for ids: `other`, `fifo`, `fifo-awake`, `other-poll`, `fifo-poll`.
     pub fn sched_slug(&self) -> String {
         let base = if self.rt_priority.is_some() { "fifo" } else { "other" };
-        if self.awake_cpu.is_some() { format!("{base}-awake") } else { base.to_string() }
+        if self.awake_cpu.is_some() {
+            format!("{base}-awake")
+        } else if self.idle_poll {
+            format!("{base}-poll")
+        } else {
+            base.to_string()
+        }
     }
 }
 
@@ -166,6 +181,7 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
                     placement: Placement::SameCore,
                     rt_priority: None,
                     awake_cpu: None,
+                    idle_poll: false,
                 });
             }
         }
@@ -182,6 +198,7 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
                         placement,
                         rt_priority: rt,
                         awake_cpu: None,
+                        idle_poll: false,
                     });
                 }
             }
@@ -197,7 +214,29 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
                     placement: Placement::SameCore,
                     rt_priority: Some(plan.rt_priority),
                     awake_cpu: Some(plan.first_cpu),
+                    idle_poll: false,
                 });
+            }
+        }
+        // Idle CPUs polling instead of halting (`etcosim run --idle-poll`), at the first variant rate.
+        for rate_hz in plan.variant_rates().into_iter().take(1) {
+            for (rule, rt_priority, duration_s) in [
+                (Rule::EveryTick, None, plan.variant_duration_s),
+                (Rule::EveryTick, Some(plan.rt_priority), plan.variant_duration_s),
+                (Rule::Paper, None, plan.loop_duration_s),
+            ] {
+                for transport in BenchTransport::ALL {
+                    v.push(LoopSpec {
+                        transport,
+                        rule,
+                        rate_hz,
+                        duration_s,
+                        placement: Placement::SameCore,
+                        rt_priority,
+                        awake_cpu: None,
+                        idle_poll: true,
+                    });
+                }
             }
         }
     }
@@ -313,17 +352,29 @@ pub fn run(plan: &Plan, machine: &Machine, out: &OutputDir) -> Result<(Vec<Row>,
             break;
         }
         bar.set_message(format!("bare timer {rate} Hz"));
-        let mut polices = vec![None];
+        // (SCHED_FIFO priority, idle CPUs polling)
+        let mut polices = vec![(None, false)];
         if plan.variants && plan.variant_rates().contains(&rate) {
-            polices.push(Some(plan.rt_priority));
+            polices.push((Some(plan.rt_priority), false));
         }
-        for fifo in polices {
-            match bare_timer(rate, plan.timer_duration_s, fifo, cpu) {
+        if plan.variants && plan.variant_rates().first() == Some(&rate) {
+            polices.push((None, true));
+        }
+        for (fifo, idle_poll) in polices {
+            let held = idle_poll.then(etcosim_ipc::rt::PollIdle::hold).transpose();
+            let result = match held {
+                Ok(_held) => bare_timer(rate, plan.timer_duration_s, fifo, cpu),
+                Err(e) => Err(anyhow!("--idle-poll: {e}")),
+            };
+            match result {
                 Ok(BareTimer { hist, ticks, overruns, cpu_percent }) => {
-                    let sched = fifo.map_or("SCHED_OTHER".to_string(), |p| format!("SCHED_FIFO {p}"));
-                    let name =
-                        format!("timer-bare-{rate}hz-{}", if fifo.is_some() { "fifo" } else { "other" });
-                    let hgrm = out.write_hgrm(&name, &hist)?;
+                    let mut sched = fifo.map_or("SCHED_OTHER".to_string(), |p| format!("SCHED_FIFO {p}"));
+                    let mut slug = if fifo.is_some() { "fifo" } else { "other" }.to_string();
+                    if idle_poll {
+                        sched.push_str(", idle poll");
+                        slug.push_str("-poll");
+                    }
+                    let hgrm = out.write_hgrm(&format!("timer-bare-{rate}hz-{slug}"), &hist)?;
                     timers.push(TimerBaseline {
                         rate_hz: rate,
                         sched,
@@ -407,7 +458,11 @@ pub fn measure(spec: &LoopSpec, scratch: &Path) -> Vec<Row> {
     let _ = std::fs::remove_dir_all(&dir);
     let (before, procs, t0) = (crate::machine::CpuTimes::now(), crate::machine::processes(), now_ns());
     let spinner = spec.awake_cpu.map(|cpu| AwakeSpinner::start(cpu, spec.duration_s + 60.0)).transpose();
+    // Held by this process for the run, so it covers the crossbeam loop too.
+    let idle = spec.idle_poll.then(etcosim_ipc::rt::PollIdle::hold).transpose();
+    let refused = idle.as_ref().err().map(|e| format!("--idle-poll: {e}"));
     let (outcome, spinner_ns) = match spinner {
+        _ if refused.is_some() => (Err(anyhow!("{}", refused.clone().unwrap_or_default())), 0),
         Ok(spinner) => {
             let outcome = match spec.transport {
                 BenchTransport::Crossbeam => run_crossbeam(spec, &run_id, scratch, &dir),
@@ -417,6 +472,7 @@ pub fn measure(spec: &LoopSpec, scratch: &Path) -> Vec<Row> {
         }
         Err(e) => (Err(e), 0),
     };
+    drop(idle);
     let busy = crate::machine::CpuTimes::now().since(&before, crate::pingpong::cpus());
     let competition = crate::machine::competition(
         &procs,
@@ -452,6 +508,10 @@ pub fn measure(spec: &LoopSpec, scratch: &Path) -> Vec<Row> {
         Err(e) => {
             for r in &mut rows {
                 r.error = Some(format!("{e:#}"));
+                if refused.is_some() {
+                    // Not permitted (not root): a variant this machine cannot run, not a failure.
+                    r.extra.insert("skipped".into(), json!(true));
+                }
             }
         }
         Ok(mut o) => {
@@ -901,10 +961,14 @@ pub fn print(out: &mut String, rows: &[Row], timers: &[TimerBaseline], machine: 
             format!(
                 "; CPU {a} kept from idling by a SCHED_IDLE spinner (its CPU time is in neither cpu% nor other%)"
             )
+        } else if sched.ends_with("idle poll") {
+            "; idle CPUs poll instead of halting (a 0 µs PM QoS request on /dev/cpu_dma_latency, as \
+             etcosim run --idle-poll holds)"
+                .to_string()
         } else {
             String::new()
         };
-        let sched = sched.trim_end_matches(", core kept awake").to_string();
+        let sched = sched.trim_end_matches(", core kept awake").trim_end_matches(", idle poll").to_string();
         let sched_text = if sched.starts_with("SCHED_FIFO") {
             format!(
                 "{sched} (plant/detector/controller, --rt-priority {}), mlockall (every mapped page resident: larger RSS)",
@@ -996,14 +1060,14 @@ pub fn print(out: &mut String, rows: &[Row], timers: &[TimerBaseline], machine: 
         );
         let _ = writeln!(
             out,
-            "{:<9} {:<16} {:>8} {:>8} {:>8} {:>9} {:>9} {:>8} {:>16} {:>6}",
+            "{:<9} {:<25} {:>8} {:>8} {:>8} {:>9} {:>9} {:>8} {:>16} {:>6}",
             "rate", "scheduler", "min", "p50", "p99", "p99.9", "max", "ticks", "overruns", "cpu%"
         );
         for t in timers {
             let s = &t.lateness_ns;
             let _ = writeln!(
                 out,
-                "{:<9} {:<16} {:>8} {:>8} {:>8} {:>9} {:>9} {:>8} {:>16} {:>6.1}",
+                "{:<9} {:<25} {:>8} {:>8} {:>8} {:>9} {:>9} {:>8} {:>16} {:>6.1}",
                 format!("{} Hz", t.rate_hz),
                 t.sched,
                 us(s.min),
@@ -1039,7 +1103,9 @@ mod tests {
         let Command::All(o) = Cli::try_parse_from(["bench", "all"]).unwrap().command else { panic!() };
         let plan = Plan::from_options(&o);
         let s = specs(&plan);
-        assert_eq!(s.len(), 2 * 4 * 3 + 2 * 2 * 3 + 3);
+        assert_eq!(s.len(), 2 * 4 * 3 + 2 * 2 * 3 + 3 + 3 * 3);
+        assert!(s.iter().any(|x| x.idle_poll && x.rule == Rule::Paper && x.sched_slug() == "other-poll"));
+        assert!(s.iter().any(|x| x.idle_poll && x.sched_slug() == "fifo-poll"));
         assert!(s.iter().any(|x| x.awake_cpu.is_some() && x.sched_slug() == "fifo-awake"));
         assert!(s[..24].iter().all(|x| x.placement == Placement::SameCore && x.rt_priority.is_none()));
         assert!(s.iter().any(|x| x.rt_priority == Some(50) && x.rate_hz == 10_000));

@@ -177,13 +177,9 @@ fn run_parts(o: &Options, parts: &[Part]) -> Result<ExitCode> {
         print!("{section}");
         text.push_str(&section);
     }
-    let targets: Vec<targets::Target> = targets::evaluate(
-        &rows,
-        timers
-            .iter()
-            .find(|t| t.rate_hz == 1000 && !t.sched.starts_with("SCHED_FIFO"))
-            .map(|t| t.cpu_percent),
-    )
+    let targets: Vec<targets::Target> = targets::evaluate(&rows, |sched| {
+        timers.iter().find(|t| t.rate_hz == 1000 && t.sched == sched).map(|t| t.cpu_percent)
+    })
     .into_iter()
     .filter(|t| t.met.is_some() || parts.len() == 3)
     .collect();

@@ -39,11 +39,14 @@ fn hop<'a>(rows: &'a [Row], wait: &str, placement: Placement) -> Option<&'a Row>
     })
 }
 
-/// `other`, `fifo` or `fifo-awake` of a loop row's scheduler text.
+/// `other`, `fifo`, `fifo-awake`, `other-poll` or `fifo-poll` of a loop row's scheduler text.
 fn sched_kind(sched: &str) -> &'static str {
-    match (sched.starts_with("SCHED_FIFO"), sched.ends_with("core kept awake")) {
-        (true, true) => "fifo-awake",
-        (true, false) => "fifo",
+    let fifo = sched.starts_with("SCHED_FIFO");
+    match (fifo, sched.ends_with("core kept awake"), sched.ends_with("idle poll")) {
+        (true, true, _) => "fifo-awake",
+        (true, false, true) => "fifo-poll",
+        (true, false, false) => "fifo",
+        (false, _, true) => "other-poll",
         _ => "other",
     }
 }
@@ -64,9 +67,10 @@ fn not_measured(target: String) -> Target {
     Target { target, measured: "not measured".into(), met: None, row: None }
 }
 
-/// Evaluates every target on `rows`; `bare_timer_cpu_1khz` is the CPU share of
-/// a bare 1 kHz timer loop (the floor under the plant's), printed as context.
-pub fn evaluate(rows: &[Row], bare_timer_cpu_1khz: Option<f64>) -> Vec<Target> {
+/// Evaluates every target on `rows`; `bare_timer_cpu_1khz` gives the CPU share
+/// of a bare 1 kHz timer loop under a scheduler text such as `SCHED_OTHER` (the
+/// floor under the plant's), printed as context.
+pub fn evaluate(rows: &[Row], bare_timer_cpu_1khz: impl Fn(&str) -> Option<f64>) -> Vec<Target> {
     let mut out = Vec::new();
     let t = "iceoryx2 hop, block, same core: one-way p50 ≤ 5 µs".to_string();
     out.push(match hop(rows, "block", Placement::SameCore) {
@@ -105,7 +109,10 @@ pub fn evaluate(rows: &[Row], bare_timer_cpu_1khz: Option<f64>) -> Vec<Target> {
         ("every-tick", "other", ""),
         ("every-tick", "fifo", " (reference: SCHED_FIFO)"),
         ("every-tick", "fifo-awake", " (reference: SCHED_FIFO, core kept awake)"),
+        ("every-tick", "other-poll", " (reference: idle CPUs polling)"),
+        ("every-tick", "fifo-poll", " (reference: SCHED_FIFO, idle CPUs polling)"),
         ("paper", "other", " (reference: paper's rule)"),
+        ("paper", "other-poll", " (reference: paper's rule, idle CPUs polling)"),
     ] {
         let t = format!("iceoryx2 loop {rule} 1 kHz, pinned, block: p50 ≤ 15 µs and p99 ≤ 60 µs{reference}");
         match loop_row(rows, rule, 1000, sched) {
@@ -122,12 +129,16 @@ pub fn evaluate(rows: &[Row], bare_timer_cpu_1khz: Option<f64>) -> Vec<Target> {
             None => {}
         }
     }
-    for (rule, reference) in [("paper", ""), ("every-tick", " (reference: every tick)")] {
+    for (rule, sched, reference) in [
+        ("paper", "other", ""),
+        ("every-tick", "other", " (reference: every tick)"),
+        ("paper", "other-poll", " (reference: idle CPUs polling)"),
+    ] {
         let t = format!(
             "iceoryx2 loop {rule} 1 kHz, pinned, block: each process < 5 % of a core and < 20 MB resident{reference}"
         );
-        match loop_row(rows, rule, 1000, "other") {
-            Some(r) => out.push(resources(t, r, bare_timer_cpu_1khz)),
+        match loop_row(rows, rule, 1000, sched) {
+            Some(r) => out.push(resources(t, r, bare_timer_cpu_1khz(&r.sched))),
             None if reference.is_empty() => out.push(not_measured(t)),
             None => {}
         }
@@ -212,7 +223,7 @@ fn resources(target: String, r: &Row, bare_timer_cpu: Option<f64>) -> Target {
         }
     }
     let floor = bare_timer_cpu
-        .map(|c| format!(" (a bare 1 kHz timer loop alone: {c:.1} % of a core)"))
+        .map(|c| format!(" (a bare 1 kHz timer loop alone, same idle policy: {c:.1} % of a core)"))
         .unwrap_or_default();
     Target { target, measured: format!("{}{floor}", parts.join(", ")), met: Some(met), row: Some(r.id()) }
 }
@@ -237,7 +248,7 @@ mod tests {
 
     #[test]
     fn targets_without_rows_are_not_measured() {
-        let t = evaluate(&[], None);
+        let t = evaluate(&[], |_| None);
         assert!(t.iter().all(|t| t.met.is_none()));
         assert!(t.len() >= 5);
         let mut row = Row::new(
@@ -251,7 +262,7 @@ mod tests {
             288,
         );
         row.hist.record(4_000);
-        let t = evaluate(&[row], None);
+        let t = evaluate(&[row], |_| None);
         assert_eq!(t[0].met, Some(true), "{:?}", t[0]);
     }
 
@@ -284,13 +295,13 @@ mod tests {
         let pick = |t: Vec<Target>| {
             t.into_iter().find(|t| t.target.contains("paper 1 kHz") && t.target.contains("resident")).unwrap()
         };
-        let ok = pick(evaluate(&[row(4.9)], Some(3.1)));
+        let ok = pick(evaluate(&[row(4.9)], |s| (s == "SCHED_OTHER").then_some(3.1)));
         assert_eq!(ok.met, Some(true), "{ok:?}");
         assert!(ok.measured.contains("plant 4.9 %") && ok.measured.contains("3.1 %"), "{}", ok.measured);
-        let over = pick(evaluate(&[row(5.3)], None));
+        let over = pick(evaluate(&[row(5.3)], |_| None));
         assert_eq!(over.met, Some(false), "{over:?}");
         let mut missing = row(1.0);
         missing.extra.remove("processes");
-        assert_eq!(pick(evaluate(&[missing], None)).met, None);
+        assert_eq!(pick(evaluate(&[missing], |_| None)).met, None);
     }
 }

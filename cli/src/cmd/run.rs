@@ -47,6 +47,12 @@ pub struct RunArgs {
     /// How the processes wait: block, spin-then-block[:ns] or busy-poll.
     #[arg(long, default_value = "block")]
     pub wait: String,
+    /// Keep idle CPUs polling instead of halting for the run (a 0 µs PM QoS
+    /// request on /dev/cpu_dma_latency, as cyclictest does): wake-ups get
+    /// cheaper and steadier, idle CPUs spin (a hypervisor sees busy vCPUs);
+    /// root only, falls back with a warning.
+    #[arg(long)]
+    pub idle_poll: bool,
     /// Transport between the processes: iceoryx2 or uds.
     #[arg(long, default_value = "iceoryx2")]
     pub transport: String,
@@ -152,14 +158,31 @@ pub fn launch(args: &RunArgs, on_poll: &mut dyn FnMut(&mut Supervisor)) -> Resul
     let _ = etcosim_ipc::shutdown::install_shutdown_handlers();
 
     let exe = std::env::current_exe().context("locating the etcosim executable")?;
+    // Held until the run is over; the kernel drops it if the launcher dies.
+    let (poll_idle, idle_warning) = if args.idle_poll {
+        match etcosim_ipc::rt::PollIdle::hold() {
+            Ok(h) => (Some(h), None),
+            Err(e) => {
+                let w = format!("warning: --idle-poll: {e}");
+                eprintln!("{w}");
+                (None, Some(w))
+            }
+        }
+    } else {
+        (None, None)
+    };
     let started = Instant::now();
     let mut sup = Supervisor::start(ChildSpec { exe, common, dir: dir.clone() }, args.restart)?;
     let ending = sup.supervise(etcosim_ipc::shutdown::shutdown_signal, on_poll);
     let wall_s = started.elapsed().as_secs_f64();
+    let idle_poll = poll_idle.is_some();
+    drop(poll_idle);
 
     let setup = json!({
         "transport": args.transport,
         "wait": args.wait,
+        "idle_poll": idle_poll,
+        "idle_poll_warning": idle_warning,
         "pin": args.pin,
         "rt_priority": args.rt_priority,
         "restart": format!("{:?}", args.restart).to_lowercase(),
@@ -374,7 +397,12 @@ pub fn print_summary(r: &Report, dir: &Path) {
                 )
             })
             .collect();
-        println!("processes: {}", line.join("; "));
+        let idle = if r.extra.get("setup").is_some_and(|s| s["idle_poll"] == true) {
+            " (idle CPUs polling: --idle-poll)"
+        } else {
+            ""
+        };
+        println!("processes: {}{idle}", line.join("; "));
         for (role, p) in procs {
             for w in p["warnings"].as_array().into_iter().flatten() {
                 println!("{role}: {}", w.as_str().unwrap_or_default());
