@@ -13,7 +13,7 @@
 
 use crate::State;
 use crate::closed_loop::{GridOptions, simulate_grid};
-use crate::metrics::{L2Check, interval_stats, l2_certificate};
+use crate::metrics::{IntervalStats, L2Check, interval_stats, l2_certificate};
 use crate::rng::Xoshiro256;
 use crate::scenario::Scenario;
 use rayon::prelude::*;
@@ -57,25 +57,42 @@ where
     items.par_iter().map(job).collect()
 }
 
-/// One run of a sweep, reduced to what its summary needs.
+/// One run of a sweep, reduced to what its summary needs (its events are
+/// not kept: a million runs of thousands of events each would not fit).
 #[derive(Clone, Debug, PartialEq)]
 pub struct GridRun {
     /// Initial state.
     pub x0: State,
-    /// Event times, s.
-    pub event_times: Vec<f64>,
+    /// Inter-event statistics up to each horizon of the sweep, in its order.
+    pub by_horizon: Vec<IntervalStats>,
     /// The paper's L2 check (eq_ex_gamma) over the whole run, where the plant has a certificate.
     pub l2_holds: Option<bool>,
     /// Tick at which the state stopped being finite, if it did.
     pub diverged_at: Option<u64>,
 }
 
+impl GridRun {
+    /// A run from `x0` whose events came at `event_times`, summarised at `horizons`.
+    pub fn new(
+        x0: State,
+        event_times: &[f64],
+        horizons: &[f64],
+        l2_holds: Option<bool>,
+        diverged_at: Option<u64>,
+    ) -> Self {
+        let by_horizon = horizons.iter().map(|h| interval_stats(event_times, *h)).collect();
+        GridRun { x0, by_horizon, l2_holds, diverged_at }
+    }
+}
+
 /// Runs `scenario`'s loop on the tick grid from each of `x0s` in parallel
-/// (results in input order); `done` is called after each run (progress).
+/// (results in input order), each summarised at `horizons`; `done` is called
+/// after each run (progress).
 pub fn sweep_grid(
     scenario: &Scenario,
     x0s: &[State],
     opts: &GridOptions,
+    horizons: &[f64],
     done: impl Fn() + Sync,
 ) -> Vec<GridRun> {
     let model = scenario.loop_model();
@@ -84,13 +101,9 @@ pub fn sweep_grid(
         let out = simulate_grid(&model, *x0, &opts);
         let l2_holds =
             l2_certificate(scenario, x0).map(|c| L2Check::new(c, out.z_energy, out.w_energy).holds);
+        let times: Vec<f64> = out.events.iter().map(|e| e.event.t).collect();
         done();
-        GridRun {
-            x0: *x0,
-            event_times: out.events.iter().map(|e| e.event.t).collect(),
-            l2_holds,
-            diverged_at: out.diverged_at,
-        }
+        GridRun::new(*x0, &times, horizons, l2_holds, out.diverged_at)
     })
 }
 
@@ -141,16 +154,17 @@ pub struct SweepSummary {
     pub diverged_x0: Vec<Vec<f64>>,
 }
 
-/// Reduces the runs of a sweep (states of dimension `n`) to its summary.
+/// Reduces the runs of a sweep (states of dimension `n`, summarised at
+/// `horizons` as [`sweep_grid`] was told) to its summary.
 pub fn summarise(runs: &[GridRun], n: usize, radius: f64, seed: u64, horizons: &[f64]) -> SweepSummary {
     let head = |x: &State| x.as_slice()[..n].to_vec();
     let finite: Vec<&GridRun> = runs.iter().filter(|r| r.diverged_at.is_none()).collect();
     let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
     let horizons = horizons
         .iter()
-        .map(|&horizon_s| {
-            let stats: Vec<_> =
-                finite.iter().map(|r| (r, interval_stats(&r.event_times, horizon_s))).collect();
+        .enumerate()
+        .map(|(k, &horizon_s)| {
+            let stats: Vec<_> = finite.iter().filter_map(|r| r.by_horizon.get(k).map(|s| (r, *s))).collect();
             let counts: Vec<usize> = stats.iter().map(|(_, s)| s.count).collect();
             let mins: Vec<f64> = stats.iter().filter_map(|(_, s)| s.min_interval).collect();
             let means: Vec<f64> = stats.iter().filter_map(|(_, s)| s.mean_interval).collect();
@@ -211,7 +225,7 @@ mod tests {
     fn run(x0: f64, times: &[f64], l2: Option<bool>, diverged: bool) -> GridRun {
         let mut x = State::zeros();
         x[0] = x0;
-        GridRun { x0: x, event_times: times.to_vec(), l2_holds: l2, diverged_at: diverged.then_some(7) }
+        GridRun::new(x, times, &[1.0, 2.0], l2, diverged.then_some(7))
     }
 
     #[test]
@@ -251,15 +265,18 @@ mod tests {
         };
         let x0s = uniform_ball(1, 6, 1.0, 9);
         let calls = std::sync::atomic::AtomicUsize::new(0);
-        let runs = sweep_grid(&s, &x0s, &opts, || {
+        let horizons = [1.0, 3.0];
+        let runs = sweep_grid(&s, &x0s, &opts, &horizons, || {
             calls.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         });
         assert_eq!(calls.into_inner(), 6);
         for (r, x0) in runs.iter().zip(&x0s) {
             let single = simulate_grid(&s.loop_model(), *x0, &opts);
             let times: Vec<f64> = single.events.iter().map(|e| e.event.t).collect();
-            assert_eq!((r.x0, &r.event_times), (*x0, &times));
-            assert!(times.len() > 5, "{times:?}");
+            assert_eq!(r.x0, *x0);
+            let want: Vec<IntervalStats> = horizons.iter().map(|h| interval_stats(&times, *h)).collect();
+            assert_eq!(r.by_horizon, want);
+            assert!(want[1].count > 5 && want[0].count < want[1].count, "{want:?}");
             let cert = l2_certificate(&s, x0).unwrap();
             assert_eq!(r.l2_holds, Some(L2Check::new(cert, single.z_energy, single.w_energy).holds));
         }

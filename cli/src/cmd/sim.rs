@@ -98,7 +98,7 @@ fn monte_carlo(s: &Scenario, args: &SimArgs, horizons: &[f64]) -> SweepSummary {
     let n = s.plant.n();
     let x0s = uniform_ball(n, count, ic.radius, seed);
     let bar = progress(count as u64, "monte carlo", args.json);
-    let runs = sweep_grid(s, &x0s, &grid_options(s, args.localize, false), || bar.inc(1));
+    let runs = sweep_grid(s, &x0s, &grid_options(s, args.localize, false), horizons, || bar.inc(1));
     bar.finish_and_clear();
     summarise(&runs, n, ic.radius, seed, horizons)
 }
