@@ -70,6 +70,9 @@ pub struct SoakArgs {
     /// SCHED_FIFO priority base.
     #[arg(long)]
     pub rt_priority: Option<i32>,
+    /// Keep idle CPUs polling instead of halting for the soak (as `run --idle-poll`).
+    #[arg(long)]
+    pub idle_poll: bool,
     /// Run folder (default runs/<scenario>-soak-<timestamp>).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -203,6 +206,9 @@ pub fn run(args: SoakArgs) -> CmdResult {
     }
     if let Some(p) = args.rt_priority {
         run_args.extend(["--rt-priority".into(), p.to_string()]);
+    }
+    if args.idle_poll {
+        run_args.push("--idle-poll".into());
     }
     if args.no_plots {
         run_args.push("--no-plots".into());
