@@ -195,7 +195,7 @@ pub fn run(args: SoakArgs) -> CmdResult {
         "--restart".into(),
         "on-failure".into(),
         "--hlog-interval".into(),
-        "10s".into(),
+        format!("{HLOG_INTERVAL_S}s"),
         "--out".into(),
         out.display().to_string(),
         "--run-id".into(),
@@ -362,19 +362,51 @@ fn judge_shm_files(samples: &[(f64, usize)], warmup_s: f64, reasons: &mut Vec<St
     })
 }
 
-/// The intervals of `loop.hlog`: start (CLOCK_MONOTONIC s) and histogram.
-/// A missing file or a line that does not parse counts as no interval.
-fn read_hlog(path: &std::path::Path) -> Vec<(f64, LatencyHistogram)> {
+/// Length of one `loop.hlog` interval, s.
+const HLOG_INTERVAL_S: f64 = 10.0;
+
+/// One interval of `loop.hlog`.
+struct HlogInterval {
+    /// Start, CLOCK_MONOTONIC s.
+    start_s: f64,
+    /// Length, s (the last one of a run is usually short).
+    length_s: f64,
+    /// Loop latencies recorded in it.
+    hist: LatencyHistogram,
+}
+
+/// The intervals of `loop.hlog`. A missing file or a line that does not
+/// parse counts as no interval.
+fn read_hlog(path: &std::path::Path) -> Vec<HlogInterval> {
     let Ok(text) = std::fs::read_to_string(path) else { return Vec::new() };
     text.lines()
         .filter(|l| !l.starts_with('#') && !l.starts_with('"'))
         .filter_map(|l| {
             let mut f = l.splitn(4, ',');
-            let start: f64 = f.next()?.parse().ok()?;
-            let h = LatencyHistogram::from_hlog_base64(f.nth(2)?).ok()?;
-            Some((start, h))
+            let start_s: f64 = f.next()?.parse().ok()?;
+            let length_s: f64 = f.next()?.parse().ok()?;
+            let hist = LatencyHistogram::from_hlog_base64(f.nth(1)?).ok()?;
+            Some(HlogInterval { start_s, length_s, hist })
         })
         .collect()
+}
+
+/// The loop over the whole soak, every plant incarnation, from loop.hlog: all
+/// latencies, the updates after the warm-up, and the full intervals after the
+/// warm-up that carried none.
+fn loop_over_soak(hlog: &[HlogInterval], warmup_s: f64) -> (LatencyHistogram, u64, usize) {
+    let mut whole = LatencyHistogram::new();
+    let (mut after_warmup, mut silent) = (0, 0);
+    let t0 = hlog.first().map_or(0.0, |i| i.start_s);
+    for i in hlog {
+        whole.add(&i.hist);
+        if i.start_s - t0 >= warmup_s {
+            after_warmup += i.hist.len();
+            // The short interval a run ends with says nothing about silence.
+            silent += usize::from(i.hist.is_empty() && i.length_s >= 0.5 * HLOG_INTERVAL_S);
+        }
+    }
+    (whole, after_warmup, silent)
 }
 
 /// The verdict and its evidence.
@@ -385,7 +417,7 @@ fn judge(
     rss_limit_kib: u64,
     memory: &[MemoryTrack; 4],
     shm_files: &[(f64, usize)],
-    hlog: &[(f64, LatencyHistogram)],
+    hlog: &[HlogInterval],
 ) -> Value {
     let mut reasons: Vec<String> = Vec::new();
     let gaps: Vec<Value> = r.extra.get("gaps").and_then(|g| g.as_array()).cloned().unwrap_or_default();
@@ -417,18 +449,7 @@ fn judge(
     }
     let memory = judge_memory(memory, rss_limit_kib, &mut reasons);
     let shm = judge_shm_files(shm_files, warmup_s, &mut reasons);
-    // The loop over the whole soak, every plant incarnation, from loop.hlog.
-    let mut whole = LatencyHistogram::new();
-    let mut after_warmup = 0;
-    let mut silent_intervals = 0;
-    let t0 = hlog.first().map_or(0.0, |(t, _)| *t);
-    for (t, h) in hlog {
-        whole.add(h);
-        if t - t0 >= warmup_s {
-            after_warmup += h.len();
-            silent_intervals += usize::from(h.is_empty());
-        }
-    }
+    let (whole, after_warmup, silent_intervals) = loop_over_soak(hlog, warmup_s);
     if r.duration_s > warmup_s && after_warmup == 0 {
         reasons.push("the loop carried no control update after the warm-up: nothing was soaked".to_string());
     }
@@ -594,15 +615,35 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("loop.hlog");
         let text = format!(
-            "#[comment]\n\"StartTimestamp\",\"Interval_Length\"\n100.0,10.0,0.03,{}\n110.0,10.0,0.0,not-base64\n",
+            "#[comment]\n\"StartTimestamp\",\"Interval_Length\"\n100.0,10.0,0.03,{}\n110.0,10.0,0.0,not-base64\n120.0,x,0.0,{}\n",
+            h.to_hlog_base64(),
             h.to_hlog_base64()
         );
         std::fs::write(&path, text).unwrap();
         let read = read_hlog(&path);
         std::fs::remove_dir_all(&dir).unwrap();
         assert_eq!(read.len(), 1);
-        assert_eq!(read[0].0, 100.0);
-        assert_eq!(read[0].1.len(), 2);
+        assert_eq!((read[0].start_s, read[0].length_s), (100.0, 10.0));
+        assert_eq!(read[0].hist.len(), 2);
         assert!(read_hlog(&dir.join("missing")).is_empty());
+    }
+
+    #[test]
+    fn only_full_empty_intervals_after_the_warm_up_count_as_silent() {
+        let with = |n: u64| {
+            let mut h = LatencyHistogram::new();
+            for _ in 0..n {
+                h.record(100_000);
+            }
+            h
+        };
+        let at = |start_s: f64, length_s: f64, n: u64| HlogInterval { start_s, length_s, hist: with(n) };
+        let hlog =
+            [at(0.0, 10.0, 0), at(10.0, 10.0, 3), at(20.0, 10.0, 0), at(30.0, 10.0, 2), at(40.0, 0.01, 0)];
+        let (whole, after, silent) = loop_over_soak(&hlog, 10.0);
+        assert_eq!((whole.len(), after, silent), (5, 5, 1));
+        // A long trailing interval without updates is silence too.
+        let hlog = [at(0.0, 10.0, 1), at(10.0, 6.0, 0)];
+        assert_eq!(loop_over_soak(&hlog, 5.0).2, 1);
     }
 }
