@@ -124,6 +124,23 @@ fn sim_monte_carlo_sweeps_the_ball_of_initial_states_on_the_tick_grid() {
     let disk: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(tmp.path().join("report.json")).unwrap()).unwrap();
     assert_eq!(disk["monte_carlo"], *m);
+    // With plots, the histogram of the runs' minima; a later sim in the same
+    // folder without a sweep takes the figure away with it.
+    let plotted = tmp.path().join("plotted");
+    let sim = |extra: &[&str]| {
+        let out = etcosim()
+            .args(["sim", "example1-static", "--duration", "2s", "--out"])
+            .arg(&plotted)
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    };
+    sim(&["--monte-carlo", "--initial-conditions", "4"]);
+    let figure = plotted.join("monte_carlo_min_intervals.png");
+    assert!(figure.metadata().is_ok_and(|m| m.len() > 0));
+    sim(&[]);
+    assert!(!figure.exists() && !plotted.join("monte_carlo_min_intervals.svg").exists());
     // Its options are bad input without --monte-carlo or out of range.
     for bad in [&["--seed", "3"][..], &["--monte-carlo", "--initial-conditions", "0"]] {
         let out = etcosim()

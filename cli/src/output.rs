@@ -54,7 +54,7 @@ pub fn run_dir(out: Option<&Path>, scenario: &str, mode: &str) -> Result<PathBuf
 /// `<role>-<n>.live`, `detector-events-<n>.csv`, `plant-controls.csv`,
 /// `plant.checkpoint`, `loop.hlog` and `<role>.log`; or one of the run's
 /// outputs (`report.json`, `events.csv`, `trajectory.csv`, the `.hgrm` files,
-/// the figures of [`crate::cmd::plots::RUN_PLOTS`]).
+/// the figures of [`crate::cmd::plots::RUN_PLOTS`] and of a sim sweep).
 fn is_earlier_run_file(name: &str) -> bool {
     const ROLES: [&str; 3] = ["plant", "detector", "controller"];
     const FIXED: [&str; 7] = [
@@ -74,7 +74,7 @@ fn is_earlier_run_file(name: &str) -> bool {
     }
     if let Some((stem, ext)) = name.rsplit_once('.')
         && ["png", "svg"].contains(&ext)
-        && crate::cmd::plots::RUN_PLOTS.contains(&stem)
+        && (crate::cmd::plots::RUN_PLOTS.contains(&stem) || stem == crate::cmd::plots::MONTE_CARLO_PLOT)
     {
         return true;
     }
@@ -177,6 +177,7 @@ mod tests {
             "timer_lateness.hgrm",
             "l2_gain.svg",
             "latency_histogram.png",
+            "monte_carlo_min_intervals.svg",
         ];
         let kept = [
             "figure.png",

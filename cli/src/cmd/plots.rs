@@ -41,6 +41,31 @@ pub type LatencySeries = (String, Vec<(f64, f64)>, Vec<(f64, f64, u64)>);
 pub const RUN_PLOTS: [&str; 6] =
     ["trajectory", "control", "intervals", "l2_gain", "latency_percentiles", "latency_histogram"];
 
+/// The file stem of the figure `sim --monte-carlo` adds (`.png` and `.svg`).
+pub const MONTE_CARLO_PLOT: &str = "monte_carlo_min_intervals";
+
+/// Writes the histogram, over the initial states of a sweep, of each run's
+/// minimum inter-event time before `horizon_s` (the worst case, the median and
+/// the mean marked).
+pub fn monte_carlo_plot(dir: &Path, s: &Scenario, min_intervals_s: &[f64], horizon_s: f64) -> Result<()> {
+    render_interval_histogram(
+        &IntervalHistogram {
+            title: format!(
+                "{}: each run's minimum inter-event time, {} initial states, t < {horizon_s} s",
+                s.name,
+                min_intervals_s.len()
+            ),
+            intervals_s: min_intervals_s.to_vec(),
+            bins: 30,
+        },
+        dir,
+        MONTE_CARLO_PLOT,
+        &Format::ALL[..],
+    )
+    .context("plotting the Monte Carlo minima")?;
+    Ok(())
+}
+
 /// Writes the figures of one run into `dir`: trajectory with events, the held
 /// control, the inter-event histogram, the L2-gain check (example plants) and,
 /// for process runs, the latency percentile curves and histogram.

@@ -90,8 +90,10 @@ pub fn simulate(s: &Scenario, localize: bool, trajectory: bool) -> SimOutcome {
     simulate_grid(&s.loop_model(), s.x0_state(), &grid_options(s, localize, trajectory))
 }
 
-/// `--monte-carlo`: the scenario from `count` initial states of its ball, on all cores.
-fn monte_carlo(s: &Scenario, args: &SimArgs, horizons: &[f64]) -> SweepSummary {
+/// `--monte-carlo`: the scenario from `count` initial states of its ball, on all
+/// cores; the summary, and each finite run's minimum inter-event time before the
+/// last horizon (for the figure).
+fn monte_carlo(s: &Scenario, args: &SimArgs, horizons: &[f64]) -> (SweepSummary, Vec<f64>) {
     let ic = &s.initial_conditions;
     let count = args.initial_conditions.map_or(ic.count, |c| c as usize);
     let seed = args.seed.unwrap_or(ic.seed);
@@ -100,7 +102,13 @@ fn monte_carlo(s: &Scenario, args: &SimArgs, horizons: &[f64]) -> SweepSummary {
     let bar = progress(count as u64, "monte carlo", args.json);
     let runs = sweep_grid(s, &x0s, &grid_options(s, args.localize, false), horizons, || bar.inc(1));
     bar.finish_and_clear();
-    summarise(&runs, n, ic.radius, seed, horizons)
+    let last = horizons.len().saturating_sub(1);
+    let mins = runs
+        .iter()
+        .filter(|r| r.diverged_at.is_none())
+        .filter_map(|r| r.by_horizon.get(last).and_then(|st| st.min_interval))
+        .collect();
+    (summarise(&runs, n, ic.radius, seed, horizons), mins)
 }
 
 /// The report fields every mode shares, from a scenario and the events it produced.
@@ -168,7 +176,10 @@ pub fn run(args: SimArgs) -> CmdResult {
     if args.localize {
         report.extra.insert("localized".into(), serde_json::Value::Bool(true));
     }
-    let sweep = args.monte_carlo.then(|| monte_carlo(&s, &args, &horizons));
+    let (sweep, sweep_minima) = match args.monte_carlo.then(|| monte_carlo(&s, &args, &horizons)) {
+        Some((m, mins)) => (Some(m), mins),
+        None => (None, Vec::new()),
+    };
     if let Some(m) = &sweep {
         report.extra.insert("monte_carlo".into(), serde_json::to_value(m)?);
     }
@@ -180,6 +191,21 @@ pub fn run(args: SimArgs) -> CmdResult {
     }
     let dir = output::run_dir(args.out.as_deref(), &s.name, "sim")?;
     write_run_folder(&dir, &s, &out, &report, !args.no_plots)?;
+    match (&sweep, args.no_plots) {
+        (Some(m), false) => crate::cmd::plots::monte_carlo_plot(
+            &dir,
+            &s,
+            &sweep_minima,
+            m.horizons.last().map_or(s.timing.duration_s, |h| h.horizon_s),
+        )?,
+        // A figure of an earlier sweep in this folder would no longer match report.json.
+        _ => {
+            for ext in ["png", "svg"] {
+                let _ =
+                    std::fs::remove_file(dir.join(format!("{}.{ext}", crate::cmd::plots::MONTE_CARLO_PLOT)));
+            }
+        }
+    }
 
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
