@@ -176,6 +176,8 @@ pub fn run(args: SimArgs) -> CmdResult {
     if args.localize {
         report.extra.insert("localized".into(), serde_json::Value::Bool(true));
     }
+    // The folder first: a bad --out is reported before a long sweep, not after it.
+    let dir = output::run_dir(args.out.as_deref(), &s.name, "sim")?;
     let (sweep, sweep_minima) = match args.monte_carlo.then(|| monte_carlo(&s, &args, &horizons)) {
         Some((m, mins)) => (Some(m), mins),
         None => (None, Vec::new()),
@@ -189,7 +191,6 @@ pub fn run(args: SimArgs) -> CmdResult {
         report.error = Some(format!("the plant state stopped being finite at tick {tick} (t = {t} s)"));
         report.diverged = Some(Divergence { tick, t });
     }
-    let dir = output::run_dir(args.out.as_deref(), &s.name, "sim")?;
     write_run_folder(&dir, &s, &out, &report, !args.no_plots)?;
     match (&sweep, args.no_plots) {
         (Some(m), false) => crate::cmd::plots::monte_carlo_plot(
