@@ -154,36 +154,41 @@ pub struct SweepSummary {
     pub diverged_x0: Vec<Vec<f64>>,
 }
 
+/// The statistics of many runs at one horizon, each run given by its
+/// inter-event statistics there and its initial state (of dimension `n`).
+/// `reproduce` reads its table cells from this too.
+pub fn horizon_summary(horizon_s: f64, runs: &[(IntervalStats, &State)], n: usize) -> HorizonSummary {
+    let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
+    let counts: Vec<usize> = runs.iter().map(|(s, _)| s.count).collect();
+    let mins: Vec<f64> = runs.iter().filter_map(|(s, _)| s.min_interval).collect();
+    let means: Vec<f64> = runs.iter().filter_map(|(s, _)| s.mean_interval).collect();
+    let worst =
+        runs.iter().filter_map(|(s, x0)| s.min_interval.map(|m| (m, *x0))).min_by(|a, b| a.0.total_cmp(&b.0));
+    HorizonSummary {
+        horizon_s,
+        runs: runs.len(),
+        samples_mean: counts.iter().sum::<usize>() as f64 / counts.len().max(1) as f64,
+        samples_min: counts.iter().copied().min().unwrap_or(0),
+        samples_max: counts.iter().copied().max().unwrap_or(0),
+        min_interval_mean_s: mean(&mins),
+        min_interval_min_s: worst.map(|w| w.0),
+        worst_x0: worst.map(|w| w.1.as_slice()[..n].to_vec()),
+        mean_interval_mean_s: mean(&means),
+        runs_without_interval: runs.len() - mins.len(),
+    }
+}
+
 /// Reduces the runs of a sweep (states of dimension `n`, summarised at
 /// `horizons` as [`sweep_grid`] was told) to its summary.
 pub fn summarise(runs: &[GridRun], n: usize, radius: f64, seed: u64, horizons: &[f64]) -> SweepSummary {
     let head = |x: &State| x.as_slice()[..n].to_vec();
     let finite: Vec<&GridRun> = runs.iter().filter(|r| r.diverged_at.is_none()).collect();
-    let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
     let horizons = horizons
         .iter()
         .enumerate()
         .map(|(k, &horizon_s)| {
-            let stats: Vec<_> = finite.iter().filter_map(|r| r.by_horizon.get(k).map(|s| (r, *s))).collect();
-            let counts: Vec<usize> = stats.iter().map(|(_, s)| s.count).collect();
-            let mins: Vec<f64> = stats.iter().filter_map(|(_, s)| s.min_interval).collect();
-            let means: Vec<f64> = stats.iter().filter_map(|(_, s)| s.mean_interval).collect();
-            let worst = stats
-                .iter()
-                .filter_map(|(r, s)| s.min_interval.map(|m| (m, &r.x0)))
-                .min_by(|a, b| a.0.total_cmp(&b.0));
-            HorizonSummary {
-                horizon_s,
-                runs: stats.len(),
-                samples_mean: counts.iter().sum::<usize>() as f64 / counts.len().max(1) as f64,
-                samples_min: counts.iter().copied().min().unwrap_or(0),
-                samples_max: counts.iter().copied().max().unwrap_or(0),
-                min_interval_mean_s: mean(&mins),
-                min_interval_min_s: worst.map(|w| w.0),
-                worst_x0: worst.map(|w| head(w.1)),
-                mean_interval_mean_s: mean(&means),
-                runs_without_interval: stats.len() - mins.len(),
-            }
+            let at: Vec<_> = finite.iter().filter_map(|r| r.by_horizon.get(k).map(|s| (*s, &r.x0))).collect();
+            horizon_summary(horizon_s, &at, n)
         })
         .collect();
     SweepSummary {

@@ -13,7 +13,7 @@
 
 use crate::closed_loop::{AdaptiveOptions, simulate_adaptive};
 use crate::metrics::interval_stats;
-use crate::montecarlo::{par_map, uniform_ball};
+use crate::montecarlo::{horizon_summary, par_map, uniform_ball};
 use crate::scenario::{DisturbanceSpec, Example, PaperKind, RuleSpec, Scenario};
 
 /// One cell pair of the paper: samples and minimum inter-event time.
@@ -253,24 +253,14 @@ pub fn reproduce(opts: &ReproduceOptions, progress: &(dyn Fn() + Sync)) -> Repro
     let steps = outcomes.iter().map(|o| o.steps).sum();
     let abnormal_runs = outcomes.iter().filter(|o| o.diverged || o.zeno || o.step_limit).count();
     let summarise = |bi: usize, horizon: f64| -> (f64, Option<f64>, usize) {
-        let mut samples = 0.0;
-        let mut min_sum = 0.0;
-        let mut with_interval = 0usize;
-        let mut total = 0usize;
-        for ((b, _), out) in jobs.iter().zip(&outcomes) {
-            if *b != bi {
-                continue;
-            }
-            total += 1;
-            let s = interval_stats(&out.event_times, horizon);
-            samples += s.count as f64;
-            if let Some(m) = s.min_interval {
-                min_sum += m;
-                with_interval += 1;
-            }
-        }
-        let mean_min = (with_interval > 0).then(|| min_sum / with_interval as f64);
-        (samples / total.max(1) as f64, mean_min, total - with_interval)
+        let at: Vec<_> = jobs
+            .iter()
+            .zip(&outcomes)
+            .filter(|((b, _), _)| *b == bi)
+            .map(|((_, x0), out)| (interval_stats(&out.event_times, horizon), x0))
+            .collect();
+        let h = horizon_summary(horizon, &at, batches[bi].scenario.plant.n());
+        (h.samples_mean, h.min_interval_mean_s, h.runs_without_interval)
     };
     let find_batch = |example: u8, rule: PaperKind, lambda: Option<f64>| -> usize {
         batches
