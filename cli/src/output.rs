@@ -107,6 +107,15 @@ pub fn clear_earlier_run(dir: &Path) -> Result<usize> {
     Ok(removed)
 }
 
+/// [`clear_earlier_run`], with a note on stderr when it removed anything.
+pub fn clear_earlier_run_noted(dir: &Path) -> Result<()> {
+    let cleared = clear_earlier_run(dir)?;
+    if cleared > 0 {
+        eprintln!("note: {} held an earlier run; removed its {cleared} files", dir.display());
+    }
+    Ok(())
+}
+
 /// Writes a file atomically (temporary file, then rename), so a reader never
 /// sees a half-written report even if the process is killed mid-write.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {

@@ -144,10 +144,7 @@ pub fn launch(args: &RunArgs, on_poll: &mut dyn FnMut(&mut Supervisor)) -> Resul
         }
         return Err(e);
     }
-    let cleared = output::clear_earlier_run(&dir)?;
-    if cleared > 0 {
-        eprintln!("note: {} held an earlier run; removed its {cleared} files", dir.display());
-    }
+    output::clear_earlier_run_noted(&dir)?;
     let scenario_file = dir.join("scenario.toml");
     std::fs::rename(&pending, &scenario_file)
         .with_context(|| format!("writing {}", scenario_file.display()))?;

@@ -178,6 +178,9 @@ pub fn run(args: SimArgs) -> CmdResult {
     }
     // The folder first: a bad --out is reported before a long sweep, not after it.
     let dir = output::run_dir(args.out.as_deref(), &s.name, "sim")?;
+    // What an earlier run left here (figures this one may not draw, parts of
+    // a process run) would no longer match the new report.json.
+    output::clear_earlier_run_noted(&dir)?;
     let (sweep, sweep_minima) = match args.monte_carlo.then(|| monte_carlo(&s, &args, &horizons)) {
         Some((m, mins)) => (Some(m), mins),
         None => (None, Vec::new()),
@@ -192,20 +195,9 @@ pub fn run(args: SimArgs) -> CmdResult {
         report.diverged = Some(Divergence { tick, t });
     }
     write_run_folder(&dir, &s, &out, &report, !args.no_plots)?;
-    match (&sweep, args.no_plots) {
-        (Some(m), false) => crate::cmd::plots::monte_carlo_plot(
-            &dir,
-            &s,
-            &sweep_minima,
-            m.horizons.last().map_or(s.timing.duration_s, |h| h.horizon_s),
-        )?,
-        // A figure of an earlier sweep in this folder would no longer match report.json.
-        _ => {
-            for ext in ["png", "svg"] {
-                let _ =
-                    std::fs::remove_file(dir.join(format!("{}.{ext}", crate::cmd::plots::MONTE_CARLO_PLOT)));
-            }
-        }
+    if let (Some(m), false) = (&sweep, args.no_plots) {
+        let horizon = m.horizons.last().map_or(s.timing.duration_s, |h| h.horizon_s);
+        crate::cmd::plots::monte_carlo_plot(&dir, &s, &sweep_minima, horizon)?;
     }
 
     if args.json {
