@@ -39,18 +39,6 @@ fn hop<'a>(rows: &'a [Row], wait: &str, placement: Placement) -> Option<&'a Row>
     })
 }
 
-/// `other`, `fifo`, `fifo-awake`, `other-poll` or `fifo-poll` of a loop row's scheduler text.
-fn sched_kind(sched: &str) -> &'static str {
-    let fifo = sched.starts_with("SCHED_FIFO");
-    match (fifo, sched.ends_with("core kept awake"), sched.ends_with("idle poll")) {
-        (true, true, _) => "fifo-awake",
-        (true, false, true) => "fifo-poll",
-        (true, false, false) => "fifo",
-        (false, _, true) => "other-poll",
-        _ => "other",
-    }
-}
-
 fn loop_row<'a>(rows: &'a [Row], rule: &str, rate: u32, sched: &str) -> Option<&'a Row> {
     find(rows, |r| {
         r.part == Part::Loop
@@ -59,7 +47,7 @@ fn loop_row<'a>(rows: &'a [Row], rule: &str, rate: u32, sched: &str) -> Option<&
             && r.rule.as_deref() == Some(rule)
             && r.rate_hz == Some(rate)
             && r.placement == Placement::SameCore
-            && sched_kind(&r.sched) == sched
+            && r.extra.get("sched_slug").and_then(Value::as_str) == Some(sched)
     })
 }
 
@@ -281,6 +269,7 @@ mod tests {
             );
             r.rule = Some("paper".into());
             r.rate_hz = Some(1000);
+            r.extra.insert("sched_slug".into(), serde_json::json!("other"));
             r.hist.record(100_000);
             r.extra.insert(
                 "processes".into(),
