@@ -195,7 +195,8 @@ fn sim_writes_the_run_folder_with_plots() {
 fn three_processes_started_by_hand_merge_into_a_report() {
     let run = crate::util::Run::new("bh");
     let dir = run.dir();
-    // What plant-proc, detector-proc and controller-proc do, through the same entry point.
+    // What plant-proc, detector-proc and controller-proc do, through the same
+    // entry point; the plant also keeps idle CPUs polling, as `run --idle-poll` does.
     let start = |role: &str| {
         etcosim()
             .args([
@@ -210,6 +211,7 @@ fn three_processes_started_by_hand_merge_into_a_report() {
                 "--out",
             ])
             .arg(&dir)
+            .args(if role == "plant" { &["--idle-poll"][..] } else { &[] })
             .stderr(std::process::Stdio::null())
             .spawn()
             .unwrap()
@@ -228,6 +230,13 @@ fn three_processes_started_by_hand_merge_into_a_report() {
     let (got, ideal) =
         (r["events"]["count"].as_i64().unwrap(), r["ideal"]["events"]["count"].as_i64().unwrap());
     assert!(ideal >= 2 && (got - ideal).abs() <= 1, "{got} events, ideal {ideal}");
+    // Root may open /dev/cpu_dma_latency; anyone else gets a warning naming the flag.
+    let warnings = r["processes"]["plant"]["warnings"].as_array().unwrap();
+    let idle_warnings = warnings.iter().filter(|w| w.as_str().unwrap().contains("--idle-poll")).count();
+    // SAFETY: geteuid has no preconditions.
+    let root = unsafe { libc::geteuid() } == 0;
+    assert_eq!(idle_warnings, usize::from(!root), "plant warnings: {warnings:?}");
+    assert!(r["processes"]["detector"]["warnings"].as_array().unwrap().is_empty());
     assert!(run.leftovers().is_empty());
     // A process of another run writing into the same folder is refused, not merged.
     let other = crate::util::Run::new("bh2");

@@ -65,6 +65,11 @@ pub struct ProcessArgs {
     /// How to wait for messages: block, spin-then-block[:ns] or busy-poll.
     #[arg(long, default_value = "block")]
     pub wait: String,
+    /// Keep idle CPUs polling instead of halting while this process lives (a
+    /// 0 µs PM QoS request, as `etcosim run --idle-poll` holds; root only,
+    /// falls back with a warning). One of the three asking is enough.
+    #[arg(long)]
+    pub idle_poll: bool,
     /// iceoryx2 (shared memory) or uds (Unix domain sockets, the copying baseline).
     #[arg(long, default_value = "iceoryx2")]
     pub transport: String,
@@ -99,6 +104,8 @@ pub struct ProcessConfig {
     pub rt_priority: Option<i32>,
     /// Wait strategy.
     pub wait: WaitStrategy,
+    /// Hold a 0 µs CPU-latency request for the process's life.
+    pub idle_poll: bool,
     /// Transport.
     pub transport: TransportKind,
     /// Start-up timeout.
@@ -154,6 +161,7 @@ impl ProcessArgs {
             pin,
             rt_priority: self.rt_priority,
             wait,
+            idle_poll: self.idle_poll,
             transport,
             connect_timeout: Duration::from_secs_f64(self.connect_timeout.0),
             hlog_interval: self.hlog_interval.map(|s| Duration::from_secs_f64(s.0)),
@@ -272,8 +280,11 @@ pub fn init_tracing() {
         .try_init();
 }
 
+/// The idle-poll request of a process started with `--idle-poll`.
+static IDLE_POLL: std::sync::OnceLock<rt::PollIdle> = std::sync::OnceLock::new();
+
 /// Prepares the process: logging, shutdown handlers, dying with the launcher,
-/// timer slack, pinning, SCHED_FIFO and locked memory as asked. Returns the
+/// timer slack, pinning, SCHED_FIFO, locked memory and idle polling as asked. Returns the
 /// warnings for what could not be done (the process goes on without it).
 pub fn prepare(config: &ProcessConfig, role: Role) -> Vec<String> {
     init_tracing();
@@ -311,6 +322,13 @@ pub fn prepare(config: &ProcessConfig, role: Role) -> Vec<String> {
         }
         if let Err(e) = rt::lock_memory() {
             warnings.push(format!("mlockall: {e}; memory may be paged"));
+        }
+    }
+    if config.idle_poll {
+        match rt::PollIdle::hold() {
+            // Held until the process exits; the kernel drops the request then.
+            Ok(held) => drop(IDLE_POLL.set(held)),
+            Err(e) => warnings.push(format!("--idle-poll: {e}; idle CPUs halt as usual")),
         }
     }
     for w in &warnings {
