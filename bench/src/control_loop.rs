@@ -218,8 +218,9 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
                 });
             }
         }
-        // Idle CPUs polling instead of halting (`etcosim run --idle-poll`), at the first variant rate.
-        for rate_hz in plan.variant_rates().into_iter().take(1) {
+        // Idle CPUs polling instead of halting (`etcosim run --idle-poll`), at
+        // 1 and 10 kHz: a halted vCPU's wake-up is much of a tick at 10 kHz.
+        for rate_hz in plan.variant_rates() {
             for (rule, rt_priority, duration_s) in [
                 (Rule::EveryTick, None, plan.variant_duration_s),
                 (Rule::EveryTick, Some(plan.rt_priority), plan.variant_duration_s),
@@ -357,7 +358,7 @@ pub fn run(plan: &Plan, machine: &Machine, out: &OutputDir) -> Result<(Vec<Row>,
         if plan.variants && plan.variant_rates().contains(&rate) {
             polices.push((Some(plan.rt_priority), false));
         }
-        if plan.variants && plan.variant_rates().first() == Some(&rate) {
+        if plan.variants && plan.variant_rates().contains(&rate) {
             polices.push((None, true));
         }
         for (fifo, idle_poll) in polices {
@@ -1103,9 +1104,13 @@ mod tests {
         let Command::All(o) = Cli::try_parse_from(["bench", "all"]).unwrap().command else { panic!() };
         let plan = Plan::from_options(&o);
         let s = specs(&plan);
-        assert_eq!(s.len(), 2 * 4 * 3 + 2 * 2 * 3 + 3 + 3 * 3);
-        assert!(s.iter().any(|x| x.idle_poll && x.rule == Rule::Paper && x.sched_slug() == "other-poll"));
-        assert!(s.iter().any(|x| x.idle_poll && x.sched_slug() == "fifo-poll"));
+        assert_eq!(s.len(), 2 * 4 * 3 + 2 * 2 * 3 + 3 + 2 * 3 * 3);
+        for rate in [1000, 10_000] {
+            let poll = |rule: Rule, slug: &str| {
+                s.iter().any(|x| x.idle_poll && x.rate_hz == rate && x.rule == rule && x.sched_slug() == slug)
+            };
+            assert!(poll(Rule::Paper, "other-poll") && poll(Rule::EveryTick, "fifo-poll"), "{rate} Hz");
+        }
         assert!(s.iter().any(|x| x.awake_cpu.is_some() && x.sched_slug() == "fifo-awake"));
         assert!(s[..24].iter().all(|x| x.placement == Placement::SameCore && x.rt_priority.is_none()));
         assert!(s.iter().any(|x| x.rt_priority == Some(50) && x.rate_hz == 10_000));

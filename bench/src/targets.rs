@@ -131,9 +131,16 @@ pub fn evaluate(rows: &[Row], bare_timer_cpu_1khz: impl Fn(&str) -> Option<f64>)
             None => {}
         }
     }
-    for (sched, reference) in [("other", ""), ("fifo", " (reference: SCHED_FIFO)")] {
-        let t = format!("iceoryx2 loop every-tick 10 kHz, pinned, block: overruns ≤ 1 %{reference}");
-        match loop_row(rows, "every-tick", 10_000, sched) {
+    for (rule, sched, reference) in [
+        ("every-tick", "other", ""),
+        ("every-tick", "fifo", " (reference: SCHED_FIFO)"),
+        ("every-tick", "other-poll", " (reference: idle CPUs polling)"),
+        ("every-tick", "fifo-poll", " (reference: SCHED_FIFO, idle CPUs polling)"),
+        ("paper", "other", " (reference: paper's rule)"),
+        ("paper", "other-poll", " (reference: paper's rule, idle CPUs polling)"),
+    ] {
+        let t = format!("iceoryx2 loop {rule} 10 kHz, pinned, block: overruns ≤ 1 %{reference}");
+        match loop_row(rows, rule, 10_000, sched) {
             Some(r) => {
                 let pct = r.extra.get("overrun_percent").and_then(Value::as_f64).unwrap_or(f64::NAN);
                 let n = r.extra.get("overruns").and_then(Value::as_u64).unwrap_or(0);
