@@ -167,6 +167,7 @@ fn restart_on_failure_recovers_every_process_and_accounts_exactly() {
     assert!(sent < 8000 && sent > 7000, "the dead plant sent nothing: {state}");
     assert!(lost < 1000, "{state}");
     assert!(r["stale_ticks"].as_u64().unwrap() >= 8000 - sent, "{r}");
+    assert!(r["states_skipped_on_restart"].as_u64().is_some(), "{r}");
     // The replacement detector numbers its events on from the update the
     // plant held (one fewer if the dead one's last event was lost in flight).
     let text = std::fs::read_to_string(run.dir().join("events.csv")).unwrap();

@@ -344,6 +344,11 @@ pub fn fill_report(
     let lateness = hists.get("timer_lateness").map(LatencyHistogram::summary).unwrap_or_default();
     report.extra.insert("timer_lateness_ns".into(), json!(lateness));
     report.extra.insert("stale_ticks".into(), json!(parts.counter("plant", "stale_ticks")));
+    // Received by a replacement detector while it started, but not evaluated.
+    report.extra.insert(
+        "states_skipped_on_restart".into(),
+        json!(parts.counter("detector", "states_skipped_on_restart")),
+    );
     report.extra.insert("wall_s".into(), json!(wall_s));
     let mut procs = serde_json::Map::new();
     for role in ["plant", "detector", "controller"] {

@@ -101,6 +101,7 @@ fn detect<T: Transport>(
     let mut pending: Option<(Event, u64, HopStamps, usize)> = None;
     let mut rss = RssSampler::new(part.started_ns);
     let incarnation = config.incarnation;
+    let mut skipped_on_restart = 0u64;
     'run: loop {
         while let Some(s) = state_rx.try_receive()? {
             let recv = now_ns();
@@ -118,10 +119,20 @@ fn detect<T: Transport>(
             live.set(Counter::StateReceived, state_in.received());
             live.set(Counter::SequenceGaps, state_in.gaps());
             record_since(&mut plant_to_detector, s.stamps.state_sent_ns, recv);
-            if incarnation > 0 && detector.last().is_none() && s.applied_event != u64::MAX {
-                // A replacement detector: its first sample is an event (it has no
-                // x(t_i)), numbered on from the update the plant is holding.
-                detector = DetectorStep::continuing(config.scenario.loop_model().rule, s.applied_event + 1);
+            if incarnation > 0 && detector.last().is_none() {
+                // A replacement detector's first sample is an event (it has no
+                // x(t_i)). States queued while it started up are taken (and
+                // counted as received) but not evaluated: the event after the
+                // gap carries the freshest state, not one from milliseconds ago.
+                if !lockstep && state_rx.poll_ready()? {
+                    skipped_on_restart += 1;
+                    continue;
+                }
+                if s.applied_event != u64::MAX {
+                    // Numbered on from the update the plant is holding.
+                    detector =
+                        DetectorStep::continuing(config.scenario.loop_model().rule, s.applied_event + 1);
+                }
             }
             let n = (s.n as usize).min(MAX_STATE);
             let mut x = State::zeros();
@@ -196,6 +207,7 @@ fn detect<T: Transport>(
     part.channels.insert(Channel::Verdict.name().into(), counts(Some(&verdict_out), None));
     part.counters.insert("events".into(), event_out.sent());
     part.counters.insert("event_unreceived".into(), event_out.unreceived());
+    part.counters.insert("states_skipped_on_restart".into(), skipped_on_restart);
     part.put_histogram("plant_to_detector", &plant_to_detector);
     if ended { Ok(()) } else { Err(DetectorError::Interrupted) }
 }
@@ -218,4 +230,86 @@ fn write_event_record(
     write_vector(w, &e.x.as_slice()[..n])?;
     writeln!(w)?;
     records.flush()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use etcosim_core::scenario::Scenario;
+    use etcosim_ipc::{LocalTransport, RunId, TransportKind, WaitStrategy};
+    use std::time::Duration;
+
+    fn config(run_id: &RunId, out_dir: &std::path::Path, incarnation: u32) -> ProcessConfig {
+        ProcessConfig {
+            run_id: run_id.clone(),
+            scenario: Scenario::load("example1-static").unwrap(),
+            mode: Mode::Realtime,
+            out_dir: out_dir.to_path_buf(),
+            pin: None,
+            rt_priority: None,
+            wait: WaitStrategy::Block,
+            idle_poll: false,
+            transport: TransportKind::InProcess,
+            connect_timeout: Duration::from_secs(10),
+            hlog_interval: None,
+            incarnation,
+            parent_pid: None,
+        }
+    }
+
+    fn state(run_hash: u64, seq: u64, tick: u64, flags: u32) -> impl FnOnce(&mut StateSample) {
+        move |m: &mut StateSample| {
+            m.header.run_id = run_hash;
+            m.header.seq = seq;
+            m.header.tick = tick;
+            m.header.t = tick as f64 * 1e-3;
+            m.header.flags = flags;
+            m.n = 1;
+            m.x[0] = 0.5 + tick as f64 * 1e-3;
+            m.applied_event = 7;
+            m.stamps.state_sent_ns = now_ns();
+        }
+    }
+
+    #[test]
+    fn a_replacement_detector_starts_from_the_freshest_queued_state() {
+        let dir = tempfile::tempdir().unwrap();
+        let run_id = RunId::new("replacement-detector").unwrap();
+        let run_hash = run_id_hash(run_id.as_str());
+        let transport = LocalTransport::new(&run_id);
+        let mut state_tx = transport.sender::<StateSample>(Channel::State.name()).unwrap();
+        let mut event_rx = transport.receiver::<EventSample>(Channel::Event.name()).unwrap();
+        let cfg = config(&run_id, dir.path(), 1);
+        let detector = {
+            let (cfg, transport) = (cfg.clone(), transport.clone());
+            std::thread::spawn(move || run_with(&cfg, &transport))
+        };
+        // The detector is subscribed but cannot greet yet (no verdict receiver):
+        // five states queue up before its loop starts, as during a restart.
+        state_tx.wait_connected(1, Duration::from_secs(10)).unwrap();
+        for (seq, tick) in (0..5).zip(100..) {
+            assert_eq!(state_tx.send_with(state(run_hash, seq, tick, 0)).unwrap(), 1);
+        }
+        let _verdict_rx = transport.receiver::<Verdict>(Channel::Verdict.name()).unwrap();
+        let deadline = now_ns() + 10_000_000_000;
+        let first = loop {
+            match event_rx.try_receive().unwrap() {
+                Some(e) => break e,
+                None => {
+                    assert_eq!(
+                        event_rx.wait(Some(deadline), WaitStrategy::Block).unwrap(),
+                        WaitResult::Ready
+                    );
+                }
+            }
+        };
+        assert_eq!(first.header.tick, 104, "the first event carries the newest queued state");
+        assert_eq!(first.x[0], 0.5 + 104e-3);
+        assert_eq!(first.event_index, 8, "numbered on from the update the plant holds");
+        state_tx.send_with(state(run_hash, 5, 105, FLAG_LAST)).unwrap();
+        let run = detector.join().unwrap();
+        assert!(run.result.is_ok(), "{:?}", run.result);
+        assert_eq!(run.part.counter("states_skipped_on_restart"), 4);
+        assert_eq!(run.part.channel("state").received, 5, "skipped states are received, not lost");
+    }
 }
