@@ -60,6 +60,9 @@ pub struct Options {
     /// Output folder.
     #[arg(long, default_value = "bench-results")]
     pub out: PathBuf,
+    /// Print summary.json on stdout instead of the tables (which still go to tables.txt).
+    #[arg(long)]
+    pub json: bool,
     /// Recorded round trips per ping-pong row [default: 100000; --quick 2000].
     #[arg(long, value_parser = clap::value_parser!(u64).range(1..=100_000_000))]
     pub round_trips: Option<u64>,

@@ -147,7 +147,13 @@ fn run_parts(o: &Options, parts: &[Part]) -> Result<ExitCode> {
         started_at,
         machine.describe()
     );
-    print!("{text}");
+    // With --json, stdout carries only summary.json; the tables go to tables.txt.
+    let say = |section: &str| {
+        if !o.json {
+            print!("{section}");
+        }
+    };
+    say(&text);
     let mut rows: Vec<Row> = Vec::new();
     let mut timers = Vec::new();
     for &part in parts {
@@ -174,7 +180,7 @@ fn run_parts(o: &Options, parts: &[Part]) -> Result<ExitCode> {
             Part::Loop => control_loop::print(&mut section, &part_rows, &timers, &machine, &plan),
         }
         section.push_str(&format!("({} took {:.0} s)\n", part.name(), part_started.elapsed().as_secs_f64()));
-        print!("{section}");
+        say(&section);
         text.push_str(&section);
     }
     let targets: Vec<targets::Target> = targets::evaluate(&rows, |sched| {
@@ -199,7 +205,7 @@ fn run_parts(o: &Options, parts: &[Part]) -> Result<ExitCode> {
     for f in &failed {
         section.push_str(&format!("FAILED row {f}\n"));
     }
-    print!("{section}");
+    say(&section);
     text.push_str(&section);
 
     for r in &mut rows {
@@ -216,8 +222,11 @@ fn run_parts(o: &Options, parts: &[Part]) -> Result<ExitCode> {
     top.insert("plan".into(), serde_json::to_value(&plan)?);
     top.insert("targets".into(), serde_json::to_value(&targets)?);
     top.insert("timer_baseline".into(), serde_json::to_value(&timers)?);
-    out.write_summary(&rows, top)?;
+    let summary = out.write_summary(&rows, top)?;
     out.write_tables(&text)?;
+    if o.json {
+        print!("{summary}");
+    }
     if plan.plots {
         for &part in parts {
             plots::draw(part, &rows, &out.plots())

@@ -198,11 +198,13 @@ impl OutputDir {
     }
 
     /// Writes `summary.json` with the rows and the other top-level sections.
-    pub fn write_summary(&self, rows: &[Row], mut top: serde_json::Map<String, Value>) -> Result<()> {
+    /// Returns the text written.
+    pub fn write_summary(&self, rows: &[Row], mut top: serde_json::Map<String, Value>) -> Result<String> {
         top.insert("rows".into(), Value::Array(rows.iter().map(Row::to_json).collect()));
         let mut text = serde_json::to_string_pretty(&Value::Object(top))?;
         text.push('\n');
-        self.write("summary.json", text.as_bytes())
+        self.write("summary.json", text.as_bytes())?;
+        Ok(text)
     }
 
     /// Writes `tables.txt`.

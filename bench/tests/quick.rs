@@ -208,3 +208,28 @@ fn bad_arguments_exit_with_2_and_name_the_problem() {
     assert!(help.status.success());
     assert!(String::from_utf8_lossy(&help.stdout).contains("--quick"));
 }
+
+#[test]
+fn json_puts_the_summary_on_stdout_and_the_tables_in_their_file() {
+    let dir = tempfile::tempdir().unwrap();
+    let out_dir = dir.path().join("results");
+    let out = bench(&[
+        "payload",
+        "--quick",
+        "--json",
+        "--no-plots",
+        "--round-trips",
+        "50",
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}\n{}", out.status, String::from_utf8_lossy(&out.stderr));
+    let printed: Value = serde_json::from_str(&stdout).unwrap_or_else(|e| panic!("{e}: {stdout}"));
+    let written: Value =
+        serde_json::from_str(&std::fs::read_to_string(out_dir.join("summary.json")).unwrap()).unwrap();
+    assert_eq!(printed, written);
+    assert!(printed["rows"].as_array().unwrap().iter().all(|r| r["part"] == "payload"));
+    let tables = std::fs::read_to_string(out_dir.join("tables.txt")).unwrap();
+    assert!(tables.contains("== payload:"), "{tables}");
+}
