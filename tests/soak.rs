@@ -50,6 +50,7 @@ fn a_one_minute_soak_with_a_kill_every_10_s_passes() {
     assert!(gaps.iter().all(|g| g["recovered"] == true), "{gaps:?}");
     assert_eq!(v["lost_outside_gaps"], 0);
     assert_eq!(v["ticks"], 60_000);
+    assert!(v["states_skipped_on_restart"].as_u64().is_some(), "{v:#}");
     // The launcher samples every incarnation, so every process's memory is judged.
     for p in ["launcher", "plant", "detector", "controller"] {
         assert_eq!(v["memory"][p]["checked"], true, "{p}: {v:#}");

@@ -460,6 +460,7 @@ fn judge(
         "ticks": r.ticks,
         "overruns": r.overruns,
         "stale_ticks": r.extra.get("stale_ticks"),
+        "states_skipped_on_restart": r.extra.get("states_skipped_on_restart"),
         "kills": kills.iter().map(|k| json!({"at_s": k.at_s, "process": k.role, "pid": k.pid, "incarnation": k.incarnation})).collect::<Vec<_>>(),
         "gaps": gaps,
         "messages": r.messages,
@@ -481,13 +482,15 @@ fn judge(
 fn print_verdict(v: &Value) {
     println!();
     println!(
-        "soak: {} kills, {} gaps, {} messages lost ({} outside gaps), {} overruns, {} stale ticks",
+        "soak: {} kills, {} gaps, {} messages lost ({} outside gaps), {} overruns, {} stale ticks, \
+         {} states skipped by replacement detectors",
         v["kills"].as_array().map_or(0, Vec::len),
         v["gaps"].as_array().map_or(0, Vec::len),
         v["lost_total"],
         v["lost_outside_gaps"],
         v["overruns"],
-        v["stale_ticks"]
+        v["stale_ticks"],
+        v["states_skipped_on_restart"]
     );
     if let Some(mem) = v["memory"].as_object() {
         for (role, m) in mem {
