@@ -94,13 +94,20 @@ impl Parts {
 }
 
 /// A part rebuilt from the live counters of an incarnation that died before
-/// it could write its own (its histograms are lost; its counts are not).
+/// it could write its own (its histograms are lost; its counts are not, and
+/// its CPU time and memory are known as of its last once-a-second sample).
 fn part_from_live(role: &str, incarnation: u32, snap: &LiveSnapshot) -> ProcessPart {
     let mut p = ProcessPart::new(role, incarnation);
     p.pid = 0;
     p.status = "killed".into();
     p.error = Some("stopped without writing its part; counts recovered from its live file".into());
     p.started_ns = snap.get(Counter::StartedNs);
+    // Usage as of its last once-a-second sample: at most a second short.
+    p.stopped_ns = snap.get(Counter::UpdatedNs).max(p.started_ns);
+    p.usage.user_s = snap.get(Counter::CpuUserUs) as f64 * 1e-6;
+    p.usage.system_s = snap.get(Counter::CpuSystemUs) as f64 * 1e-6;
+    p.usage.rss_kib = snap.get(Counter::RssKib);
+    p.usage.max_rss_kib = snap.get(Counter::RssKib);
     let ch = |sent: u64, received: u64, gaps: u64| ChannelCounts { sent, received, gaps };
     let gaps = snap.get(Counter::SequenceGaps);
     match role {
@@ -443,4 +450,29 @@ pub fn summary_row(name: &str, s: &LatencySummary) -> String {
         us(s.p999),
         us(s.max)
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_killed_incarnation_keeps_its_cpu_time_and_memory() {
+        let dir = tempfile::tempdir().unwrap();
+        let live = LiveCounters::create(dir.path(), "plant", 3).unwrap();
+        live.set(Counter::StartedNs, 1_000_000_000);
+        live.set(Counter::Ticks, 4_000);
+        live.set(Counter::CpuUserUs, 150_000);
+        live.set(Counter::CpuSystemUs, 50_000);
+        live.set(Counter::RssKib, 11_500);
+        live.set(Counter::UpdatedNs, 5_000_000_000);
+        drop(live);
+        let snap = LiveCounters::read(&dir.path().join("plant-3.live")).unwrap();
+        let p = part_from_live("plant", 3, &snap);
+        assert_eq!(p.status, "killed");
+        assert_eq!(p.counter("ticks"), 4_000);
+        assert!((p.usage.cpu_s() - 0.2).abs() < 1e-12, "{:?}", p.usage);
+        assert_eq!((p.usage.rss_kib, p.usage.max_rss_kib), (11_500, 11_500));
+        assert_eq!(p.stopped_ns - p.started_ns, 4_000_000_000, "alive from start to its last sample");
+    }
 }

@@ -122,7 +122,7 @@ fn control<T: Transport>(
             live.set(Counter::ControlSent, control_out.sent());
         }
         if let Some(rss) = rss.maybe_sample(now_ns(), &mut part.rss_samples) {
-            live.set(Counter::RssKib, rss);
+            live.record_usage(now_ns(), rss);
             // Updates are sparse: drop a killed plant's connection within a
             // second rather than at the next event (see the detector).
             let _ = control_tx.receiver_count();

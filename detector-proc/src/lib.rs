@@ -177,7 +177,7 @@ fn detect<T: Transport>(
             }
         }
         if let Some(rss) = rss.maybe_sample(now_ns(), &mut part.rss_samples) {
-            live.set(Counter::RssKib, rss);
+            live.record_usage(now_ns(), rss);
             // A publisher drops a dead subscriber's connection (a file in
             // /dev/shm) only when it updates its connections. In realtime the
             // verdict channel carries only the greeting and events may be

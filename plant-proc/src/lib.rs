@@ -245,7 +245,8 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
             }
         };
         let deadline = |k: u64| start + (k as f64 * period).round() as u64;
-        let rss_every = (ticks / 600).max((1.0e9 / period).round() as u64).max(1);
+        let per_second = ((1.0e9 / period).round() as u64).max(1);
+        let rss_every = (ticks / 600).max(per_second);
         self.part.started_ns = now_ns().max(start);
         self.live.set(Counter::StartedNs, self.part.started_ns);
 
@@ -295,8 +296,12 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
                 let t = (now_ns().saturating_sub(start)) as f64 * 1e-9;
                 let rss = usage::rss_kib().unwrap_or(0);
                 self.part.rss_samples.push((t, rss));
-                self.live.set(Counter::RssKib, rss);
+                self.live.record_usage(now_ns(), rss);
                 let _ = self.trajectory.flush();
+            } else if k % per_second == 0 {
+                // CPU time once a second even when memory is sampled less
+                // often: what a kill -9 leaves of this incarnation's usage.
+                self.live.record_cpu(now_ns());
             }
             if let Some(log) = &mut self.hlog {
                 log.maybe_flush(now_ns(), &mut self.loop_latency)?;

@@ -103,9 +103,13 @@ pub enum Counter {
     UpdatedNs,
     /// Resident memory in KiB at the last sample.
     RssKib,
+    /// User CPU time in µs at the last sample.
+    CpuUserUs,
+    /// System CPU time in µs at the last sample.
+    CpuSystemUs,
 }
 
-const COUNTER_SLOTS: usize = 16;
+const COUNTER_SLOTS: usize = 32;
 const MAGIC: u64 = 0x6574_636f_7369_6d31; // "etcosim1"
 
 /// Counters in a memory-mapped file that outlives the process.
@@ -130,6 +134,22 @@ impl LiveCounters {
     #[inline]
     pub fn set(&self, c: Counter, v: u64) {
         self.map.slot(c as usize).store(v, Ordering::Relaxed);
+    }
+
+    /// Records this process's resident memory and CPU time, and the time of
+    /// the sample, so that a killed incarnation's usage is known to within
+    /// one sampling interval.
+    pub fn record_usage(&self, now_ns: u64, rss_kib: u64) {
+        self.set(Counter::RssKib, rss_kib);
+        self.record_cpu(now_ns);
+    }
+
+    /// Records this process's CPU time and the time of the sample.
+    pub fn record_cpu(&self, now_ns: u64) {
+        let (user_us, system_us) = crate::usage::cpu_us();
+        self.set(Counter::CpuUserUs, user_us);
+        self.set(Counter::CpuSystemUs, system_us);
+        self.set(Counter::UpdatedNs, now_ns);
     }
 
     /// Reads a counters file left by a (possibly killed) process.
@@ -315,6 +335,28 @@ mod tests {
         assert_eq!(s.get(Counter::ControlSent), 0);
         std::fs::write(dir.path().join("junk.live"), b"short").unwrap();
         assert!(LiveCounters::read(&dir.path().join("junk.live")).is_none());
+    }
+
+    #[test]
+    fn recorded_usage_is_this_process_cpu_time() {
+        let dir = tempfile::tempdir().unwrap();
+        let c = LiveCounters::create(dir.path(), "plant", 0).unwrap();
+        let total = || {
+            let (u, s) = crate::usage::cpu_us();
+            u + s
+        };
+        // Burn 20 ms of CPU (bounded by a wall-clock limit), then sample.
+        let (before, limit) = (total(), std::time::Instant::now() + std::time::Duration::from_secs(5));
+        let mut x = 0u64;
+        while total() < before + 20_000 && std::time::Instant::now() < limit {
+            for i in 0..10_000u64 {
+                x = std::hint::black_box(x.wrapping_mul(31).wrapping_add(i));
+            }
+        }
+        c.record_usage(77, 1234);
+        let s = LiveCounters::read(&dir.path().join("plant-0.live")).unwrap();
+        assert!(s.get(Counter::CpuUserUs) + s.get(Counter::CpuSystemUs) >= before + 20_000);
+        assert_eq!((s.get(Counter::RssKib), s.get(Counter::UpdatedNs)), (1234, 77));
     }
 
     #[test]

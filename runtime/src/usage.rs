@@ -37,6 +37,17 @@ pub fn current() -> Usage {
     }
 }
 
+/// User and system CPU time of this process in µs (one getrusage call).
+pub fn cpu_us() -> (u64, u64) {
+    // SAFETY: getrusage writes into the zeroed struct we pass; RUSAGE_SELF is valid.
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) } != 0 {
+        return (0, 0);
+    }
+    let us = |t: libc::timeval| (t.tv_sec.max(0) as u64) * 1_000_000 + t.tv_usec.max(0) as u64;
+    (us(ru.ru_utime), us(ru.ru_stime))
+}
+
 /// Current resident set size in KiB, from `/proc/self/statm`.
 pub fn rss_kib() -> Option<u64> {
     let text = std::fs::read_to_string("/proc/self/statm").ok()?;
