@@ -24,28 +24,33 @@ impl Usage {
 
 /// Reads the current process's usage.
 pub fn current() -> Usage {
-    // SAFETY: getrusage writes into the zeroed struct we pass; RUSAGE_SELF is valid.
-    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
-    let ok = unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) } == 0;
-    let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    let ru = rusage_self();
+    let (user_us, system_us) = ru.as_ref().map_or((0, 0), cpu_times_us);
     Usage {
-        user_s: if ok { tv(ru.ru_utime) } else { 0.0 },
-        system_s: if ok { tv(ru.ru_stime) } else { 0.0 },
+        user_s: user_us as f64 * 1e-6,
+        system_s: system_us as f64 * 1e-6,
         // Not ru_maxrss: across fork + exec it keeps the parent's peak.
-        max_rss_kib: peak_rss_kib().unwrap_or(if ok { ru.ru_maxrss.max(0) as u64 } else { 0 }),
+        max_rss_kib: peak_rss_kib().unwrap_or(ru.map_or(0, |r| r.ru_maxrss.max(0) as u64)),
         rss_kib: rss_kib().unwrap_or(0),
     }
 }
 
-/// User and system CPU time of this process in µs (one getrusage call).
-pub fn cpu_us() -> (u64, u64) {
+/// getrusage(RUSAGE_SELF), or `None` if it failed.
+fn rusage_self() -> Option<libc::rusage> {
     // SAFETY: getrusage writes into the zeroed struct we pass; RUSAGE_SELF is valid.
     let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
-    if unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) } != 0 {
-        return (0, 0);
-    }
+    (unsafe { libc::getrusage(libc::RUSAGE_SELF, &mut ru) } == 0).then_some(ru)
+}
+
+/// User and system CPU time of `ru` in µs.
+fn cpu_times_us(ru: &libc::rusage) -> (u64, u64) {
     let us = |t: libc::timeval| (t.tv_sec.max(0) as u64) * 1_000_000 + t.tv_usec.max(0) as u64;
     (us(ru.ru_utime), us(ru.ru_stime))
+}
+
+/// User and system CPU time of this process in µs (one getrusage call).
+pub fn cpu_us() -> (u64, u64) {
+    rusage_self().as_ref().map_or((0, 0), cpu_times_us)
 }
 
 /// Current resident set size in KiB, from `/proc/self/statm`.
