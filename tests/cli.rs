@@ -94,6 +94,62 @@ fn a_cpu_the_machine_lacks_is_bad_input_and_leaves_no_run_folder() {
 }
 
 #[test]
+fn reproduce_json_has_the_documented_shape() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = etcosim()
+        .args([
+            "reproduce",
+            "--json",
+            "--no-plots",
+            "--check-convergence",
+            "--initial-conditions",
+            "3",
+            "--out",
+        ])
+        .arg(tmp.path())
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["initial_conditions"].as_u64(), Some(3));
+    assert_eq!(v["disturbance"].as_str(), Some("bound-cos"));
+    assert!(v["seconds"].as_f64().is_some_and(|s| s > 0.0), "{}", v["seconds"]);
+    let rows = v["rows"].as_array().unwrap();
+    // Tables 1–3 (27 cells), Table 4 at 10 s (12) and again at 100 s (12).
+    assert_eq!(rows.len(), 27 + 12 + 12);
+    for r in rows {
+        assert!(matches!(r["example"].as_u64(), Some(1..=3)), "{r}");
+        assert!(["static", "continuous", "discrete"].contains(&r["rule"].as_str().unwrap()), "{r}");
+        assert!(r["lambda"].is_null() || r["lambda"].is_f64(), "{r}");
+        assert!([10.0, 30.0, 100.0].contains(&r["horizon_s"].as_f64().unwrap()), "{r}");
+        assert!(r["samples"].as_f64().is_some_and(|s| s >= 1.0), "{r}");
+        assert!(r["samples_std_error"].as_f64().is_some_and(|s| s >= 0.0), "{r}");
+        for key in ["min_inter_event_s", "paper_samples", "paper_min_inter_event_s"] {
+            assert!(r[key].is_null() || r[key].is_f64(), "{key}: {r}");
+        }
+    }
+    // Tables 1–3 rows carry the paper's numbers; Table 1's static row at 10 s is 40 samples, 0.24 s.
+    let t1 = rows
+        .iter()
+        .find(|r| {
+            r["example"] == 1 && r["rule"] == "static" && r["horizon_s"] == 10.0 && r["lambda"].is_null()
+        })
+        .unwrap();
+    assert_eq!(
+        (t1["paper_samples"].as_f64(), t1["paper_min_inter_event_s"].as_f64()),
+        (Some(40.0), Some(0.24))
+    );
+    let c = &v["convergence"];
+    assert_eq!(c["half_tolerance"].as_f64(), Some(v["tolerance"].as_f64().unwrap() / 2.0));
+    assert!(c["max_relative_change"].as_f64().is_some_and(|m| m >= 0.0), "{c}");
+    for moved in c["rows_over_1_percent"].as_array().unwrap() {
+        assert!(moved["change"].as_f64().unwrap() > 0.01, "{moved}");
+        assert!(moved["std_errors"].is_null() || moved["std_errors"].as_f64().is_some(), "{moved}");
+    }
+    assert!(tmp.path().join("reproduce.json").is_file());
+}
+
+#[test]
 fn sim_monte_carlo_sweeps_the_ball_of_initial_states_on_the_tick_grid() {
     let tmp = tempfile::tempdir().unwrap();
     let out = etcosim()

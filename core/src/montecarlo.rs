@@ -120,9 +120,15 @@ pub struct HorizonSummary {
     pub samples_min: usize,
     /// Most samples of any run.
     pub samples_max: usize,
+    /// Standard error of `samples_mean` (sample standard deviation over
+    /// `√runs`); `None` with fewer than two runs.
+    pub samples_std_error: Option<f64>,
     /// Mean over runs of each run's minimum inter-event time (the paper's
     /// statistic); runs with fewer than two events are left out.
     pub min_interval_mean_s: Option<f64>,
+    /// Standard error of `min_interval_mean_s`; `None` with fewer than two
+    /// runs that have an interval.
+    pub min_interval_std_error_s: Option<f64>,
     /// The smallest inter-event time of any run: the worst case a timing budget must meet.
     pub min_interval_min_s: Option<f64>,
     /// The initial state of that run (first `n` entries).
@@ -160,6 +166,7 @@ pub struct SweepSummary {
 pub fn horizon_summary(horizon_s: f64, runs: &[(IntervalStats, &State)], n: usize) -> HorizonSummary {
     let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
     let counts: Vec<usize> = runs.iter().map(|(s, _)| s.count).collect();
+    let counts_f: Vec<f64> = counts.iter().map(|&c| c as f64).collect();
     let mins: Vec<f64> = runs.iter().filter_map(|(s, _)| s.min_interval).collect();
     let means: Vec<f64> = runs.iter().filter_map(|(s, _)| s.mean_interval).collect();
     let worst =
@@ -170,12 +177,26 @@ pub fn horizon_summary(horizon_s: f64, runs: &[(IntervalStats, &State)], n: usiz
         samples_mean: counts.iter().sum::<usize>() as f64 / counts.len().max(1) as f64,
         samples_min: counts.iter().copied().min().unwrap_or(0),
         samples_max: counts.iter().copied().max().unwrap_or(0),
+        samples_std_error: std_error(&counts_f),
         min_interval_mean_s: mean(&mins),
+        min_interval_std_error_s: std_error(&mins),
         min_interval_min_s: worst.map(|w| w.0),
         worst_x0: worst.map(|w| w.1.as_slice()[..n].to_vec()),
         mean_interval_mean_s: mean(&means),
         runs_without_interval: runs.len() - mins.len(),
     }
+}
+
+/// Standard error of the mean of `v`: the sample standard deviation (with
+/// `n − 1`) over `√n`; `None` for fewer than two values.
+pub fn std_error(v: &[f64]) -> Option<f64> {
+    let n = v.len();
+    if n < 2 {
+        return None;
+    }
+    let m = v.iter().sum::<f64>() / n as f64;
+    let var = v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1) as f64;
+    Some((var / n as f64).sqrt())
 }
 
 /// Reduces the runs of a sweep (states of dimension `n`, summarised at
@@ -250,12 +271,23 @@ mod tests {
         assert!((h1.samples_mean - 7.0 / 3.0).abs() < 1e-12);
         assert!((h1.min_interval_mean_s.unwrap() - 0.2).abs() < 1e-12);
         assert!((h1.min_interval_min_s.unwrap() - 0.1).abs() < 1e-12);
+        // Sample variances 4/3 (counts) and 0.02 (minima), over √3 and √2.
+        assert!((h1.samples_std_error.unwrap() - 2.0 / 3.0).abs() < 1e-12);
+        assert!((h1.min_interval_std_error_s.unwrap() - 0.1).abs() < 1e-12);
         assert_eq!(h1.worst_x0, Some(vec![-0.2]));
         assert_eq!(h1.runs_without_interval, 1);
         assert!((h1.mean_interval_mean_s.unwrap() - (0.3 + 0.25) / 2.0).abs() < 1e-12);
         // Before 2 s the first run's 0.9 s interval counts too.
         assert_eq!(s.horizons[1].samples_max, 4);
         assert!((s.horizons[1].mean_interval_mean_s.unwrap() - (0.5 + 0.25) / 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_standard_error_needs_two_values() {
+        assert_eq!(std_error(&[]), None);
+        assert_eq!(std_error(&[3.0]), None);
+        assert_eq!(std_error(&[2.0, 2.0, 2.0]), Some(0.0));
+        assert!((std_error(&[1.0, 3.0]).unwrap() - 1.0).abs() < 1e-12);
     }
 
     #[test]

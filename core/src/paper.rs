@@ -13,7 +13,7 @@
 
 use crate::closed_loop::{AdaptiveOptions, simulate_adaptive};
 use crate::metrics::interval_stats;
-use crate::montecarlo::{horizon_summary, par_map, uniform_ball};
+use crate::montecarlo::{HorizonSummary, horizon_summary, par_map, uniform_ball};
 use crate::scenario::{DisturbanceSpec, Example, PaperKind, RuleSpec, Scenario};
 
 /// One cell pair of the paper: samples and minimum inter-event time.
@@ -139,8 +139,12 @@ pub struct Row {
     pub horizon_s: f64,
     /// Mean number of samples over the initial conditions.
     pub samples: f64,
+    /// Standard error of `samples` over the initial conditions.
+    pub samples_std_error: Option<f64>,
     /// Mean minimum inter-event time (over runs with at least two events).
     pub min_inter_event_s: Option<f64>,
+    /// Standard error of `min_inter_event_s`.
+    pub min_inter_event_std_error_s: Option<f64>,
     /// The paper's number of samples.
     pub paper_samples: Option<f64>,
     /// The paper's minimum inter-event time.
@@ -252,15 +256,14 @@ pub fn reproduce(opts: &ReproduceOptions, progress: &(dyn Fn() + Sync)) -> Repro
 
     let steps = outcomes.iter().map(|o| o.steps).sum();
     let abnormal_runs = outcomes.iter().filter(|o| o.diverged || o.zeno || o.step_limit).count();
-    let summarise = |bi: usize, horizon: f64| -> (f64, Option<f64>, usize) {
+    let summarise = |bi: usize, horizon: f64| -> HorizonSummary {
         let at: Vec<_> = jobs
             .iter()
             .zip(&outcomes)
             .filter(|((b, _), _)| *b == bi)
             .map(|((_, x0), out)| (interval_stats(&out.event_times, horizon), x0))
             .collect();
-        let h = horizon_summary(horizon, &at, batches[bi].scenario.plant.n());
-        (h.samples_mean, h.min_interval_mean_s, h.runs_without_interval)
+        horizon_summary(horizon, &at, batches[bi].scenario.plant.n())
     };
     let find_batch = |example: u8, rule: PaperKind, lambda: Option<f64>| -> usize {
         batches
@@ -275,17 +278,19 @@ pub fn reproduce(opts: &ReproduceOptions, progress: &(dyn Fn() + Sync)) -> Repro
     let row_for =
         |paper: Option<&PaperCell>, example: u8, rule: PaperKind, lambda: Option<f64>, horizon: f64| {
             let bi = find_batch(example, rule, lambda);
-            let (samples, min, without) = summarise(bi, horizon);
+            let h = summarise(bi, horizon);
             Row {
                 example,
                 rule,
                 lambda,
                 horizon_s: horizon,
-                samples,
-                min_inter_event_s: min,
+                samples: h.samples_mean,
+                samples_std_error: h.samples_std_error,
+                min_inter_event_s: h.min_interval_mean_s,
+                min_inter_event_std_error_s: h.min_interval_std_error_s,
                 paper_samples: paper.map(|p| p.samples),
                 paper_min_inter_event_s: paper.map(|p| p.min_inter_event_s),
-                runs_without_interval: without,
+                runs_without_interval: h.runs_without_interval,
             }
         };
 
@@ -323,6 +328,35 @@ pub fn relative_changes(a: &[Row], b: &[Row]) -> Vec<f64> {
         .collect()
 }
 
+/// How far two reproductions of one row lie apart in units of Monte Carlo
+/// noise: the larger over its two cells of `|a − b| / √(se_a² + se_b²)`,
+/// the standard error of the difference of two *independent* means. `None`
+/// without standard errors (fewer than two runs). A chaotic cell, whose runs
+/// decorrelate when the tolerance changes, moves by a few of these units
+/// however tight the tolerance; a cell whose runs stay correlated moves by
+/// far less than one unless it has not converged.
+pub fn change_in_std_errors(a: &Row, b: &Row) -> Option<f64> {
+    let units = |x: f64, y: f64, sx: Option<f64>, sy: Option<f64>| -> Option<f64> {
+        let se = (sx? * sx? + sy? * sy?).sqrt();
+        Some(if x == y {
+            0.0
+        } else if se > 0.0 {
+            (x - y).abs() / se
+        } else {
+            f64::INFINITY
+        })
+    };
+    let s = units(a.samples, b.samples, a.samples_std_error, b.samples_std_error);
+    let m = match (a.min_inter_event_s, b.min_inter_event_s) {
+        (Some(x), Some(y)) => units(x, y, a.min_inter_event_std_error_s, b.min_inter_event_std_error_s),
+        _ => None,
+    };
+    match (s, m) {
+        (Some(s), Some(m)) => Some(s.max(m)),
+        (s, m) => s.or(m),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -350,7 +384,9 @@ mod tests {
             lambda: None,
             horizon_s: 10.0,
             samples: 41.0,
+            samples_std_error: Some(0.5),
             min_inter_event_s: Some(0.244),
+            min_inter_event_std_error_s: Some(0.003),
             paper_samples: Some(40.0),
             paper_min_inter_event_s: Some(0.24),
             runs_without_interval: 0,
@@ -360,6 +396,41 @@ mod tests {
         assert_eq!(r.agrees(), Some(false));
         assert_eq!(half_last_digit(0.007), 0.0005);
         assert_eq!(half_last_digit(4.0), 0.5);
+    }
+
+    #[test]
+    fn a_change_is_measured_in_standard_errors_of_the_difference() {
+        let a = Row {
+            example: 1,
+            rule: PaperKind::Continuous,
+            lambda: None,
+            horizon_s: 100.0,
+            samples: 270.0,
+            samples_std_error: Some(3.0),
+            min_inter_event_s: Some(0.290),
+            min_inter_event_std_error_s: Some(0.003),
+            paper_samples: None,
+            paper_min_inter_event_s: None,
+            runs_without_interval: 0,
+        };
+        // Samples move by 1 of √(3² + 4²) = 5; the minimum by 0.005 of 0.005.
+        let b = Row {
+            samples: 275.0,
+            samples_std_error: Some(4.0),
+            min_inter_event_s: Some(0.285),
+            min_inter_event_std_error_s: Some(0.004),
+            ..a.clone()
+        };
+        assert!((change_in_std_errors(&a, &b).unwrap() - 1.0).abs() < 1e-9);
+        let c = Row { min_inter_event_s: Some(0.270), ..b.clone() };
+        assert!((change_in_std_errors(&a, &c).unwrap() - 4.0).abs() < 1e-9);
+        assert_eq!(change_in_std_errors(&a, &a), Some(0.0));
+        // No spread at all: any change is infinitely many standard errors.
+        let flat = Row { samples_std_error: Some(0.0), min_inter_event_std_error_s: Some(0.0), ..a.clone() };
+        let moved = Row { samples: 271.0, ..flat.clone() };
+        assert_eq!(change_in_std_errors(&flat, &moved), Some(f64::INFINITY));
+        let single = Row { samples_std_error: None, min_inter_event_std_error_s: None, ..a.clone() };
+        assert_eq!(change_in_std_errors(&single, &b), None);
     }
 
     #[test]

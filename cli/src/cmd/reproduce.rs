@@ -4,7 +4,7 @@ use crate::output::{self, progress};
 use crate::{CmdResult, bad_input};
 use anyhow::anyhow;
 use clap::Args;
-use etcosim_core::paper::{self, ReproduceOptions, Row, relative_changes};
+use etcosim_core::paper::{self, ReproduceOptions, Row, change_in_std_errors, relative_changes};
 use etcosim_core::scenario::DisturbanceSpec;
 use serde_json::json;
 use std::path::PathBuf;
@@ -105,7 +105,14 @@ pub fn run(args: ReproduceArgs) -> CmdResult {
         if let Some((max, moved)) = &convergence {
             let moved: Vec<_> = moved
                 .iter()
-                .map(|(c, a, b)| json!({"change": c, "row": row_json(a), "at_half_tolerance": row_json(b)}))
+                .map(|(c, a, b)| {
+                    json!({
+                        "change": c,
+                        "std_errors": change_in_std_errors(a, b),
+                        "row": row_json(a),
+                        "at_half_tolerance": row_json(b),
+                    })
+                })
                 .collect();
             v["convergence"] = json!({
                 "half_tolerance": opts.rtol / 2.0,
@@ -129,8 +136,10 @@ pub fn run(args: ReproduceArgs) -> CmdResult {
                 max * 100.0
             );
             for (c, a, b) in moved {
+                let units = change_in_std_errors(a, b)
+                    .map_or(String::new(), |u| format!(" ({u:.1} standard errors of the difference)"));
                 println!(
-                    "  {:.2} %: example {} {}{} at {} s: samples {:.2} → {:.2}, min {} → {}",
+                    "  {:.2} %: example {} {}{} at {} s: samples {:.2} → {:.2}, min {} → {}{units}",
                     c * 100.0,
                     a.example,
                     a.rule.name(),
@@ -140,6 +149,13 @@ pub fn run(args: ReproduceArgs) -> CmdResult {
                     b.samples,
                     a.min_inter_event_s.map_or("–".into(), |m| format!("{m:.4}")),
                     b.min_inter_event_s.map_or("–".into(), |m| format!("{m:.4}")),
+                );
+            }
+            if !moved.is_empty() {
+                println!(
+                    "  (a standard error is that of a mean over {} runs: a cell whose runs decorrelate when the \
+                     tolerance changes moves by about one of them however small the tolerance; see README)",
+                    opts.initial_conditions
                 );
             }
         }
@@ -186,7 +202,9 @@ fn row_json(r: &Row) -> serde_json::Value {
         "lambda": r.lambda,
         "horizon_s": r.horizon_s,
         "samples": r.samples,
+        "samples_std_error": r.samples_std_error,
         "min_inter_event_s": r.min_inter_event_s,
+        "min_inter_event_std_error_s": r.min_inter_event_std_error_s,
         "paper_samples": r.paper_samples,
         "paper_min_inter_event_s": r.paper_min_inter_event_s,
         "agrees": r.agrees(),
