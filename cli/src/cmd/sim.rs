@@ -277,17 +277,19 @@ fn print_sweep(m: &SweepSummary, guaranteed: bool, tau: Option<f64>) {
         m.initial_conditions, m.radius, m.seed
     );
     println!(
-        "  {:>9} {:>5} {:>9} {:>11} {:>13} {:>13} {:>13}   (inter-event times)",
-        "horizon", "runs", "samples", "min..max", "min (mean)", "min (worst)", "mean"
+        "  {:>9} {:>5} {:>9} {:>7} {:>11} {:>13} {:>11} {:>13} {:>13}   (inter-event times)",
+        "horizon", "runs", "samples", "± se", "min..max", "min (mean)", "± se", "min (worst)", "mean"
     );
     for h in &m.horizons {
         println!(
-            "  {:>9} {:>5} {:>9.1} {:>11} {:>13} {:>13} {:>13}",
+            "  {:>9} {:>5} {:>9.1} {:>7} {:>11} {:>13} {:>11} {:>13} {:>13}",
             format!("{} s", h.horizon_s),
             h.runs,
             h.samples_mean,
+            h.samples_std_error.map_or("–".into(), |e| format!("{e:.1}")),
             format!("{}..{}", h.samples_min, h.samples_max),
             fmt_s(h.min_interval_mean_s),
+            fmt_s(h.min_interval_std_error_s),
             fmt_s(h.min_interval_min_s),
             fmt_s(h.mean_interval_mean_s)
         );
