@@ -1,6 +1,6 @@
 //! Paper Example 2: `ẋ1 = x2`, `ẋ2 = −h(x1) + u + w`, `z = x2`.
 
-use super::Plant;
+use super::{Plant, norm_2};
 use crate::{Dims, Dist, Input, Output, State};
 
 /// The sector nonlinearity `h` of Example 2, chosen as `h(r) = a·r + b·sin(r)`.
@@ -80,7 +80,7 @@ impl Plant for Example2 {
 
     #[inline]
     fn disturbance_bound(&self, x: &State) -> f64 {
-        (self.c_bar / 2.0).sqrt() * x.norm()
+        (self.c_bar / 2.0).sqrt() * norm_2(x)
     }
 
     fn disturbance_direction(&self) -> Dist {

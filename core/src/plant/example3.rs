@@ -1,6 +1,6 @@
 //! Paper Example 3: `ẋ1 = x2 − b·x1`, `ẋ2 = −a·x1³ + u + w`, `z = x2` (eq. (ex2)).
 
-use super::{Plant, norm_inf};
+use super::{Plant, norm_inf_2};
 use crate::{Dims, Dist, Input, Output, State};
 
 /// Example 3 of the paper, analysed in the infinity norm.
@@ -45,7 +45,7 @@ impl Plant for Example3 {
 
     #[inline]
     fn disturbance_bound(&self, x: &State) -> f64 {
-        let r = norm_inf(x);
+        let r = norm_inf_2(x);
         self.c_bar * (self.b * r + self.a * self.b * r * r * r).min(r / 4.0)
     }
 

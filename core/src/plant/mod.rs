@@ -84,10 +84,21 @@ impl Plant for PlantModel {
     }
 }
 
-/// Infinity norm of the first `n` components.
+/// Infinity norm of a 2-state plant's state (Examples 2 and 3, whose padding
+/// stays zero). Folding over all `MAX_STATE` components gives the same value
+/// through a chain of six more NaN-aware comparisons, and made the fold the
+/// hottest function of `reproduce`.
 #[inline]
-pub fn norm_inf(x: &State) -> f64 {
-    x.iter().fold(0.0_f64, |m, v| m.max(v.abs()))
+pub fn norm_inf_2(x: &State) -> f64 {
+    x[0].abs().max(x[1].abs())
+}
+
+/// Euclidean norm of a 2-state plant's state: bit for bit `x.norm()` when the
+/// padding is zero (`0 + x0² + x1² + 0 + …` adds exact zeros), at a quarter
+/// of the work.
+#[inline]
+pub fn norm_2(x: &State) -> f64 {
+    (x[0] * x[0] + x[1] * x[1]).sqrt()
 }
 
 #[cfg(test)]
@@ -105,6 +116,23 @@ mod tests {
         let mut w = Dist::zeros();
         w[0] = v;
         w
+    }
+
+    #[test]
+    fn two_state_norms_equal_the_full_ones_bit_for_bit() {
+        let mut rng = crate::rng::Xoshiro256::seed(11);
+        for _ in 0..10_000 {
+            // Magnitudes from 1e-150 to 1e150, either sign, padding zero.
+            let v = |r: &mut crate::rng::Xoshiro256| {
+                (2.0 * r.next_f64() - 1.0) * 10f64.powf(300.0 * r.next_f64() - 150.0)
+            };
+            let x = state_from(&[v(&mut rng), v(&mut rng)]);
+            assert_eq!(norm_2(&x).to_bits(), x.norm().to_bits(), "{x:?}");
+            let full = x.iter().fold(0.0_f64, |m, c| m.max(c.abs()));
+            assert_eq!(norm_inf_2(&x).to_bits(), full.to_bits(), "{x:?}");
+        }
+        assert_eq!(norm_inf_2(&state_from(&[-3.0, 2.0])), 3.0);
+        assert_eq!(norm_2(&state_from(&[3.0, -4.0])), 5.0);
     }
 
     #[test]

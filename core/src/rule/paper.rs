@@ -28,7 +28,7 @@
 
 use super::{LastEvent, TriggerRule};
 use crate::State;
-use crate::plant::norm_inf;
+use crate::plant::{norm_2, norm_inf_2};
 
 /// How the Section 4 perturbation enters the Example 1 rule.
 ///
@@ -121,17 +121,17 @@ impl PaperDesign {
                 if e == 0.0 {
                     return -1.0;
                 }
-                let r = x.norm();
+                let r = norm_2(x);
                 let sigma3 = lambda * (EXAMPLE2_P_NORM + 2.0 * c2) * r;
                 let a = l_f * l_k * sigma3 / (2.0 * 5f64.sqrt());
                 5f64.sqrt() * e - ((c * r * r / 2.0 + p + a * a).sqrt() - a)
             }
             PaperDesign::Example3 { c, lambda, l_f, a, b } => {
-                let e = (x_last - x).norm();
+                let e = norm_2(&(x_last - x));
                 if e == 0.0 {
                     return -1.0;
                 }
-                let r = norm_inf(x);
+                let r = norm_inf_2(x);
                 let r2 = r * r;
                 let sigma_bar = (b * r2 + a * b * r2 * r2).min(r2 / 4.0);
                 let lhs = 2f64.sqrt() * r * (1.0 + 2.0 * lambda * l_f * (1.0 + a * r2)) * e;
