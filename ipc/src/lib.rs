@@ -45,7 +45,8 @@ pub use error::IpcError;
 pub use names::{Channel, NameError, RunId, node_name, service_name};
 pub use settings::{ChannelSettings, channel_settings};
 pub use transport::{
-    Iox2Transport, LocalTransport, Payload, Receiver, Sender, Transport, TransportKind, UdsTransport,
+    AnyBitPattern, Iox2Transport, LocalTransport, Payload, Receiver, Sender, Transport, TransportKind,
+    UdsTransport,
 };
 pub use wait::{WaitResult, WaitStrategy};
 

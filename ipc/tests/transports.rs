@@ -15,8 +15,8 @@ use etcosim_core::wire::{EventSample, FLAG_LAST, StateSample};
 use etcosim_ipc::cleanup::{leftover_files, leftover_sockets, remove_run, run_nodes};
 use etcosim_ipc::clock::now_ns;
 use etcosim_ipc::{
-    Iox2Transport, IpcError, LocalTransport, Receiver, RunId, Sender, Transport, TransportKind, UdsTransport,
-    WaitResult, WaitStrategy, ZeroCopySend,
+    AnyBitPattern, Iox2Transport, IpcError, LocalTransport, Receiver, RunId, Sender, Transport,
+    TransportKind, UdsTransport, WaitResult, WaitStrategy, ZeroCopySend,
 };
 
 const CONNECT: Duration = Duration::from_secs(10);
@@ -377,6 +377,122 @@ fn check_blob(b: &Blob, seq: u64) {
 fn a_64_kib_payload_round_trips() {
     for kind in TransportKind::ALL {
         blob_round_trip(kind);
+    }
+}
+
+/// A header over an opaque body, for `send_reusing`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, ZeroCopySend)]
+#[type_name("etcosim-test::Opaque")]
+struct Opaque {
+    seq: u64,
+    body: [u64; 64],
+}
+
+impl Default for Opaque {
+    fn default() -> Self {
+        Opaque { seq: 0, body: [0; 64] }
+    }
+}
+
+// SAFETY: integers only; every bit pattern is a valid `Opaque`.
+unsafe impl AnyBitPattern for Opaque {}
+
+/// The body the first message carries; later ones write only `seq`.
+fn opaque_pattern(i: usize) -> u64 {
+    0xA5A5_0000_0000_0000 | i as u64
+}
+
+/// What a body received after a `send_reusing` holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Body {
+    /// All zeros: a slot never written (or reset).
+    Zeros,
+    /// The first message's body: a slot handed out again as it was.
+    Reused,
+}
+
+fn classify(b: &Opaque) -> Option<Body> {
+    if b.body.iter().all(|&w| w == 0) {
+        Some(Body::Zeros)
+    } else if b.body.iter().enumerate().all(|(i, &w)| w == opaque_pattern(i)) {
+        Some(Body::Reused)
+    } else {
+        None
+    }
+}
+
+/// `send_reusing` delivers what `fill` wrote, in order, and hands out slots
+/// without resetting them: every body is zeros or the first message's, never
+/// anything else, and the transports with a reusable slot (iceoryx2's
+/// sample pool, the socket's staging buffer) do hand one back as it was.
+fn reusing_sends(kind: TransportKind) -> Vec<Body> {
+    let guard = RunGuard::new(&format!("reuse-{}", kind.name()));
+    let run = guard.0.clone();
+    let local = LocalTransport::new(&run);
+    let (run2, local2) = (run.clone(), local.clone());
+    let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+    let (ack_tx, ack_rx) = std::sync::mpsc::channel::<()>();
+    const N: u64 = 200;
+    let receiver = std::thread::spawn(move || {
+        let t = make(kind, &run2, "sink", &local2);
+        with_transport!(&t, t => {
+            let mut rx = t.receiver::<Opaque>("opaque").unwrap();
+            ready_tx.send(()).unwrap();
+            rx.wait_connected(1, CONNECT).unwrap();
+            let deadline = now_ns() + REPLY_NS;
+            let mut bodies = Vec::new();
+            while (bodies.len() as u64) < N {
+                let expected = bodies.len() as u64;
+                match rx.receive_with(|b| (b.seq, classify(b))).unwrap() {
+                    Some((seq, body)) => {
+                        assert_eq!(seq, expected, "{kind}: out of order");
+                        let body = body.unwrap_or_else(|| panic!("{kind}: message {seq} has a foreign body"));
+                        bodies.push(body);
+                        ack_tx.send(()).unwrap();
+                    }
+                    None => assert_eq!(rx.wait(Some(deadline), WaitStrategy::Block).unwrap(), WaitResult::Ready),
+                }
+            }
+            bodies
+        })
+    });
+    ready_rx.recv().unwrap();
+    let t = make(kind, &run, "source", &local);
+    with_transport!(&t, t => {
+        let mut tx = t.sender::<Opaque>("opaque").unwrap();
+        tx.wait_connected(1, CONNECT).unwrap();
+        let n = tx
+            .send_with(|b| {
+                for (i, w) in b.body.iter_mut().enumerate() {
+                    *w = opaque_pattern(i);
+                }
+            })
+            .unwrap();
+        assert_eq!(n, 1);
+        ack_rx.recv_timeout(CONNECT).unwrap();
+        for seq in 1..N {
+            assert_eq!(tx.send_reusing(|b| b.seq = seq).unwrap(), 1, "{kind}: message {seq} not delivered");
+            ack_rx.recv_timeout(CONNECT).unwrap();
+        }
+        receiver.join().unwrap()
+    })
+}
+
+#[test]
+fn send_reusing_leaves_the_slot_as_it_was() {
+    for kind in TransportKind::ALL {
+        let bodies = reusing_sends(kind);
+        assert_eq!(bodies[0], Body::Reused, "{kind}: the first message lost its body");
+        let reused = bodies[1..].iter().filter(|&&b| b == Body::Reused).count();
+        match kind {
+            // Its staging buffer keeps the last message: every later one carries the body.
+            TransportKind::UnixSocket => assert_eq!(reused, bodies.len() - 1, "{kind}"),
+            // The sample pool recycles the first message's slot sooner or later.
+            TransportKind::Iceoryx2 => assert!(reused > 0, "{kind}: no slot was handed out again as it was"),
+            // Channels move a fresh value: the default, `send_with`.
+            TransportKind::InProcess => assert_eq!(reused, 0, "{kind}"),
+        }
     }
 }
 

@@ -35,13 +35,14 @@ use iceoryx2::prelude::NodeName;
 use iceoryx2::prelude::{
     FileDescriptorBased, Node, NodeBuilder, PortFactory, ServiceName, SignalHandlingMode, ipc,
 };
+use iceoryx2::sample_mut::SampleMut;
 use iceoryx2::service::builder::event::{EventCreateError, EventOpenError, EventOpenOrCreateError};
 use iceoryx2::service::builder::publish_subscribe::{
     PublishSubscribeCreateError, PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
 };
 use iceoryx2::service::port_factory::{event as event_factory, publish_subscribe as pubsub_factory};
 
-use super::{Payload, Receiver, Sender, Transport, TransportKind, describe_type};
+use super::{AnyBitPattern, Payload, Receiver, Sender, Transport, TransportKind, describe_type};
 use crate::clock::{now_ns, sleep_ns};
 use crate::error::IpcError;
 use crate::names::{RunId, node_name, service_name};
@@ -261,6 +262,19 @@ pub struct Iox2Sender<T: Payload> {
     endpoint: String,
 }
 
+impl<T: Payload> Iox2Sender<T> {
+    /// Sends a filled sample and wakes the receivers' listeners if it reached any.
+    fn publish(&self, sample: SampleMut<ipc::Service, T, ()>) -> Result<usize, IpcError> {
+        let delivered = sample.send().map_err(|e| IpcError::backend(KIND, "send on", &self.endpoint, e))?;
+        if delivered > 0 {
+            self.notifier
+                .notify()
+                .map_err(|e| IpcError::backend(KIND, "notify the listeners of", &self.endpoint, e))?;
+        }
+        Ok(delivered)
+    }
+}
+
 impl<T: Payload> Sender<T> for Iox2Sender<T> {
     fn kind(&self) -> TransportKind {
         KIND
@@ -279,13 +293,24 @@ impl<T: Payload> Sender<T> for Iox2Sender<T> {
         // SAFETY: the payload was initialised on the line above.
         let mut sample = unsafe { sample.assume_init() };
         fill(sample.payload_mut());
-        let delivered = sample.send().map_err(|e| IpcError::backend(KIND, "send on", &self.endpoint, e))?;
-        if delivered > 0 {
-            self.notifier
-                .notify()
-                .map_err(|e| IpcError::backend(KIND, "notify the listeners of", &self.endpoint, e))?;
-        }
-        Ok(delivered)
+        self.publish(sample)
+    }
+
+    fn send_reusing(&mut self, fill: impl FnOnce(&mut T)) -> Result<usize, IpcError>
+    where
+        T: AnyBitPattern,
+    {
+        let sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| IpcError::backend(KIND, "loan a sample on", &self.endpoint, e))?;
+        // SAFETY: the sample lies in the service's data segment, shared memory
+        // that the kernel zero-filled when it was created and that since holds
+        // only whole `T`s written by this publisher: its bytes are initialised,
+        // and as `T: AnyBitPattern` any bytes are a valid `T`.
+        let mut sample = unsafe { sample.assume_init() };
+        fill(sample.payload_mut());
+        self.publish(sample)
     }
 
     fn receiver_count(&mut self) -> Result<usize, IpcError> {

@@ -59,6 +59,17 @@ pub trait Payload: Copy + Send + Default + Debug + ZeroCopySend + 'static {}
 
 impl<T: Copy + Send + Default + Debug + ZeroCopySend + 'static> Payload for T {}
 
+/// A [`Payload`] for which every byte pattern of its size is a valid value
+/// (integers, floats and arrays of them; no `bool`, `char`, enum or
+/// `NonZero`), so a slot may be handed out with whatever bytes it holds.
+/// [`Sender::send_reusing`] needs it.
+///
+/// # Safety
+/// Implement it only for such types: `send_reusing` hands out slots that
+/// were never reset, and reading one as a `T` is undefined behaviour if
+/// some byte pattern is not a valid `T`.
+pub unsafe trait AnyBitPattern: Payload {}
+
 /// The name and size of a payload type, as printed in errors: `` `etcosim::StateSample/1` (312 bytes) ``.
 pub(crate) fn describe_type<T: Payload>() -> String {
     format!("`{}` ({} bytes)", payload_type_name::<T>(), std::mem::size_of::<T>())
@@ -191,6 +202,22 @@ pub trait Sender<T: Payload> {
     /// receivers' listeners). Returns how many receivers got the message
     /// (0 when none is connected: the message is dropped).
     fn send_with(&mut self, fill: impl FnOnce(&mut T)) -> Result<usize, IpcError>;
+
+    /// Like [`Sender::send_with`], but `fill` gets the slot as it is, not
+    /// reset to `T::default()`: for a large message whose sender rewrites
+    /// only part of it (a header over an opaque body), so no send pays for
+    /// clearing bytes it does not touch. What the untouched bytes hold is
+    /// unspecified (zeros or an earlier message of this sender): `fill`
+    /// must write every field the receivers read. With iceoryx2 the slot is
+    /// a loaned shared-memory sample used as is; with Unix sockets the
+    /// sender's staging buffer. The default, for transports that copy the
+    /// message by value anyway, is [`Sender::send_with`].
+    fn send_reusing(&mut self, fill: impl FnOnce(&mut T)) -> Result<usize, IpcError>
+    where
+        T: AnyBitPattern,
+    {
+        self.send_with(fill)
+    }
 
     /// Sends a copy of `value` (see [`Sender::send_with`]).
     fn send(&mut self, value: &T) -> Result<usize, IpcError> {

@@ -46,7 +46,9 @@ use std::mem::MaybeUninit;
 use std::os::fd::{AsRawFd, FromRawFd, OwnedFd, RawFd};
 use std::sync::{Arc, Mutex, MutexGuard, Weak};
 
-use super::{Payload, Receiver, Sender, Transport, TransportKind, describe_type, payload_type_name};
+use super::{
+    AnyBitPattern, Payload, Receiver, Sender, Transport, TransportKind, describe_type, payload_type_name,
+};
 use crate::clock::now_ns;
 use crate::error::IpcError;
 use crate::names::{RunId, service_name};
@@ -461,24 +463,14 @@ impl<T: Payload> UdsSender<T> {
     pub fn dropped_full(&self) -> u64 {
         self.dropped_full
     }
-}
 
-impl<T: Payload> Sender<T> for UdsSender<T> {
-    fn kind(&self) -> TransportKind {
-        KIND
-    }
-
-    fn endpoint(&self) -> &str {
-        &self.endpoint
-    }
-
-    fn send_with(&mut self, fill: impl FnOnce(&mut T)) -> Result<usize, IpcError> {
+    /// Lets `stage` write the staging buffer, then sends its bytes to every receiver.
+    fn send_staged(&mut self, stage: impl FnOnce(&mut T)) -> Result<usize, IpcError> {
         let mut conns = lock(&self.shared);
         if conns.count() == 0 || now_ns().saturating_sub(conns.last_probe_ns) >= PROBE_EVERY_NS {
             conns.probe()?;
         }
-        *self.scratch = T::default();
-        fill(&mut self.scratch);
+        stage(&mut self.scratch);
         // SAFETY: T is plain `ZeroCopySend` data; its bytes are sent and read back into a T of
         // the same type (checked by the hello). Padding bytes, if any, are only copied.
         let bytes = unsafe {
@@ -495,6 +487,31 @@ impl<T: Payload> Sender<T> for UdsSender<T> {
             }
         }
         Ok(delivered)
+    }
+}
+
+impl<T: Payload> Sender<T> for UdsSender<T> {
+    fn kind(&self) -> TransportKind {
+        KIND
+    }
+
+    fn endpoint(&self) -> &str {
+        &self.endpoint
+    }
+
+    fn send_with(&mut self, fill: impl FnOnce(&mut T)) -> Result<usize, IpcError> {
+        self.send_staged(|slot| {
+            *slot = T::default();
+            fill(slot);
+        })
+    }
+
+    fn send_reusing(&mut self, fill: impl FnOnce(&mut T)) -> Result<usize, IpcError>
+    where
+        T: AnyBitPattern,
+    {
+        // The staging buffer holds the previous message (or the initial default).
+        self.send_staged(fill)
     }
 
     fn receiver_count(&mut self) -> Result<usize, IpcError> {
