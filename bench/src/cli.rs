@@ -41,7 +41,7 @@ pub enum Command {
     Hop(Options),
     /// The real plant/detector/controller processes at several rates, two rules, three transports.
     Loop(Options),
-    /// Ping-pong of 1, 2, 8 floats and an opaque 64 KiB payload over each transport.
+    /// Ping-pong of 1, 2, 8 floats and a 64 KiB payload (written whole; header only) over each transport.
     Payload(Options),
     /// Internal: the echo side of a ping-pong (the benchmark re-executes itself with this).
     #[command(name = "__echo", hide = true)]

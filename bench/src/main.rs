@@ -14,7 +14,9 @@
 //!    **crossbeam channels** between threads, so every iceoryx2 figure has a
 //!    ratio to each baseline beside it;
 //! 4. **payload** ([`payload`]): 1, 2, 8 floats and an opaque 64 KiB payload,
-//!    written and read whole in place.
+//!    written and read whole in place, and the same 64 KiB handed on with
+//!    only its header touched; on one core with blocking waits and on two
+//!    with busy polling.
 //!
 //! It prints one table per configuration (machine, pinning, scheduler and
 //! wait strategy above each) and writes `bench-results/` ([`output`]):

@@ -279,7 +279,7 @@ fn ping_loop<P: Probe, S: Sender<P>, R: Receiver<P>>(
             ow_log = IntervalLog::new(wall0, "one-way latency (both directions)");
             rt_log = IntervalLog::new(wall0, "round trip");
         }
-        let delivered = tx.send_with(|m| {
+        let delivered = P::send(tx, |m| {
             let t0 = now_ns();
             m.set_stamps(Stamps { seq, flags, ping_sent_ns: t0, ..Stamps::default() });
             m.write_body(seq);
@@ -406,7 +406,7 @@ pub fn echo<P: Probe, T: Transport>(t: &T, wait: Wait, ready: impl FnOnce()) -> 
         }
         stats.spin_timeouts += spun;
         stats.bad_checksums += u64::from(!ok);
-        tx.send_with(|m| {
+        P::send(&mut tx, |m| {
             let t2 = now_ns();
             m.set_stamps(Stamps { pong_sent_ns: t2, ..s });
             m.write_body(s.seq ^ 0x5EED);

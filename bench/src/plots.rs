@@ -9,7 +9,9 @@
 //! - loop: loop latency of iceoryx2 (every tick) at each rate, the
 //!   baselines at the first rate, then the paper's rule and the SCHED_FIFO
 //!   variant at the first rate, as far as there is room;
-//! - payload: one-way latency of every size over iceoryx2 and Unix sockets.
+//! - payload: one-way latency over iceoryx2 and Unix sockets of the
+//!   1-float state and both 64 KiB views on one core, and of the header-only
+//!   64 KiB on split cores with busy polling.
 //!
 //! Every row's full distribution is in its `.hgrm` file regardless.
 
@@ -78,9 +80,18 @@ pub fn series(part: Part, rows: &[Row]) -> Vec<(String, &Row)> {
             }
         }
         Part::Payload => {
-            for r in rows.iter().filter(usable).filter(|r| r.metric == "one_way") {
+            // Same core: the smallest state and both 64 KiB views; split cores: the 64 KiB transfer alone.
+            let shown = |r: &Row| {
+                let slug = r.extra.get("payload_slug").and_then(serde_json::Value::as_str).unwrap_or("");
+                match r.placement {
+                    Placement::SameCore => ["f1", "64k", "64k-header"].contains(&slug),
+                    _ => slug == "64k-header",
+                }
+            };
+            for r in rows.iter().filter(usable).filter(|r| r.metric == "one_way" && shown(r)) {
                 if r.transport != BenchTransport::Crossbeam {
-                    out.push((format!("{} {}", r.transport.name(), r.payload), r));
+                    let at = if r.placement == Placement::SameCore { "" } else { ", split cores" };
+                    out.push((format!("{} {}{at}", r.transport.name(), r.payload), r));
                 }
             }
         }

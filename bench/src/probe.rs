@@ -5,17 +5,24 @@
 //!
 //! - [`StateSample`] (the plant's real 288-byte message, used by the hop benchmark);
 //! - [`State1`], [`State2`], [`State8`]: a state of 1, 2 or 8 floats;
-//! - [`Blob64K`]: an opaque 64 KiB payload.
+//! - [`Blob64K`]: an opaque 64 KiB payload, written and read whole;
+//! - [`Blob64KHeaderOnly`]: the same 64 KiB, of which only the header and
+//!   one word are written and read.
 //!
 //! The sender writes the body *in place* (with iceoryx2 that is the shared-memory
 //! sample itself, via `send_with`) and the receiver reads all of it in place
 //! (via `receive_with`) and checks a checksum. For the 64 KiB blob this means
 //! every one of its 8192 words is written and read on every hop, with every
 //! transport: a zero-copy transport saves the copies, not the work on the
-//! data, so a benchmark that did not touch the payload would flatter it.
+//! data, so a benchmark that only touched the payload's header would flatter
+//! it. Both views are measured, side by side: [`Blob64KHeaderOnly`] is the
+//! transfer alone (a large message handed on unread, say a camera frame a
+//! relay forwards), sent with `send_reusing` so no transport clears the
+//! 64 KiB first; [`Blob64K`] is the transfer plus the work every real
+//! consumer of the data does.
 
 use etcosim_core::wire::StateSample;
-use etcosim_ipc::{Payload, ZeroCopySend};
+use etcosim_ipc::{AnyBitPattern, IpcError, Payload, Sender, ZeroCopySend};
 
 /// The stamps of one round trip, CLOCK_MONOTONIC ns.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -52,6 +59,14 @@ pub trait Probe: Payload {
     fn write_body(&mut self, seed: u64);
     /// Reads the whole body; true when it matches the checksum written with it.
     fn check_body(&self) -> bool;
+
+    /// Sends one message through `tx`, written in place by `fill`. The
+    /// default is [`Sender::send_with`], which resets the slot to
+    /// `Self::default()` before `fill` runs (and before `fill` takes the
+    /// send stamp, so the reset is outside the one-way time).
+    fn send<S: Sender<Self>>(tx: &mut S, fill: impl FnOnce(&mut Self)) -> Result<usize, IpcError> {
+        tx.send_with(fill)
+    }
 }
 
 /// The header of the benchmark's own probes.
@@ -188,6 +203,56 @@ impl Probe for Blob64K {
     }
 }
 
+/// The 64 KiB blob of [`Blob64K`], handed on unread: the sender writes the
+/// header and the first word, the receiver reads them back, and the other
+/// 8191 words are never touched (they keep whatever the slot held). Sent with
+/// [`Sender::send_reusing`], so iceoryx2 loans the sample as it is and the
+/// Unix socket resends its staging buffer: what remains is each transport's
+/// own cost of moving 64 KiB (none for zero copy, two copies through the
+/// kernel for a socket, one into and one out of a crossbeam channel).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, ZeroCopySend)]
+#[type_name("etcosim-bench::Blob64KHeaderOnly/1")]
+pub struct Blob64KHeaderOnly {
+    /// Stamps and checksum.
+    pub header: ProbeHeader,
+    /// 64 KiB of data; only the first word is written and read.
+    pub words: [u64; BLOB_WORDS],
+}
+
+impl Default for Blob64KHeaderOnly {
+    fn default() -> Self {
+        Blob64KHeaderOnly { header: ProbeHeader::default(), words: [0; BLOB_WORDS] }
+    }
+}
+
+// SAFETY: integers only; every bit pattern is a valid `Blob64KHeaderOnly`.
+unsafe impl AnyBitPattern for Blob64KHeaderOnly {}
+
+/// Odd multiplier that ties the header-only blob's checksum to its first word.
+const HEADER_ONLY_MIX: u64 = 0x9E37_79B9_7F4A_7C15;
+
+impl Probe for Blob64KHeaderOnly {
+    const SLUG: &'static str = "64k-header";
+    const LABEL: &'static str = "opaque 64 KiB, header only";
+    fn stamps(&self) -> Stamps {
+        self.header.stamps()
+    }
+    fn set_stamps(&mut self, s: Stamps) {
+        self.header.set_stamps(s);
+    }
+    fn write_body(&mut self, seed: u64) {
+        self.words[0] = seed;
+        self.header.checksum = seed.wrapping_mul(HEADER_ONLY_MIX);
+    }
+    fn check_body(&self) -> bool {
+        self.words[0].wrapping_mul(HEADER_ONLY_MIX) == self.header.checksum
+    }
+    fn send<S: Sender<Self>>(tx: &mut S, fill: impl FnOnce(&mut Self)) -> Result<usize, IpcError> {
+        tx.send_reusing(fill)
+    }
+}
+
 /// The loop's real state message: `header.seq`/`flags` and the hop stamps
 /// carry the probe stamps (t0 in `state_sent_ns`, t1 in `state_received_ns`,
 /// t2 in `control_sent_ns`); the body is `x`, its checksum `applied_event`.
@@ -239,12 +304,20 @@ pub enum PayloadKind {
     /// [`Blob64K`].
     #[value(name = "64k")]
     Blob64K,
+    /// [`Blob64KHeaderOnly`].
+    #[value(name = "64k-header")]
+    Blob64KHeaderOnly,
 }
 
 impl PayloadKind {
     /// The payloads of the payload-scaling benchmark, smallest first.
-    pub const SCALING: [PayloadKind; 4] =
-        [PayloadKind::F1, PayloadKind::F2, PayloadKind::F8, PayloadKind::Blob64K];
+    pub const SCALING: [PayloadKind; 5] = [
+        PayloadKind::F1,
+        PayloadKind::F2,
+        PayloadKind::F8,
+        PayloadKind::Blob64K,
+        PayloadKind::Blob64KHeaderOnly,
+    ];
 
     /// Short name (the `--payload` value).
     pub fn slug(self) -> &'static str {
@@ -254,6 +327,7 @@ impl PayloadKind {
             PayloadKind::F2 => State2::SLUG,
             PayloadKind::F8 => State8::SLUG,
             PayloadKind::Blob64K => Blob64K::SLUG,
+            PayloadKind::Blob64KHeaderOnly => Blob64KHeaderOnly::SLUG,
         }
     }
 
@@ -265,6 +339,7 @@ impl PayloadKind {
             PayloadKind::F2 => State2::LABEL,
             PayloadKind::F8 => State8::LABEL,
             PayloadKind::Blob64K => Blob64K::LABEL,
+            PayloadKind::Blob64KHeaderOnly => Blob64KHeaderOnly::LABEL,
         }
     }
 
@@ -276,6 +351,7 @@ impl PayloadKind {
             PayloadKind::F2 => std::mem::size_of::<State2>(),
             PayloadKind::F8 => std::mem::size_of::<State8>(),
             PayloadKind::Blob64K => std::mem::size_of::<Blob64K>(),
+            PayloadKind::Blob64KHeaderOnly => std::mem::size_of::<Blob64KHeaderOnly>(),
         }
     }
 }
@@ -305,6 +381,10 @@ macro_rules! with_payload {
                 type $p = $crate::probe::Blob64K;
                 $body
             }
+            $crate::probe::PayloadKind::Blob64KHeaderOnly => {
+                type $p = $crate::probe::Blob64KHeaderOnly;
+                $body
+            }
         }
     };
 }
@@ -329,6 +409,7 @@ mod tests {
         round_trip::<State2>();
         round_trip::<State8>();
         round_trip::<Blob64K>();
+        round_trip::<Blob64KHeaderOnly>();
     }
 
     #[test]
@@ -340,8 +421,18 @@ mod tests {
     }
 
     #[test]
+    fn a_header_only_blob_checks_its_first_word() {
+        let mut b = Blob64KHeaderOnly::default();
+        b.write_body(3);
+        assert!(b.check_body());
+        b.words[0] ^= 1;
+        assert!(!b.check_body());
+    }
+
+    #[test]
     fn sizes_are_what_the_tables_say() {
         assert_eq!(PayloadKind::Blob64K.bytes(), 65536 + 48);
+        assert_eq!(PayloadKind::Blob64KHeaderOnly.bytes(), 65536 + 48);
         assert_eq!(PayloadKind::F1.bytes(), 48 + 8);
         assert_eq!(PayloadKind::F8.bytes(), 48 + 64);
         assert_eq!(PayloadKind::State.bytes(), std::mem::size_of::<StateSample>());

@@ -9,6 +9,7 @@ use std::fmt::Write;
 use serde::Serialize;
 use serde_json::Value;
 
+use crate::probe::PayloadKind;
 use crate::results::{BenchTransport, Part, Placement, Row};
 use crate::tables::us;
 
@@ -175,26 +176,50 @@ pub fn evaluate(rows: &[Row], bare_timer_cpu_1khz: impl Fn(&str) -> Option<f64>)
             None => {}
         }
     }
-    for (metric, reference) in [("one_way", ""), ("round_trip", " (reference: round trip)")] {
-        let t = format!("64 KiB {metric}: iceoryx2 p50 at least 5× lower than Unix sockets{reference}");
-        let get = |tr: BenchTransport| {
-            find(rows, |r| {
-                r.part == Part::Payload && r.metric == metric && r.transport == tr && r.payload_bytes > 65536
-            })
-        };
-        match (get(BenchTransport::Iceoryx2), get(BenchTransport::Uds)) {
-            (Some(i), Some(u)) => {
-                let (ip, up) = (i.summary().p50, u.summary().p50);
-                let factor = up as f64 / ip.max(1) as f64;
-                out.push(Target {
-                    target: t,
-                    measured: format!("uds {} µs / iceoryx2 {} µs = {factor:.2}×", us(up), us(ip)),
-                    met: Some(factor >= 5.0),
-                    row: Some(i.id()),
-                });
+    // The 64 KiB payload twice: handed on with only its header touched (the
+    // transfer alone), and written and read whole on every hop (transfer plus
+    // the work on the data, which zero copy cannot remove); each in both
+    // configurations of the payload part (same core blocking: a wake-up per
+    // hop; split cores busy polling: none). The round trips are references.
+    let blobs =
+        [(PayloadKind::Blob64KHeaderOnly, "header only"), (PayloadKind::Blob64K, "written and read whole")];
+    let configs = [
+        (Placement::SameCore, "block", "same core, blocking"),
+        (Placement::SplitCores, "busy-poll", "split cores, busy poll"),
+    ];
+    for (kind, how) in blobs {
+        for (placement, wait, where_) in configs {
+            for (metric, reference) in [("one_way", ""), ("round_trip", " (reference: round trip)")] {
+                let t = format!(
+                    "64 KiB ({how}, {where_}) {metric}: iceoryx2 p50 at least 5× lower than Unix sockets{reference}"
+                );
+                let get = |tr: BenchTransport| {
+                    find(rows, |r| {
+                        r.part == Part::Payload
+                            && r.metric == metric
+                            && r.transport == tr
+                            && r.placement == placement
+                            && r.wait == wait
+                            && r.extra.get("payload_slug").and_then(Value::as_str) == Some(kind.slug())
+                    })
+                };
+                match (get(BenchTransport::Iceoryx2), get(BenchTransport::Uds)) {
+                    (Some(i), Some(u)) => {
+                        let (ip, up) = (i.summary().p50, u.summary().p50);
+                        let factor = up as f64 / ip.max(1) as f64;
+                        out.push(Target {
+                            target: t,
+                            measured: format!("uds {} µs / iceoryx2 {} µs = {factor:.2}×", us(up), us(ip)),
+                            met: Some(factor >= 5.0),
+                            row: Some(i.id()),
+                        });
+                    }
+                    _ if reference.is_empty() && placement == Placement::SameCore => {
+                        out.push(not_measured(t))
+                    }
+                    _ => {}
+                }
             }
-            _ if reference.is_empty() => out.push(not_measured(t)),
-            _ => {}
         }
     }
     out
