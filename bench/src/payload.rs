@@ -33,7 +33,7 @@ use crate::cli::Plan;
 use crate::hop::run_id;
 use crate::machine::Machine;
 use crate::output::progress;
-use crate::pingpong::{PingPongSpec, Wait, measure_rows};
+use crate::pingpong::{PingPongSpec, Wait, measure_rows, place_thread};
 use crate::probe::{PayloadKind, Probe};
 use crate::results::{BenchTransport, Part, Placement, Row};
 use crate::tables;
@@ -72,14 +72,13 @@ pub fn run(plan: &Plan, machine: &Machine) -> Vec<Row> {
     let configs = configurations(plan, machine);
     let runnable = configs.iter().filter(|c| c.cpus.is_some()).count();
     let bar = progress((runnable * PayloadKind::SCALING.len() * BenchTransport::ALL.len()) as u64, "payload");
-    let floors: Vec<LatencyHistogram> = PayloadKind::SCALING
-        .iter()
-        .map(|&payload| crate::with_payload!(payload, P => work_floor::<P>(plan.round_trips.min(20_000))))
-        .collect();
     let mut rows = Vec::new();
     for Configuration { placement, wait, cpus } in configs {
         let Some((cpu_a, cpu_b)) = cpus else { continue };
-        for (payload, floor) in PayloadKind::SCALING.into_iter().zip(&floors) {
+        for payload in PayloadKind::SCALING {
+            // Measured just before the rows it is compared with, on the pinger's
+            // CPU, so it sees the same host: this VM's memory bandwidth drifts.
+            let floor = pinned_work_floor(payload, plan.round_trips.min(20_000), cpu_a);
             for transport in BenchTransport::ALL {
                 if etcosim_ipc::shutdown::shutdown_requested() {
                     return rows;
@@ -107,6 +106,20 @@ pub fn run(plan: &Plan, machine: &Machine) -> Vec<Row> {
     }
     bar.finish_and_clear();
     rows
+}
+
+/// [`work_floor`] of `payload` in a thread pinned to `cpu`.
+fn pinned_work_floor(payload: PayloadKind, n: u64, cpu: usize) -> LatencyHistogram {
+    std::thread::scope(|s| {
+        s.spawn(|| {
+            if let Err(e) = place_thread(Some(cpu), "work-floor thread") {
+                eprintln!("warning: measuring the work floor unpinned: {e:#}");
+            }
+            crate::with_payload!(payload, P => work_floor::<P>(n))
+        })
+        .join()
+        .unwrap_or_else(|_| LatencyHistogram::new())
+    })
 }
 
 /// The work floor of payload `P`: `n` times write the body, read and check
@@ -179,46 +192,42 @@ pub fn print(out: &mut String, rows: &[Row], machine: &Machine, plan: &Plan) {
         out,
         "-- work floor per one-way sample: write + read/check the body in one thread, no transport"
     );
-    let configs = configurations(plan, machine);
-    let mut seen = Vec::new();
-    for r in rows.iter().filter(|r| r.metric == "one_way") {
-        if seen.contains(&&r.payload) {
-            continue;
+    for Configuration { placement, wait, .. } in configurations(plan, machine) {
+        let mut seen = Vec::new();
+        for r in
+            rows.iter().filter(|r| r.metric == "one_way" && r.placement == placement && r.wait == wait.name())
+        {
+            if seen.contains(&&r.payload) {
+                continue;
+            }
+            seen.push(&r.payload);
+            let Some(f) = r.extra.get("work_floor_ns") else { continue };
+            let g = |k: &str| f[k].as_u64().unwrap_or(0);
+            // One-way p50 above the floor, per transport: what the transport itself costs.
+            let above: Vec<String> = BenchTransport::ALL
+                .iter()
+                .filter_map(|t| {
+                    let x = rows.iter().find(|x| {
+                        x.metric == r.metric
+                            && x.transport == *t
+                            && x.payload == r.payload
+                            && x.placement == placement
+                            && x.wait == r.wait
+                    })?;
+                    let p50 = x.summary().p50;
+                    (p50 > 0).then(|| format!("{} {}", t.name(), tables::us(p50.saturating_sub(g("p50")))))
+                })
+                .collect();
+            let _ = writeln!(
+                out,
+                "{:<12} {:<38} p50 {:>6} µs  p99 {:>6} µs  max {:>7} µs · one-way p50 above it: {} µs",
+                placement.name(),
+                format!("{} ({} B)", r.payload, r.payload_bytes),
+                tables::us(g("p50")),
+                tables::us(g("p99")),
+                tables::us(g("max")),
+                above.join(", ")
+            );
         }
-        seen.push(&r.payload);
-        let Some(f) = r.extra.get("work_floor_ns") else { continue };
-        let g = |k: &str| f[k].as_u64().unwrap_or(0);
-        // One-way p50 above the floor, per configuration and transport: what the transport itself costs.
-        let above: Vec<String> = configs
-            .iter()
-            .filter_map(|&Configuration { placement, wait, .. }| {
-                let per_transport: Vec<String> = BenchTransport::ALL
-                    .iter()
-                    .filter_map(|t| {
-                        let x = rows.iter().find(|x| {
-                            x.metric == "one_way"
-                                && x.transport == *t
-                                && x.payload == r.payload
-                                && x.placement == placement
-                                && x.wait == wait.name()
-                        })?;
-                        let p50 = x.summary().p50;
-                        (p50 > 0)
-                            .then(|| format!("{} {}", t.name(), tables::us(p50.saturating_sub(g("p50")))))
-                    })
-                    .collect();
-                (!per_transport.is_empty())
-                    .then(|| format!("{}: {}", placement.name(), per_transport.join(", ")))
-            })
-            .collect();
-        let _ = writeln!(
-            out,
-            "{:<38} p50 {:>6} µs  p99 {:>6} µs  max {:>7} µs · one-way p50 above it (µs): {}",
-            format!("{} ({} B)", r.payload, r.payload_bytes),
-            tables::us(g("p50")),
-            tables::us(g("p99")),
-            tables::us(g("max")),
-            above.join(" · ")
-        );
     }
 }
