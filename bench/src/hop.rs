@@ -41,7 +41,7 @@ pub fn waits(plan: &Plan) -> [Wait; 3] {
 pub fn run(plan: &Plan, machine: &Machine) -> Vec<Row> {
     let (cpu_a, cpu_b) = machine.cpu_pair();
     let placements = [Placement::SameCore, Placement::SplitCores];
-    let total = (placements.len() * 3 * BenchTransport::ALL.len()) as u64;
+    let total = ((placements.len() * 3 + 1) * BenchTransport::ALL.len()) as u64;
     let bar = progress(total, "hop");
     let mut rows = Vec::new();
     for placement in placements {
@@ -88,6 +88,7 @@ pub fn run(plan: &Plan, machine: &Machine) -> Vec<Row> {
                     warmup: plan.warmup,
                     max_ns: (max_s * 1e9) as u64,
                     run_id: run_id("hop", transport),
+                    pace_hz: None,
                 };
                 let mut pair = measure_rows(Part::Hop, &spec);
                 if spins && placement == Placement::SameCore {
@@ -102,9 +103,36 @@ pub fn run(plan: &Plan, machine: &Machine) -> Vec<Row> {
             }
         }
     }
+    // Paced: one ping per tick of a PACED_HZ grid, same core, blocking, as the
+    // loop's hops run. Back to back, every hop finds caches and TLB warm
+    // and the CPU awake; paced, each starts after a millisecond of idle.
+    for transport in BenchTransport::ALL {
+        if etcosim_ipc::shutdown::shutdown_requested() {
+            return rows;
+        }
+        bar.set_message(format!("{} block same-core paced {PACED_HZ} Hz", transport.name()));
+        let spec = PingPongSpec {
+            transport,
+            payload: PayloadKind::State,
+            wait: Wait::Block,
+            placement: Placement::SameCore,
+            cpu_a,
+            cpu_b: cpu_a,
+            round_trips: plan.round_trips,
+            warmup: plan.warmup.min(u64::from(PACED_HZ) / 10),
+            max_ns: (plan.row_time_s * 1e9) as u64,
+            run_id: run_id("hop", transport),
+            pace_hz: Some(PACED_HZ),
+        };
+        rows.extend(measure_rows(Part::Hop, &spec));
+        bar.inc(1);
+    }
     bar.finish_and_clear();
     rows
 }
+
+/// Rate of the paced hop rows, Hz: the loop's default tick rate.
+pub const PACED_HZ: u32 = 1000;
 
 /// A fresh run id for one ping-pong row.
 pub fn run_id(part: &str, t: BenchTransport) -> RunId {
@@ -142,6 +170,7 @@ pub fn print(out: &mut String, rows: &[Row], machine: &Machine, plan: &Plan) {
                 .iter()
                 .filter(|r| {
                     r.placement == placement
+                        && r.rate_hz.is_none()
                         && r.extra.get("wait_slug").and_then(|v| v.as_str()) == Some(&wait.slug())
                 })
                 .collect();
@@ -163,5 +192,22 @@ pub fn print(out: &mut String, rows: &[Row], machine: &Machine, plan: &Plan) {
             tables::latency_table(out, "metric", &sorted, &|r| r.metric.clone());
             tables::notes(out, &sorted, &|r| r.metric.clone());
         }
+    }
+    let mut paced: Vec<&Row> = rows.iter().filter(|r| r.rate_hz.is_some()).collect();
+    if !paced.is_empty() {
+        paced.sort_by_key(|r| (r.metric.clone(), r.transport));
+        let _ = writeln!(out);
+        let _ = writeln!(
+            out,
+            "-- {} · placement: same core (pinger and echo pinned to CPU {a}) · paced: one ping per tick at {PACED_HZ} Hz",
+            machine.short()
+        );
+        let _ = writeln!(
+            out,
+            "   scheduler: SCHED_OTHER, timer slack 1 ns · wait: {} · each hop starts from an idle core, as in the loop",
+            Wait::Block.describe()
+        );
+        tables::latency_table(out, "metric", &paced, &|r| r.metric.clone());
+        tables::notes(out, &paced, &|r| r.metric.clone());
     }
 }

@@ -95,6 +95,7 @@ pub fn run(plan: &Plan, machine: &Machine) -> Vec<Row> {
                     warmup: plan.warmup,
                     max_ns: (plan.row_time_s * 1e9) as u64,
                     run_id: run_id("payload", transport),
+                    pace_hz: None,
                 };
                 for mut r in measure_rows(Part::Payload, &spec) {
                     r.extra.insert("work_floor_ns".into(), json!(floor.summary()));

@@ -146,6 +146,10 @@ pub struct PingPongSpec {
     pub max_ns: u64,
     /// The run id naming the channels.
     pub run_id: RunId,
+    /// Pings at this rate on an absolute CLOCK_MONOTONIC grid instead of
+    /// back to back (`None`): each one then finds both sides idle, as a
+    /// control loop's hops do between ticks.
+    pub pace_hz: Option<u32>,
 }
 
 impl PingPongSpec {
@@ -270,7 +274,13 @@ fn ping_loop<P: Probe, S: Sender<P>, R: Receiver<P>>(
     let (mut cpu0, mut wall0, mut recorded) = (thread_cpu_ns(), now_ns(), 0u64);
     let (mut spin_timeouts, mut bad_checksums, mut capped) = (0u64, 0u64, false);
     let mut seq = 0u64;
+    let period_ns = spec.pace_hz.map(|hz| 1e9 / f64::from(hz.max(1)));
+    let grid0 = now_ns();
     loop {
+        if let Some(period) = period_ns {
+            // Absolute deadlines: a late round trip does not shift the grid.
+            let _ = etcosim_ipc::clock::sleep_until_ns(grid0 + (seq as f64 * period).round() as u64);
+        }
         let measuring = seq >= spec.warmup;
         let flags = if seq == spec.warmup { FLAG_MEASURE } else { 0 };
         if seq == spec.warmup {
@@ -596,6 +606,7 @@ pub fn measure_rows(part: Part, spec: &PingPongSpec) -> [Row; 2] {
         );
         r.extra.insert("wait_slug".into(), json!(spec.wait.slug()));
         r.extra.insert("payload_slug".into(), json!(spec.payload.slug()));
+        r.rate_hz = spec.pace_hz;
         r.extra.insert("run_id".into(), json!(spec.run_id.as_str()));
         r.extra.insert("loadavg_1m".into(), json!(load));
         r.extra.insert("cpus".into(), json!({ "pinger": spec.pinger_cpu(), "echo": spec.echo_cpu() }));
@@ -696,6 +707,7 @@ mod tests {
             warmup: 5,
             max_ns: 5_000_000_000,
             run_id: RunId::unique("bench-unit").unwrap(),
+            pace_hz: None,
         };
         let r = run(&spec).unwrap();
         assert_eq!(r.round_trip.len(), 50);

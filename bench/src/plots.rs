@@ -39,7 +39,7 @@ pub fn series(part: Part, rows: &[Row]) -> Vec<(String, &Row)> {
     let mut out: Vec<(String, &Row)> = Vec::new();
     match part {
         Part::Hop => {
-            for r in rows.iter().filter(usable).filter(|r| r.metric == "one_way") {
+            for r in rows.iter().filter(usable).filter(|r| r.metric == "one_way" && r.rate_hz.is_none()) {
                 let baseline_ok = r.wait == "block" && r.placement == Placement::SameCore;
                 if r.transport == BenchTransport::Iceoryx2 || baseline_ok {
                     out.push((format!("{} {} {}", r.transport.name(), r.wait, r.placement.name()), r));

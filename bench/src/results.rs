@@ -257,6 +257,9 @@ impl Row {
             Part::Hop => {
                 parts.push(self.wait_slug());
                 parts.push(self.placement.slug().into());
+                if let Some(hz) = self.rate_hz {
+                    parts.push(format!("paced{hz}hz"));
+                }
             }
             Part::Payload => {
                 parts.push(self.extra.get("payload_slug").and_then(Value::as_str).unwrap_or("x").into());

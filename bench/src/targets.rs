@@ -37,6 +37,7 @@ fn hop<'a>(rows: &'a [Row], wait: &str, placement: Placement) -> Option<&'a Row>
             && r.metric == "one_way"
             && r.wait == wait
             && r.placement == placement
+            && r.rate_hz.is_none()
     })
 }
 

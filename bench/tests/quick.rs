@@ -101,6 +101,10 @@ fn a_quick_run_writes_the_documented_results_and_leaves_nothing_behind() {
         assert!(["same-core", "split-cores", "unpinned"].contains(&r["placement"].as_str().unwrap()), "{r}");
         match part {
             "loop" => assert!(r["rate_hz"].as_u64().is_some_and(|v| v > 0), "{r}"),
+            // A hop paced on a tick grid has a rate; back to back it has none.
+            "hop" if r["id"].as_str().is_some_and(|id| id.contains("-paced")) => {
+                assert!(r["rate_hz"].as_u64().is_some_and(|v| v > 0), "{r}")
+            }
             _ => assert!(r["rate_hz"].is_null(), "{r}"),
         }
         assert!(r["payload_bytes"].as_u64().is_some_and(|b| b > 0), "{r}");
@@ -130,6 +134,10 @@ fn a_quick_run_writes_the_documented_results_and_leaves_nothing_behind() {
             assert!(seen.contains(&(part.to_string(), t.to_string())), "no {part} row over {t}");
         }
     }
+    let paced = rows
+        .iter()
+        .filter(|r| r["id"].as_str().is_some_and(|id| id.starts_with("hop-") && id.contains("-paced")));
+    assert_eq!(paced.count(), 6, "one-way and round-trip paced hop rows for each of three transports");
     assert!(summary["machine"]["cpu_model"].is_string());
     assert!(summary["targets"].as_array().is_some_and(|t| !t.is_empty()));
     // The bare timer's own CPU share: the floor under the plant's.
