@@ -209,5 +209,21 @@ pub fn print(out: &mut String, rows: &[Row], machine: &Machine, plan: &Plan) {
         );
         tables::latency_table(out, "metric", &paced, &|r| r.metric.clone());
         tables::notes(out, &paced, &|r| r.metric.clone());
+        let _ = writeln!(
+            out,
+            "   one_way by direction (ping: the pinger woke from its timer, the echo from ≈1 ms of idle; pong: both just ran)"
+        );
+        for r in paced.iter().filter(|r| r.metric == "one_way") {
+            let p = |k: &str, q: &str| r.extra.get(k).and_then(|v| v[q].as_u64()).unwrap_or(0);
+            let _ = writeln!(
+                out,
+                "   {:<10} ping p50 {:>6} µs  p99 {:>6} µs · pong p50 {:>6} µs  p99 {:>6} µs",
+                r.transport.name(),
+                tables::us(p("forward_ns", "p50")),
+                tables::us(p("forward_ns", "p99")),
+                tables::us(p("back_ns", "p50")),
+                tables::us(p("back_ns", "p99"))
+            );
+        }
     }
 }

@@ -176,6 +176,10 @@ impl PingPongSpec {
 pub struct PingPongResult {
     /// One-way latencies, both directions.
     pub one_way: LatencyHistogram,
+    /// One-way latencies of the pings alone (pinger → echo).
+    pub forward: LatencyHistogram,
+    /// One-way latencies of the pongs alone (echo → pinger).
+    pub back: LatencyHistogram,
     /// Round-trip latencies.
     pub round_trip: LatencyHistogram,
     /// Interval log of the one-way latencies (one interval per second).
@@ -268,6 +272,7 @@ fn ping_loop<P: Probe, S: Sender<P>, R: Receiver<P>>(
     spec: &PingPongSpec,
 ) -> Result<(PingPongResult, u64)> {
     let mut one_way = LatencyHistogram::new();
+    let (mut forward_hist, mut back_hist) = (LatencyHistogram::new(), LatencyHistogram::new());
     let mut round_trip = LatencyHistogram::new();
     let mut ow_log = IntervalLog::new(now_ns(), "one-way latency (both directions)");
     let mut rt_log = IntervalLog::new(now_ns(), "round trip");
@@ -315,6 +320,8 @@ fn ping_loop<P: Probe, S: Sender<P>, R: Receiver<P>>(
                 one_way.record(v);
                 ow_log.record(v);
             }
+            forward_hist.record(forward);
+            back_hist.record(back);
             round_trip.record(rt);
             rt_log.record(rt);
             ow_log.maybe_flush(t3);
@@ -337,6 +344,8 @@ fn ping_loop<P: Probe, S: Sender<P>, R: Receiver<P>>(
     let pinger_cpu_ns = thread_cpu_ns().saturating_sub(cpu0);
     let result = PingPongResult {
         one_way,
+        forward: forward_hist,
+        back: back_hist,
         round_trip,
         one_way_hlog: ow_log.finish(end),
         round_trip_hlog: rt_log.finish(end),
@@ -630,6 +639,9 @@ pub fn measure_rows(part: Part, spec: &PingPongSpec) -> [Row; 2] {
         Ok(res) => {
             let cpu = res.cpu_percent();
             let recorded = res.round_trip.len();
+            // Each direction on its own: with pacing, the ping starts from an idle echo.
+            ow.extra.insert("forward_ns".into(), json!(res.forward.summary()));
+            ow.extra.insert("back_ns".into(), json!(res.back.summary()));
             for (row, hist, hlog) in
                 [(&mut ow, res.one_way, res.one_way_hlog), (&mut rt, res.round_trip, res.round_trip_hlog)]
             {
