@@ -37,7 +37,7 @@ pub struct Cli {
 pub enum Command {
     /// Run every part (hop, loop, payload) and write the results folder.
     All(Options),
-    /// Two-process ping-pong of a StateSample: each wait strategy × placement × transport.
+    /// Two-process ping-pong of a StateSample: each wait strategy × placement × transport, then paced at 1 kHz.
     Hop(Options),
     /// The real plant/detector/controller processes at several rates, two rules, three transports.
     Loop(Options),

@@ -15,6 +15,11 @@
 //! blocks — but each spin is bounded and the rows are time-capped
 //! (`--spin-row-time`, 3 s by default) so the run stays short. See
 //! [`crate::pingpong`] for how one way and round trip are stamped.
+//!
+//! All those rows ping back to back. The **paced** rows at the end ping once
+//! per tick of a 1 kHz grid (same core, blocking), so each round trip starts
+//! from an idle core with cold caches, as every hop of the loop does; their
+//! one way is also split by direction (the ping wakes an idle echo).
 
 use std::fmt::Write;
 
