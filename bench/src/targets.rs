@@ -287,6 +287,63 @@ mod tests {
         assert_eq!(t[0].met, Some(true), "{:?}", t[0]);
     }
 
+    fn ping_row(
+        part: Part,
+        transport: BenchTransport,
+        wait: &str,
+        placement: Placement,
+        slug: &str,
+        p50: u64,
+    ) -> Row {
+        let mut r = Row::new(part, "one_way", transport, wait, placement, "SCHED_OTHER", slug, 65_584);
+        r.extra.insert("payload_slug".into(), serde_json::json!(slug));
+        r.hist.record(p50);
+        r
+    }
+
+    #[test]
+    fn each_64_kib_view_and_placement_is_judged_on_its_own_rows() {
+        use BenchTransport::{Iceoryx2, Uds};
+        use Placement::{SameCore, SplitCores};
+        let rows = [
+            ping_row(Part::Payload, Iceoryx2, "block", SameCore, "64k", 6_000),
+            ping_row(Part::Payload, Uds, "block", SameCore, "64k", 10_000),
+            ping_row(Part::Payload, Iceoryx2, "block", SameCore, "64k-header", 2_000),
+            ping_row(Part::Payload, Uds, "block", SameCore, "64k-header", 12_000),
+            ping_row(Part::Payload, Iceoryx2, "busy-poll", SplitCores, "64k-header", 500),
+            ping_row(Part::Payload, Uds, "busy-poll", SplitCores, "64k-header", 2_000),
+        ];
+        let t = evaluate(&rows, |_| None);
+        let pick = |how: &str, where_: &str| {
+            t.iter()
+                .find(|t| t.target.starts_with(&format!("64 KiB ({how}, {where_}) one_way")))
+                .unwrap_or_else(|| panic!("no target for {how}, {where_}"))
+        };
+        let header = pick("header only", "same core, blocking");
+        assert_eq!(header.met, Some(true), "{header:?}");
+        assert!(header.measured.ends_with("6.00×"), "{}", header.measured);
+        let whole = pick("written and read whole", "same core, blocking");
+        assert_eq!(whole.met, Some(false), "{whole:?}");
+        assert!(whole.measured.ends_with("1.67×"), "{}", whole.measured);
+        let split = pick("header only", "split cores, busy poll");
+        assert_eq!(split.met, Some(false), "{split:?}");
+        assert!(split.measured.ends_with("4.00×"), "{}", split.measured);
+        // No split-core rows of the whole view: no line for them.
+        assert!(!t.iter().any(|t| t.target.starts_with("64 KiB (written and read whole, split cores")));
+    }
+
+    #[test]
+    fn the_hop_target_ignores_paced_rows() {
+        let mut paced =
+            ping_row(Part::Hop, BenchTransport::Iceoryx2, "block", Placement::SameCore, "state", 9_000);
+        paced.rate_hz = Some(1000);
+        let back_to_back =
+            ping_row(Part::Hop, BenchTransport::Iceoryx2, "block", Placement::SameCore, "state", 3_000);
+        let t = evaluate(&[paced, back_to_back], |_| None);
+        assert_eq!(t[0].met, Some(true), "{:?}", t[0]);
+        assert_eq!(t[0].measured, "3.0 µs");
+    }
+
     #[test]
     fn the_resource_target_reads_every_process_and_fails_on_any() {
         let row = |plant_cpu: f64| {
