@@ -21,7 +21,7 @@ mod baseline;
 mod paper;
 
 pub use baseline::{Periodic, Relative};
-pub use paper::{Example1Form, PaperDesign, PaperRule, Perturbation, discrete_weights};
+pub use paper::{PaperDesign, PaperRule, Perturbation, PerturbationForm, discrete_weights};
 
 use crate::State;
 

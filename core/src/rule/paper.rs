@@ -30,20 +30,41 @@ use super::{LastEvent, TriggerRule};
 use crate::State;
 use crate::plant::{norm_2, norm_inf_2};
 
-/// How the Section 4 perturbation enters the Example 1 rule.
+/// How the Section 4 perturbation `p` enters an example's rule.
 ///
-/// Example 1 is not written in the `σ̄`/`β̄1` form: the paper derives
-/// `U̇ ≤ … − k·x² + (1+λ)·k·|x|·|e|` and arrives at `|e| ≥ c|x|/(1+λ)`.
-/// Two readings of `c·σ̃ = c·σ̄ + p` are possible:
+/// The paper states the perturbed rule as `β̄1(|e|) ≥ c·ψ̃(|x|)` with
+/// `c·σ̃ = c·σ̄ + p` (eq. (new execution)), but its examples write their static
+/// rules already solved for `|e|` (Example 1, 3) or with the square completed
+/// (Example 2), so `p` can be added in two places:
+///
+/// | example | `Additive` (ψ-form) | `Lyapunov` (rule multiplied out) |
+/// |---|---|---|
+/// | 1 | `\|e\| ≥ (c\|x\| + p)/(1+λ)` | `(1+λ)k\|x\|\|e\| ≥ c·k·x² + p` |
+/// | 2 | `√5\|e\| ≥ [sqrt(c·σ̄ + a²) − a] + p` | `√5\|e\| ≥ sqrt(c·σ̄ + p + a²) − a` |
+/// | 3 | `\|e\| ≥ (c·r·m(r) + p)/(√2·D(r))` | `√2·r·D(r)·\|e\| ≥ c·σ̄(r) + p` |
+///
+/// (Example 3: `r = |x|∞`, `D(r) = 1 + 2λL_f(1 + a r²)`, `m(r) = min{b + a·b·r², 1/4}`,
+/// `σ̄ = r²·m(r)`.) Without a perturbation (`p = 0`, the static rule) both forms
+/// fire at the same instants.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Example1Form {
-    /// `ψ(r) = r/(1+λ)`, `β̄1(r) = r`: `|e| ≥ (c·|x| + p)/(1+λ)`. The perturbation
-    /// is an absolute allowance on `|e|` and fades away as `t` grows.
+pub enum PerturbationForm {
+    /// The ψ-form: `p` is an absolute allowance on the `|e|` side, bounded as
+    /// the state shrinks, and fades away as `p` decays.
     Additive,
-    /// `σ̄(r) = k·r²` and `(1+λ)·k·|x|·|e|` on the other side:
-    /// `(1+λ)·k·|x|·|e| ≥ c·k·x² + p`. The allowance on `|e|` grows like `p/|x|`
-    /// as the state shrinks.
+    /// The rule multiplied out (the Lyapunov-derivative form): the allowance on
+    /// `|e|` grows like `p/|x|` (Examples 1, 3) or `sqrt(p)` (Example 2) as the
+    /// state shrinks.
     Lyapunov,
+}
+
+impl PerturbationForm {
+    /// The scenario name of this form (`"additive"` or `"lyapunov"`).
+    pub fn name(self) -> &'static str {
+        match self {
+            PerturbationForm::Additive => "additive",
+            PerturbationForm::Lyapunov => "lyapunov",
+        }
+    }
 }
 
 /// One example's instantiation of `σ̄`, `σ0`, `β̄1` and the norms.
@@ -59,7 +80,7 @@ pub enum PaperDesign {
         /// Controller gain `k`.
         k: f64,
         /// How the Section 4 perturbation enters.
-        form: Example1Form,
+        form: PerturbationForm,
     },
     /// Example 2: `√5·|e| ≥ sqrt(c·σ̄(|x|) + p + a(|x|)²) − a(|x|)` with
     /// `σ̄(r) = r²/2`, `a(r) = L_f·L_k·σ3(r)/(2√5)`, `σ3(r) = λ(‖P‖ + 2c2)·r`;
@@ -79,6 +100,8 @@ pub enum PaperDesign {
         l_k: f64,
         /// Upper sector bound `c2` of `h`.
         c2: f64,
+        /// How the Section 4 perturbation enters.
+        form: PerturbationForm,
     },
     /// Example 3: rule (ex3_tc), `|e| ≥ c·σ̄(r)/(√2·r·(1 + 2λL_f(1 + a·r²)))` with
     /// `r = |x|∞` and `σ̄(r) = min{b·r² + a·b·r⁴, r²/4}`. Multiplied out:
@@ -94,6 +117,8 @@ pub enum PaperDesign {
         a: f64,
         /// Plant parameter `b`.
         b: f64,
+        /// How the Section 4 perturbation enters.
+        form: PerturbationForm,
     },
 }
 
@@ -112,11 +137,11 @@ impl PaperDesign {
                 }
                 let r = x[0].abs();
                 match form {
-                    Example1Form::Additive => e - (c * r + p) / (1.0 + lambda),
-                    Example1Form::Lyapunov => (1.0 + lambda) * k * r * e - (c * k * r * r + p),
+                    PerturbationForm::Additive => e - (c * r + p) / (1.0 + lambda),
+                    PerturbationForm::Lyapunov => (1.0 + lambda) * k * r * e - (c * k * r * r + p),
                 }
             }
-            PaperDesign::Example2 { c, lambda, l_f, l_k, c2 } => {
+            PaperDesign::Example2 { c, lambda, l_f, l_k, c2, form } => {
                 let e = (x_last[1] - x[1]).abs();
                 if e == 0.0 {
                     return -1.0;
@@ -124,18 +149,29 @@ impl PaperDesign {
                 let r = norm_2(x);
                 let sigma3 = lambda * (EXAMPLE2_P_NORM + 2.0 * c2) * r;
                 let a = l_f * l_k * sigma3 / (2.0 * 5f64.sqrt());
-                5f64.sqrt() * e - ((c * r * r / 2.0 + p + a * a).sqrt() - a)
+                let c_sigma = c * r * r / 2.0;
+                match form {
+                    PerturbationForm::Additive => 5f64.sqrt() * e - (((c_sigma + a * a).sqrt() - a) + p),
+                    PerturbationForm::Lyapunov => 5f64.sqrt() * e - ((c_sigma + p + a * a).sqrt() - a),
+                }
             }
-            PaperDesign::Example3 { c, lambda, l_f, a, b } => {
+            PaperDesign::Example3 { c, lambda, l_f, a, b, form } => {
                 let e = norm_2(&(x_last - x));
                 if e == 0.0 {
                     return -1.0;
                 }
                 let r = norm_inf_2(x);
                 let r2 = r * r;
-                let sigma_bar = (b * r2 + a * b * r2 * r2).min(r2 / 4.0);
-                let lhs = 2f64.sqrt() * r * (1.0 + 2.0 * lambda * l_f * (1.0 + a * r2)) * e;
-                lhs - (c * sigma_bar + p)
+                // m(r) = σ̄(r)/r² = min{b + a·b·r², 1/4}
+                let m = (b + a * b * r2).min(0.25);
+                let d = 1.0 + 2.0 * lambda * l_f * (1.0 + a * r2);
+                match form {
+                    PerturbationForm::Additive => 2f64.sqrt() * d * e - (c * r * m + p),
+                    PerturbationForm::Lyapunov => {
+                        let sigma_bar = (b * r2 + a * b * r2 * r2).min(r2 / 4.0);
+                        2f64.sqrt() * r * d * e - (c * sigma_bar + p)
+                    }
+                }
             }
         }
     }
@@ -264,7 +300,7 @@ mod tests {
 
     fn ex1(perturbation: Perturbation) -> PaperRule {
         PaperRule {
-            design: PaperDesign::Example1 { c: 0.5, lambda: 0.5, k: 1.0, form: Example1Form::Additive },
+            design: PaperDesign::Example1 { c: 0.5, lambda: 0.5, k: 1.0, form: PerturbationForm::Additive },
             perturbation,
         }
     }
@@ -319,7 +355,7 @@ mod tests {
     fn example2_reduces_to_the_paper_inequality() {
         let (c, lambda, l_f, l_k, c2) = (0.7, 1e-3, 1.0, 1.0, 2.0);
         let rule = PaperRule {
-            design: PaperDesign::Example2 { c, lambda, l_f, l_k, c2 },
+            design: PaperDesign::Example2 { c, lambda, l_f, l_k, c2, form: PerturbationForm::Lyapunov },
             perturbation: Perturbation::Static,
         };
         let x = state_from(&[0.3, 0.4]); // |x| = 0.5
@@ -339,7 +375,7 @@ mod tests {
     fn example3_matches_rule_ex3_tc() {
         let (c, lambda, l_f, a, b) = (0.5, 1.0, 1.0, 1.0, 10.0);
         let rule = PaperRule {
-            design: PaperDesign::Example3 { c, lambda, l_f, a, b },
+            design: PaperDesign::Example3 { c, lambda, l_f, a, b, form: PerturbationForm::Lyapunov },
             perturbation: Perturbation::Static,
         };
         let x = state_from(&[0.2, -0.5]); // |x|∞ = 0.5
@@ -356,7 +392,14 @@ mod tests {
     #[test]
     fn example3_continuous_cannot_fire_at_the_origin_before_the_allowance_fades() {
         let rule = PaperRule {
-            design: PaperDesign::Example3 { c: 0.5, lambda: 1.0, l_f: 1.0, a: 1.0, b: 10.0 },
+            design: PaperDesign::Example3 {
+                c: 0.5,
+                lambda: 1.0,
+                l_f: 1.0,
+                a: 1.0,
+                b: 10.0,
+                form: PerturbationForm::Lyapunov,
+            },
             perturbation: Perturbation::Continuous { kappa: 10.0, zeta: 1.0 },
         };
         let l = last(0.0, &[0.1, 0.1], 0);

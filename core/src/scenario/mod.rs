@@ -32,7 +32,7 @@ use crate::closed_loop::LoopModel;
 use crate::controller::ControllerModel;
 use crate::disturbance::Disturbance;
 use crate::plant::{Example1, Example2, Example3, Linear, PlantModel, SectorNonlinearity};
-use crate::rule::{Example1Form, PaperDesign, PaperRule, Periodic, Perturbation, Relative, RuleModel};
+use crate::rule::{PaperDesign, PaperRule, Periodic, Perturbation, PerturbationForm, Relative, RuleModel};
 use crate::{Dist, MAX_INPUT, MAX_STATE, State, state_from};
 use nalgebra::SMatrix;
 use reader::{Section, fmt_num};
@@ -228,8 +228,8 @@ pub struct PaperParams {
     pub l_f: f64,
     /// `L_k` (Example 2).
     pub l_k: f64,
-    /// How the perturbation enters Example 1's rule.
-    pub form: Example1Form,
+    /// How the Section 4 perturbation enters the rule (see [`PerturbationForm`]).
+    pub form: PerturbationForm,
     /// κ of Section 4.1.
     pub kappa: f64,
     /// ζ of Section 4.1.
@@ -252,7 +252,7 @@ impl PaperParams {
                 lambda: 0.5,
                 l_f: 1.0,
                 l_k: 1.0,
-                form: Example1Form::Additive,
+                form: PerturbationForm::Additive,
                 kappa: 15.0,
                 zeta: 1.6,
                 kappa_hat: 1.5,
@@ -265,7 +265,7 @@ impl PaperParams {
                 lambda: 1e-3,
                 l_f: 1.0,
                 l_k: 1.0,
-                form: Example1Form::Additive,
+                form: PerturbationForm::Lyapunov,
                 kappa: 50.0,
                 zeta: 1.0,
                 kappa_hat: 50.0,
@@ -278,7 +278,7 @@ impl PaperParams {
                 lambda: 1.0,
                 l_f: 1.0,
                 l_k: std::f64::consts::SQRT_2,
-                form: Example1Form::Additive,
+                form: PerturbationForm::Lyapunov,
                 kappa: 10.0,
                 zeta: 1.0,
                 kappa_hat: 10.0,
@@ -679,10 +679,16 @@ pub fn paper_design(plant: &PlantSpec, params: &PaperParams) -> PaperDesign {
             l_f: params.l_f,
             l_k: params.l_k,
             c2: SectorNonlinearity { a: *h_a, b: *h_b }.c2(),
+            form: params.form,
         },
-        PlantSpec::Example3 { a, b, .. } => {
-            PaperDesign::Example3 { c: params.c, lambda: params.lambda, l_f: params.l_f, a: *a, b: *b }
-        }
+        PlantSpec::Example3 { a, b, .. } => PaperDesign::Example3 {
+            c: params.c,
+            lambda: params.lambda,
+            l_f: params.l_f,
+            a: *a,
+            b: *b,
+            form: params.form,
+        },
         PlantSpec::Linear { .. } => unreachable!("validation rejects paper rules on linear plants"),
     }
 }
@@ -1011,17 +1017,18 @@ fn parse_rule(root: &toml::Table, plant: &PlantSpec) -> Result<RuleSpec, Scenari
             if let Some(v) = s.number_in("lambda", positive, "λ > 0")? {
                 p.lambda = v;
             }
-            if example == Example::One {
-                if let Some(f) = s.string("form")? {
-                    p.form = match f.as_str() {
-                        "additive" => Example1Form::Additive,
-                        "lyapunov" => Example1Form::Lyapunov,
-                        other => {
-                            return Err(s.err("form", format!("{other:?}"), "\"additive\" or \"lyapunov\""));
-                        }
-                    };
-                }
-            } else if let Some(v) = s.number_in("l_f", positive, "L_f > 0")? {
+            if let Some(f) = s.string("form")? {
+                p.form = match f.as_str() {
+                    "additive" => PerturbationForm::Additive,
+                    "lyapunov" => PerturbationForm::Lyapunov,
+                    other => {
+                        return Err(s.err("form", format!("{other:?}"), "\"additive\" or \"lyapunov\""));
+                    }
+                };
+            }
+            if example != Example::One
+                && let Some(v) = s.number_in("l_f", positive, "L_f > 0")?
+            {
                 p.l_f = v;
             }
             if example == Example::Two

@@ -3,7 +3,6 @@
 //! it is and what is allowed, so a user can start editing from it.
 
 use super::{DisturbanceSpec, Example, PaperKind, PlantSpec, RuleSpec, Scenario};
-use crate::rule::Example1Form;
 use std::fmt::Write;
 
 /// A float in the shortest form that reads back to the same value.
@@ -115,19 +114,30 @@ pub(crate) fn write(s: &Scenario) -> String {
             let _ = writeln!(w, "c = {}", num(params.c));
             let _ = writeln!(w, "# λ > 0 of W = λV (Table 4 sweeps it for example3)");
             let _ = writeln!(w, "lambda = {}", num(params.lambda));
+            let _ = writeln!(w, "# how a Section 4 perturbation p enters (equation (new execution)):");
             match example {
                 Some(Example::One) => {
                     let _ = writeln!(
                         w,
-                        "# how a Section 4 perturbation p enters: \"additive\": |e| ≥ (c|x| + p)/(1+λ);"
+                        "# \"additive\": |e| ≥ (c|x| + p)/(1+λ); \"lyapunov\": (1+λ)k|x||e| ≥ c·k·x² + p"
                     );
-                    let _ = writeln!(w, "# \"lyapunov\": (1+λ)k|x||e| ≥ c·k·x² + p");
-                    let form = match params.form {
-                        Example1Form::Additive => "additive",
-                        Example1Form::Lyapunov => "lyapunov",
-                    };
-                    let _ = writeln!(w, "form = {form:?}");
                 }
+                Some(Example::Two) => {
+                    let _ = writeln!(
+                        w,
+                        "# \"additive\": √5|e| ≥ [sqrt(c·σ̄ + a²) − a] + p; \"lyapunov\": √5|e| ≥ sqrt(c·σ̄ + p + a²) − a"
+                    );
+                }
+                _ => {
+                    let _ = writeln!(
+                        w,
+                        "# \"additive\": |e| ≥ (c·r·m(r) + p)/(√2·D(r)); \"lyapunov\": √2·r·D(r)·|e| ≥ c·σ̄(r) + p (eq. ex3_tc)"
+                    );
+                }
+            }
+            let _ = writeln!(w, "form = {:?}", params.form.name());
+            match example {
+                Some(Example::One) => {}
                 Some(Example::Two) => {
                     let _ = writeln!(w, "# Lipschitz constants L_f (of f in u) and L_k (of k), > 0");
                     let _ = writeln!(w, "l_f = {}", num(params.l_f));
