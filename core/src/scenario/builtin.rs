@@ -65,14 +65,6 @@ pub(crate) fn default_sigma(plant: &PlantSpec) -> f64 {
     }
 }
 
-fn example_plant(example: Example) -> PlantSpec {
-    match example {
-        Example::One => PlantSpec::Example1 { k: 1.0, c_bar: 0.45 },
-        Example::Two => PlantSpec::Example2 { k: 1.0, c_bar: 0.05, h_a: 1.5, h_b: 0.5 },
-        Example::Three => PlantSpec::Example3 { a: 1.0, b: 10.0, c_bar: 0.45 },
-    }
-}
-
 fn tabuada_linear() -> PlantSpec {
     PlantSpec::Linear {
         a: vec![vec![0.0, 1.0], vec![-2.0, 3.0]],
@@ -95,9 +87,9 @@ pub(crate) fn lookup(name: &str) -> Option<Scenario> {
     }
     let (plant_name, rule_name) = name.split_once('-')?;
     let plant = match plant_name {
-        "example1" => example_plant(Example::One),
-        "example2" => example_plant(Example::Two),
-        "example3" => example_plant(Example::Three),
+        "example1" => PlantSpec::paper(Example::One),
+        "example2" => PlantSpec::paper(Example::Two),
+        "example3" => PlantSpec::paper(Example::Three),
         "linear" => tabuada_linear(),
         _ => return None,
     };
@@ -109,11 +101,7 @@ pub(crate) fn lookup(name: &str) -> Option<Scenario> {
             RuleSpec::Paper { kind, params: PaperParams::paper(plant.example()?) }
         }
     };
-    let x0 = match plant {
-        PlantSpec::Example1 { .. } => vec![1.0],
-        PlantSpec::Linear { .. } => vec![1.0, 0.0],
-        _ => vec![0.87, 0.5],
-    };
+    let x0 = plant.default_x0().unwrap_or_else(|| vec![1.0, 0.0]);
     Some(Scenario {
         name: name.to_string(),
         description,

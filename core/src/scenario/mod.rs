@@ -22,20 +22,17 @@
 //! duration_s = 10.0
 //! ```
 
+mod build;
 mod builtin;
-mod reader;
+mod schema;
 mod text;
+mod validate;
 
+pub use build::paper_design;
 pub use builtin::{BUILTINS, DEFAULT_SCENARIO, SOAK_SCENARIO};
 
-use crate::closed_loop::LoopModel;
-use crate::controller::ControllerModel;
-use crate::disturbance::Disturbance;
-use crate::plant::{Example1, Example2, Example3, Linear, PlantModel, SectorNonlinearity};
-use crate::rule::{PaperDesign, PaperRule, Periodic, Perturbation, PerturbationForm, Relative, RuleModel};
-use crate::{Dist, MAX_INPUT, MAX_STATE, State, state_from};
-use nalgebra::SMatrix;
-use reader::{Section, fmt_num};
+use crate::rule::PerturbationForm;
+use crate::{State, state_from};
 
 /// A mistake in a scenario: one line naming the field, the value and what is allowed.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
@@ -157,6 +154,31 @@ pub enum PlantSpec {
 }
 
 impl PlantSpec {
+    /// The plant of paper example `example` with the paper's values: the
+    /// default of every omitted plant field.
+    pub fn paper(example: Example) -> Self {
+        match example {
+            Example::One => PlantSpec::Example1 { k: 1.0, c_bar: 0.45 },
+            Example::Two => PlantSpec::Example2 { k: 1.0, c_bar: 0.05, h_a: 1.5, h_b: 0.5 },
+            Example::Three => PlantSpec::Example3 { a: 1.0, b: 10.0, c_bar: 0.45 },
+        }
+    }
+    /// The paper's initial state for this plant (`None`: a linear plant must give one).
+    pub fn default_x0(&self) -> Option<Vec<f64>> {
+        match self.example()? {
+            Example::One => Some(vec![1.0]),
+            Example::Two | Example::Three => Some(vec![0.87, 0.5]),
+        }
+    }
+    /// The defaults of the paper's rules on this plant: [`PaperParams::paper`]
+    /// with `L_k` the gain `k` for Example 2 (`None`: not an example plant).
+    pub fn paper_params(&self) -> Option<PaperParams> {
+        let mut p = PaperParams::paper(self.example()?);
+        if let PlantSpec::Example2 { k, .. } = self {
+            p.l_k = *k;
+        }
+        Some(p)
+    }
     /// Scenario name of the model.
     pub fn model(&self) -> &'static str {
         match self {
@@ -524,7 +546,7 @@ impl Scenario {
             let (line, column) = e.span().map(|s| line_col(text, s.start)).unwrap_or((1, 1));
             ScenarioError::Syntax { line, column, message: e.message().trim().to_string() }
         })?;
-        parse_root(&root, fallback_name)
+        validate::scenario(&root, fallback_name)
     }
 
     /// The scenario as commented TOML that parses back to the same scenario.
@@ -534,41 +556,26 @@ impl Scenario {
 
     /// Checks the cross-field constraints (also after command-line overrides).
     pub fn validate(&self) -> Result<(), ScenarioError> {
-        validate_timing(&self.timing)?;
-        validate_rule(&self.plant, &self.rule)?;
-        if self.x0.len() != self.plant.n() {
-            return Err(ScenarioError::new(
-                "plant.x0",
-                format!("{:?}", self.x0),
-                format!("{} entries (the plant's state dimension)", self.plant.n()),
-            ));
-        }
-        Ok(())
+        validate::check(self)
     }
 
     /// Sets the duration (from `--duration`), checking its range.
     pub fn set_duration(&mut self, seconds: f64) -> Result<(), ScenarioError> {
-        check_duration("--duration", seconds)?;
+        validate::duration("--duration", seconds)?;
         self.timing.duration_s = seconds;
         Ok(())
     }
 
     /// Sets the tick rate (from `--rate`), checking its range.
     pub fn set_rate(&mut self, hz: f64) -> Result<(), ScenarioError> {
-        check_rate("--rate", hz)?;
+        validate::rate("--rate", hz)?;
         self.timing.rate_hz = hz;
         Ok(())
     }
 
     /// Sets the real-time factor (from `--realtime-factor`), checking its range.
     pub fn set_realtime_factor(&mut self, factor: f64) -> Result<(), ScenarioError> {
-        if !(factor.is_finite() && factor > 0.0 && factor <= limits::MAX_REALTIME_FACTOR) {
-            return Err(ScenarioError::new(
-                "--realtime-factor",
-                fmt_num(factor),
-                format!("a factor in (0, {}]", limits::MAX_REALTIME_FACTOR),
-            ));
-        }
+        validate::realtime_factor("--realtime-factor", factor)?;
         self.timing.realtime_factor = factor;
         Ok(())
     }
@@ -577,120 +584,6 @@ impl Scenario {
     pub fn x0_state(&self) -> State {
         state_from(&self.x0)
     }
-
-    /// Builds the executable loop (plant, controller, rule, disturbance).
-    pub fn loop_model(&self) -> LoopModel {
-        let (plant, controller) = match &self.plant {
-            PlantSpec::Example1 { k, c_bar } => {
-                (PlantModel::Example1(Example1 { k: *k, c_bar: *c_bar }), ControllerModel::Example1 { k: *k })
-            }
-            PlantSpec::Example2 { k, c_bar, h_a, h_b } => (
-                PlantModel::Example2(Example2 { h: SectorNonlinearity { a: *h_a, b: *h_b }, c_bar: *c_bar }),
-                ControllerModel::Example2 { k: *k },
-            ),
-            PlantSpec::Example3 { a, b, c_bar } => {
-                (PlantModel::Example3(Example3 { a: *a, b: *b, c_bar: *c_bar }), ControllerModel::Example3)
-            }
-            PlantSpec::Linear { a, b, k, disturbance_gain, disturbance_direction } => {
-                let n = a.len();
-                let m = b.first().map_or(0, Vec::len);
-                let mut am = SMatrix::<f64, MAX_STATE, MAX_STATE>::zeros();
-                let mut bm = SMatrix::<f64, MAX_STATE, MAX_INPUT>::zeros();
-                let mut km = SMatrix::<f64, MAX_INPUT, MAX_STATE>::zeros();
-                for i in 0..n {
-                    for j in 0..n {
-                        am[(i, j)] = a[i][j];
-                    }
-                    for j in 0..m {
-                        bm[(i, j)] = b[i][j];
-                        km[(j, i)] = k[j][i];
-                    }
-                }
-                let mut d = Dist::zeros();
-                d.as_mut_slice()[..n].copy_from_slice(disturbance_direction);
-                let norm = d.norm();
-                if norm > 0.0 {
-                    d /= norm;
-                }
-                (
-                    PlantModel::Linear(Linear {
-                        n,
-                        m,
-                        a: am,
-                        b: bm,
-                        disturbance_gain: *disturbance_gain,
-                        direction: d,
-                    }),
-                    ControllerModel::Linear { k: km },
-                )
-            }
-        };
-        let rule = match &self.rule {
-            RuleSpec::Periodic { period_s } => RuleModel::Periodic(Periodic { period: *period_s }),
-            RuleSpec::Relative { sigma } => RuleModel::Relative(Relative { sigma: *sigma }),
-            RuleSpec::Paper { kind, params } => RuleModel::Paper(PaperRule {
-                design: paper_design(&self.plant, params),
-                perturbation: match kind {
-                    PaperKind::Static => Perturbation::Static,
-                    PaperKind::Continuous => {
-                        Perturbation::Continuous { kappa: params.kappa, zeta: params.zeta }
-                    }
-                    PaperKind::Discrete => {
-                        Perturbation::discrete(params.kappa_hat, params.theta, params.delta_s)
-                    }
-                },
-            }),
-        };
-        let q = self.plant.n().max(1);
-        let disturbance = match &self.disturbance {
-            DisturbanceSpec::Zero => Disturbance::Zero,
-            DisturbanceSpec::BoundSin { amplitude, omega, phase } => {
-                Disturbance::BoundSin { amplitude: *amplitude, omega: *omega, phase: *phase }
-            }
-            DisturbanceSpec::BoundCos { amplitude, omega, phase } => {
-                Disturbance::BoundCos { amplitude: *amplitude, omega: *omega, phase: *phase }
-            }
-            DisturbanceSpec::Noise { amplitude, correlation_time_s, seed } => Disturbance::Noise {
-                amplitude: *amplitude,
-                correlation_time: *correlation_time_s,
-                seed: *seed,
-                components: if matches!(self.plant, PlantSpec::Linear { .. }) { q } else { 1 },
-            },
-            DisturbanceSpec::Sin { amplitude, omega, phase } => {
-                Disturbance::Sin { amplitude: *amplitude, omega: *omega, phase: *phase }
-            }
-            DisturbanceSpec::Pulse { amplitude, start_s, width_s } => {
-                Disturbance::Pulse { amplitude: *amplitude, start: *start_s, width: *width_s }
-            }
-        };
-        LoopModel { plant, controller, rule, disturbance }
-    }
-}
-
-/// The paper's design for `plant` with `params` (only for example plants).
-pub fn paper_design(plant: &PlantSpec, params: &PaperParams) -> PaperDesign {
-    match plant {
-        PlantSpec::Example1 { k, .. } => {
-            PaperDesign::Example1 { c: params.c, lambda: params.lambda, k: *k, form: params.form }
-        }
-        PlantSpec::Example2 { h_a, h_b, .. } => PaperDesign::Example2 {
-            c: params.c,
-            lambda: params.lambda,
-            l_f: params.l_f,
-            l_k: params.l_k,
-            c2: SectorNonlinearity { a: *h_a, b: *h_b }.c2(),
-            form: params.form,
-        },
-        PlantSpec::Example3 { a, b, .. } => PaperDesign::Example3 {
-            c: params.c,
-            lambda: params.lambda,
-            l_f: params.l_f,
-            a: *a,
-            b: *b,
-            form: params.form,
-        },
-        PlantSpec::Linear { .. } => unreachable!("validation rejects paper rules on linear plants"),
-    }
 }
 
 fn line_col(text: &str, offset: usize) -> (usize, usize) {
@@ -698,468 +591,6 @@ fn line_col(text: &str, offset: usize) -> (usize, usize) {
     let line = before.matches('\n').count() + 1;
     let column = before.rfind('\n').map_or(before.len(), |i| before.len() - i - 1) + 1;
     (line, column)
-}
-
-fn check_rate(field: &str, hz: f64) -> Result<(), ScenarioError> {
-    if hz.is_finite() && hz > 0.0 && hz <= limits::MAX_RATE_HZ {
-        Ok(())
-    } else {
-        Err(ScenarioError::new(field, fmt_num(hz), format!("a rate in (0, {}] Hz", limits::MAX_RATE_HZ)))
-    }
-}
-
-fn check_duration(field: &str, s: f64) -> Result<(), ScenarioError> {
-    if s.is_finite() && s > 0.0 && s <= limits::MAX_DURATION_S {
-        Ok(())
-    } else {
-        Err(ScenarioError::new(field, fmt_num(s), format!("a duration in (0, {}] s", limits::MAX_DURATION_S)))
-    }
-}
-
-fn validate_timing(t: &Timing) -> Result<(), ScenarioError> {
-    check_rate("timing.rate_hz", t.rate_hz)?;
-    check_duration("timing.duration_s", t.duration_s)?;
-    if t.duration_s * t.rate_hz < 1.0 {
-        return Err(ScenarioError::new(
-            "timing.duration_s",
-            fmt_num(t.duration_s),
-            format!("at least one tick (≥ {} s at {} Hz)", 1.0 / t.rate_hz, fmt_num(t.rate_hz)),
-        ));
-    }
-    if t.duration_s * t.rate_hz > 1e10 {
-        return Err(ScenarioError::new(
-            "timing.duration_s",
-            fmt_num(t.duration_s),
-            "at most 1e10 ticks (duration × rate)",
-        ));
-    }
-    if !(t.realtime_factor.is_finite()
-        && t.realtime_factor > 0.0
-        && t.realtime_factor <= limits::MAX_REALTIME_FACTOR)
-    {
-        return Err(ScenarioError::new(
-            "timing.realtime_factor",
-            fmt_num(t.realtime_factor),
-            format!("a factor in (0, {}]", limits::MAX_REALTIME_FACTOR),
-        ));
-    }
-    Ok(())
-}
-
-fn validate_rule(plant: &PlantSpec, rule: &RuleSpec) -> Result<(), ScenarioError> {
-    match rule {
-        RuleSpec::Periodic { period_s } => {
-            if !(*period_s > 0.0) {
-                return Err(ScenarioError::new("rule.period_s", fmt_num(*period_s), "a period > 0 s"));
-            }
-        }
-        RuleSpec::Relative { sigma } => {
-            if !(*sigma > 0.0) {
-                return Err(ScenarioError::new("rule.sigma", fmt_num(*sigma), "σ > 0"));
-            }
-        }
-        RuleSpec::Paper { kind, params } => {
-            let p = params;
-            let c_ok = |hi: f64, why: &str| -> Result<(), ScenarioError> {
-                if p.c > 0.0 && p.c < hi {
-                    Ok(())
-                } else {
-                    Err(ScenarioError::new(
-                        "rule.c",
-                        fmt_num(p.c),
-                        format!("c in (0, {}){why}", fmt_num_short(hi)),
-                    ))
-                }
-            };
-            match plant {
-                PlantSpec::Example1 { c_bar, .. } => {
-                    c_ok(1.0 - c_bar, " (c + c_bar < 1 for example1)")?;
-                }
-                PlantSpec::Example2 { c_bar, .. } => {
-                    c_ok(1.0 - 5.0 * c_bar, " (c < 1 − c0 with c0 = 5·c_bar for example2)")?;
-                }
-                PlantSpec::Example3 { c_bar, .. } => {
-                    c_ok(1.0 - c_bar, " (c < 1 − c_bar for example3)")?;
-                }
-                PlantSpec::Linear { .. } => {
-                    return Err(ScenarioError::new(
-                        "rule.kind",
-                        format!("{:?}", kind.name()),
-                        "periodic or relative for a linear plant (the paper's rules are instantiated for examples 1–3)",
-                    ));
-                }
-            }
-            if !(p.lambda > 0.0) {
-                return Err(ScenarioError::new("rule.lambda", fmt_num(p.lambda), "λ > 0"));
-            }
-            if !(p.l_f > 0.0) {
-                return Err(ScenarioError::new("rule.l_f", fmt_num(p.l_f), "L_f > 0"));
-            }
-            if !(p.l_k > 0.0) {
-                return Err(ScenarioError::new("rule.l_k", fmt_num(p.l_k), "L_k > 0"));
-            }
-            match kind {
-                PaperKind::Static => {}
-                PaperKind::Continuous => {
-                    if !(p.kappa >= 0.0) {
-                        return Err(ScenarioError::new("rule.kappa", fmt_num(p.kappa), "κ ≥ 0"));
-                    }
-                    if !(p.zeta > 0.0) {
-                        return Err(ScenarioError::new("rule.zeta", fmt_num(p.zeta), "ζ > 0 (1/s)"));
-                    }
-                }
-                PaperKind::Discrete => {
-                    if !(p.kappa_hat >= 0.0) {
-                        return Err(ScenarioError::new("rule.kappa_hat", fmt_num(p.kappa_hat), "κ̂ ≥ 0"));
-                    }
-                    if !(p.theta > 0.0) {
-                        return Err(ScenarioError::new("rule.theta", fmt_num(p.theta), "θ > 0"));
-                    }
-                    if !(p.delta_s > 0.0) {
-                        return Err(ScenarioError::new("rule.delta_s", fmt_num(p.delta_s), "Δ > 0 s"));
-                    }
-                }
-            }
-        }
-    }
-    Ok(())
-}
-
-fn fmt_num_short(x: f64) -> String {
-    let s = format!("{x:.6}");
-    let s = s.trim_end_matches('0').trim_end_matches('.');
-    s.to_string()
-}
-
-fn parse_root(root: &toml::Table, fallback_name: &str) -> Result<Scenario, ScenarioError> {
-    let mut top = Section::root(root);
-    let name = top.string("name")?.unwrap_or_else(|| fallback_name.to_string());
-    let description = top.string("description")?.unwrap_or_default();
-    for s in ["plant", "rule", "disturbance", "timing", "initial_conditions"] {
-        top.allow(s);
-    }
-    top.finish(" at the top level")?;
-
-    let (plant, x0) = parse_plant(root)?;
-    let rule = parse_rule(root, &plant)?;
-    let disturbance = parse_disturbance(root)?;
-    let timing = parse_timing(root)?;
-    let initial_conditions = parse_ics(root)?;
-    let scenario = Scenario { name, description, plant, x0, rule, disturbance, timing, initial_conditions };
-    scenario.validate()?;
-    Ok(scenario)
-}
-
-fn positive(x: f64) -> bool {
-    x > 0.0
-}
-
-fn parse_plant(root: &toml::Table) -> Result<(PlantSpec, Vec<f64>), ScenarioError> {
-    let mut s = Section::of(root, "plant")?;
-    let model = s.string("model")?.unwrap_or_else(|| "example1".to_string());
-    let plant = match model.as_str() {
-        "example1" => PlantSpec::Example1 {
-            k: s.number_in("k", positive, "a gain k > 0")?.unwrap_or(1.0),
-            c_bar: s.number_in("c_bar", |v| v > 0.0 && v < 1.0, "c_bar in (0, 1)")?.unwrap_or(0.45),
-        },
-        "example2" => {
-            let k = s.number_in("k", positive, "a gain k > 0")?.unwrap_or(1.0);
-            let c_bar = s
-                .number_in("c_bar", |v| v > 0.0 && v < 0.2, "c_bar in (0, 0.2) (c0 = 5·c_bar < 1)")?
-                .unwrap_or(0.05);
-            let h_a = s.number("h_a")?.unwrap_or(1.5);
-            let h_b = s.number("h_b")?.unwrap_or(0.5);
-            let h = SectorNonlinearity { a: h_a, b: h_b };
-            if h.c1() < 1.0 - 1e-12 || h.c2() > 2.0 + 1e-12 {
-                return Err(s.err(
-                    "h_b",
-                    fmt_num(h_b),
-                    format!(
-                        "h(r) = h_a·r + h_b·sin r in the paper's sector [1, 2], i.e. 1 ≤ h_a − |h_b| and h_a + |h_b| ≤ 2 (h_a = {})",
-                        fmt_num(h_a)
-                    ),
-                ));
-            }
-            PlantSpec::Example2 { k, c_bar, h_a, h_b }
-        }
-        "example3" => PlantSpec::Example3 {
-            a: s.number_in("a", positive, "a > 0")?.unwrap_or(1.0),
-            b: s.number_in("b", |v| v > 0.25, "b > 1/4 (the paper's condition for Q)")?.unwrap_or(10.0),
-            c_bar: s.number_in("c_bar", |v| v > 0.0 && v < 1.0, "c_bar in (0, 1)")?.unwrap_or(0.45),
-        },
-        "linear" => parse_linear(&mut s)?,
-        other => {
-            return Err(s.err(
-                "model",
-                format!("{other:?}"),
-                "one of \"example1\", \"example2\", \"example3\", \"linear\"",
-            ));
-        }
-    };
-    let n = plant.n();
-    let x0 = match s.vector("x0")? {
-        Some(v) => {
-            if v.len() != n {
-                return Err(s.err(
-                    "x0",
-                    format!("{v:?}"),
-                    format!("{n} entries (the state dimension of {})", plant.model()),
-                ));
-            }
-            v
-        }
-        None => match plant {
-            PlantSpec::Example1 { .. } => vec![1.0],
-            PlantSpec::Example2 { .. } | PlantSpec::Example3 { .. } => vec![0.87, 0.5],
-            PlantSpec::Linear { .. } => {
-                return Err(s.err("x0", "(missing)", format!("{n} entries for a linear plant")));
-            }
-        },
-    };
-    s.finish(&format!(" for plant model {model:?}"))?;
-    Ok((plant, x0))
-}
-
-fn parse_linear(s: &mut Section) -> Result<PlantSpec, ScenarioError> {
-    let a = s.matrix("A")?.ok_or_else(|| s.err("A", "(missing)", "the n×n matrix A of a linear plant"))?;
-    let n = a.len();
-    if n == 0 || n > MAX_STATE {
-        return Err(s.err("A", format!("{n} rows"), format!("between 1 and {MAX_STATE} rows")));
-    }
-    for (i, row) in a.iter().enumerate() {
-        if row.len() != n {
-            return Err(s.err(
-                &format!("A[{i}]"),
-                format!("{} entries", row.len()),
-                format!("{n} entries (A must be square)"),
-            ));
-        }
-    }
-    let b = s.matrix("B")?.ok_or_else(|| s.err("B", "(missing)", "the n×m matrix B of a linear plant"))?;
-    if b.len() != n {
-        return Err(s.err("B", format!("{} rows", b.len()), format!("{n} rows (A is {n}×{n})")));
-    }
-    let m = b[0].len();
-    if m == 0 || m > MAX_INPUT {
-        return Err(s.err("B[0]", format!("{m} entries"), format!("between 1 and {MAX_INPUT} inputs")));
-    }
-    for (i, row) in b.iter().enumerate() {
-        if row.len() != m {
-            return Err(s.err(
-                &format!("B[{i}]"),
-                format!("{} entries", row.len()),
-                format!("{m} entries (as B[0])"),
-            ));
-        }
-    }
-    let k = s.matrix("K")?.ok_or_else(|| s.err("K", "(missing)", "the m×n gain K of u = K·x"))?;
-    if k.len() != m {
-        return Err(s.err("K", format!("{} rows", k.len()), format!("{m} rows (B has {m} columns)")));
-    }
-    for (i, row) in k.iter().enumerate() {
-        if row.len() != n {
-            return Err(s.err(
-                &format!("K[{i}]"),
-                format!("{} entries", row.len()),
-                format!("{n} entries (A is {n}×{n})"),
-            ));
-        }
-    }
-    let disturbance_gain = s.number_in("disturbance_gain", |v| v >= 0.0, "ĉ ≥ 0")?.unwrap_or(0.0);
-    let disturbance_direction = match s.vector("disturbance_direction")? {
-        Some(d) => {
-            if d.len() != n {
-                return Err(s.err("disturbance_direction", format!("{d:?}"), format!("{n} entries")));
-            }
-            if d.iter().all(|v| *v == 0.0) {
-                return Err(s.err("disturbance_direction", format!("{d:?}"), "a non-zero vector"));
-            }
-            d
-        }
-        None => vec![1.0; n],
-    };
-    Ok(PlantSpec::Linear { a, b, k, disturbance_gain, disturbance_direction })
-}
-
-fn parse_rule(root: &toml::Table, plant: &PlantSpec) -> Result<RuleSpec, ScenarioError> {
-    let mut s = Section::of(root, "rule")?;
-    let default_kind = if plant.example().is_some() { "static" } else { "relative" };
-    let kind = s.string("kind")?.unwrap_or_else(|| default_kind.to_string());
-    let rule = match kind.as_str() {
-        "periodic" => RuleSpec::Periodic {
-            period_s: s
-                .number_in("period_s", positive, "a period > 0 s")?
-                .unwrap_or(builtin::default_period(plant)),
-        },
-        "relative" => RuleSpec::Relative {
-            sigma: s.number_in("sigma", positive, "σ > 0")?.unwrap_or(builtin::default_sigma(plant)),
-        },
-        "static" | "continuous" | "discrete" => {
-            let Some(example) = plant.example() else {
-                return Err(s.err(
-                    "kind",
-                    format!("{kind:?}"),
-                    "\"periodic\" or \"relative\" for a linear plant (the paper's rules are instantiated for examples 1–3)",
-                ));
-            };
-            let kind = match kind.as_str() {
-                "static" => PaperKind::Static,
-                "continuous" => PaperKind::Continuous,
-                _ => PaperKind::Discrete,
-            };
-            let mut p = PaperParams::paper(example);
-            if let PlantSpec::Example2 { k, .. } = plant {
-                p.l_k = *k;
-            }
-            if let Some(v) = s.number("c")? {
-                p.c = v;
-            }
-            if let Some(v) = s.number_in("lambda", positive, "λ > 0")? {
-                p.lambda = v;
-            }
-            if let Some(f) = s.string("form")? {
-                p.form = match f.as_str() {
-                    "additive" => PerturbationForm::Additive,
-                    "lyapunov" => PerturbationForm::Lyapunov,
-                    other => {
-                        return Err(s.err("form", format!("{other:?}"), "\"additive\" or \"lyapunov\""));
-                    }
-                };
-            }
-            if example != Example::One
-                && let Some(v) = s.number_in("l_f", positive, "L_f > 0")?
-            {
-                p.l_f = v;
-            }
-            if example == Example::Two
-                && let Some(v) = s.number_in("l_k", positive, "L_k > 0")?
-            {
-                p.l_k = v;
-            }
-            match kind {
-                PaperKind::Static => {}
-                PaperKind::Continuous => {
-                    if let Some(v) = s.number_in("kappa", |v| v >= 0.0, "κ ≥ 0")? {
-                        p.kappa = v;
-                    }
-                    if let Some(v) = s.number_in("zeta", positive, "ζ > 0 (1/s)")? {
-                        p.zeta = v;
-                    }
-                }
-                PaperKind::Discrete => {
-                    if let Some(v) = s.number_in("kappa_hat", |v| v >= 0.0, "κ̂ ≥ 0")? {
-                        p.kappa_hat = v;
-                    }
-                    if let Some(v) = s.number_in("theta", positive, "θ > 0")? {
-                        p.theta = v;
-                    }
-                    if let Some(v) = s.number_in("delta_s", positive, "Δ > 0 s")? {
-                        p.delta_s = v;
-                    }
-                }
-            }
-            RuleSpec::Paper { kind, params: p }
-        }
-        other => {
-            return Err(s.err(
-                "kind",
-                format!("{other:?}"),
-                "one of \"periodic\", \"relative\", \"static\", \"continuous\", \"discrete\"",
-            ));
-        }
-    };
-    s.finish(&format!(" for rule kind {kind:?} on {}", plant.model()))?;
-    Ok(rule)
-}
-
-fn parse_disturbance(root: &toml::Table) -> Result<DisturbanceSpec, ScenarioError> {
-    let mut s = Section::of(root, "disturbance")?;
-    let kind = s.string("kind")?.unwrap_or_else(|| "bound-cos".to_string());
-    let Some(default) = DisturbanceSpec::default_of(&kind) else {
-        return Err(s.err(
-            "kind",
-            format!("{kind:?}"),
-            "one of \"zero\", \"bound-sin\", \"bound-cos\", \"noise\", \"sin\", \"pulse\"",
-        ));
-    };
-    let fraction = "a fraction of the admissible bound γ3 in [0, 1]";
-    let d = match default {
-        DisturbanceSpec::Zero => DisturbanceSpec::Zero,
-        DisturbanceSpec::BoundSin { amplitude, omega, phase }
-        | DisturbanceSpec::BoundCos { amplitude, omega, phase } => {
-            let amplitude =
-                s.number_in("amplitude", |v| (0.0..=1.0).contains(&v), fraction)?.unwrap_or(amplitude);
-            let omega = s.number_in("omega", |v| v >= 0.0, "ω ≥ 0 rad/s")?.unwrap_or(omega);
-            let phase = s.number("phase")?.unwrap_or(phase);
-            if kind == "bound-sin" {
-                DisturbanceSpec::BoundSin { amplitude, omega, phase }
-            } else {
-                DisturbanceSpec::BoundCos { amplitude, omega, phase }
-            }
-        }
-        DisturbanceSpec::Noise { amplitude, correlation_time_s, seed } => DisturbanceSpec::Noise {
-            amplitude: s.number_in("amplitude", |v| (0.0..=1.0).contains(&v), fraction)?.unwrap_or(amplitude),
-            correlation_time_s: s
-                .number_in("correlation_time_s", |v| v >= 1e-6, "a knot spacing ≥ 1e-6 s")?
-                .unwrap_or(correlation_time_s),
-            seed: s.integer("seed", 0, i64::MAX)?.map_or(seed, |v| v as u64),
-        },
-        DisturbanceSpec::Sin { amplitude, omega, phase } => DisturbanceSpec::Sin {
-            amplitude: s
-                .number_in("amplitude", |v| v.abs() <= 1e6, "|amplitude| ≤ 1e6")?
-                .unwrap_or(amplitude),
-            omega: s.number_in("omega", |v| v >= 0.0, "ω ≥ 0 rad/s")?.unwrap_or(omega),
-            phase: s.number("phase")?.unwrap_or(phase),
-        },
-        DisturbanceSpec::Pulse { amplitude, start_s, width_s } => DisturbanceSpec::Pulse {
-            amplitude: s
-                .number_in("amplitude", |v| v.abs() <= 1e6, "|amplitude| ≤ 1e6")?
-                .unwrap_or(amplitude),
-            start_s: s.number_in("start_s", |v| v >= 0.0, "a start time ≥ 0 s")?.unwrap_or(start_s),
-            width_s: s.number_in("width_s", positive, "a width > 0 s")?.unwrap_or(width_s),
-        },
-    };
-    s.finish(&format!(" for disturbance kind {kind:?}"))?;
-    Ok(d)
-}
-
-fn parse_timing(root: &toml::Table) -> Result<Timing, ScenarioError> {
-    let mut s = Section::of(root, "timing")?;
-    let d = Timing::default();
-    let rate_hz = s
-        .number_in(
-            "rate_hz",
-            |v| v > 0.0 && v <= limits::MAX_RATE_HZ,
-            &format!("a rate in (0, {}] Hz", limits::MAX_RATE_HZ),
-        )?
-        .unwrap_or(d.rate_hz);
-    let substeps = s.integer("substeps", 1, limits::MAX_SUBSTEPS)?.map_or(d.substeps, |v| v as u32);
-    let duration_s = s
-        .number_in(
-            "duration_s",
-            |v| v > 0.0 && v <= limits::MAX_DURATION_S,
-            &format!("a duration in (0, {}] s", limits::MAX_DURATION_S),
-        )?
-        .unwrap_or(d.duration_s);
-    let realtime_factor = s
-        .number_in(
-            "realtime_factor",
-            |v| v > 0.0 && v <= limits::MAX_REALTIME_FACTOR,
-            &format!("a factor in (0, {}]", limits::MAX_REALTIME_FACTOR),
-        )?
-        .unwrap_or(d.realtime_factor);
-    s.finish("")?;
-    Ok(Timing { rate_hz, substeps, duration_s, realtime_factor })
-}
-
-fn parse_ics(root: &toml::Table) -> Result<IcSpec, ScenarioError> {
-    let mut s = Section::of(root, "initial_conditions")?;
-    let d = IcSpec::default();
-    let count = s.integer("count", 1, 1_000_000)?.map_or(d.count, |v| v as usize);
-    let radius = s.number_in("radius", positive, "a radius ε > 0")?.unwrap_or(d.radius);
-    let seed = s.integer("seed", 0, i64::MAX)?.map_or(d.seed, |v| v as u64);
-    s.finish("")?;
-    Ok(IcSpec { count, radius, seed })
 }
 
 #[cfg(test)]

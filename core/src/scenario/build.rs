@@ -1,0 +1,127 @@
+//! From a checked [`Scenario`] to the executable models: the plant, its
+//! controller, the triggering rule and the disturbance.
+
+use super::{DisturbanceSpec, PaperKind, PaperParams, PlantSpec, RuleSpec, Scenario};
+use crate::closed_loop::LoopModel;
+use crate::controller::ControllerModel;
+use crate::disturbance::Disturbance;
+use crate::plant::{Example1, Example2, Example3, Linear, PlantModel, SectorNonlinearity};
+use crate::rule::{PaperDesign, PaperRule, Periodic, Perturbation, Relative, RuleModel};
+use crate::{Dist, MAX_INPUT, MAX_STATE};
+use nalgebra::SMatrix;
+
+impl Scenario {
+    /// Builds the executable loop (plant, controller, rule, disturbance).
+    pub fn loop_model(&self) -> LoopModel {
+        let (plant, controller) = match &self.plant {
+            PlantSpec::Example1 { k, c_bar } => {
+                (PlantModel::Example1(Example1 { k: *k, c_bar: *c_bar }), ControllerModel::Example1 { k: *k })
+            }
+            PlantSpec::Example2 { k, c_bar, h_a, h_b } => (
+                PlantModel::Example2(Example2 { h: SectorNonlinearity { a: *h_a, b: *h_b }, c_bar: *c_bar }),
+                ControllerModel::Example2 { k: *k },
+            ),
+            PlantSpec::Example3 { a, b, c_bar } => {
+                (PlantModel::Example3(Example3 { a: *a, b: *b, c_bar: *c_bar }), ControllerModel::Example3)
+            }
+            PlantSpec::Linear { a, b, k, disturbance_gain, disturbance_direction } => {
+                let n = a.len();
+                let m = b.first().map_or(0, Vec::len);
+                let mut am = SMatrix::<f64, MAX_STATE, MAX_STATE>::zeros();
+                let mut bm = SMatrix::<f64, MAX_STATE, MAX_INPUT>::zeros();
+                let mut km = SMatrix::<f64, MAX_INPUT, MAX_STATE>::zeros();
+                for i in 0..n {
+                    for j in 0..n {
+                        am[(i, j)] = a[i][j];
+                    }
+                    for j in 0..m {
+                        bm[(i, j)] = b[i][j];
+                        km[(j, i)] = k[j][i];
+                    }
+                }
+                let mut d = Dist::zeros();
+                d.as_mut_slice()[..n].copy_from_slice(disturbance_direction);
+                let norm = d.norm();
+                if norm > 0.0 {
+                    d /= norm;
+                }
+                (
+                    PlantModel::Linear(Linear {
+                        n,
+                        m,
+                        a: am,
+                        b: bm,
+                        disturbance_gain: *disturbance_gain,
+                        direction: d,
+                    }),
+                    ControllerModel::Linear { k: km },
+                )
+            }
+        };
+        let rule = match &self.rule {
+            RuleSpec::Periodic { period_s } => RuleModel::Periodic(Periodic { period: *period_s }),
+            RuleSpec::Relative { sigma } => RuleModel::Relative(Relative { sigma: *sigma }),
+            RuleSpec::Paper { kind, params } => RuleModel::Paper(PaperRule {
+                design: paper_design(&self.plant, params),
+                perturbation: match kind {
+                    PaperKind::Static => Perturbation::Static,
+                    PaperKind::Continuous => {
+                        Perturbation::Continuous { kappa: params.kappa, zeta: params.zeta }
+                    }
+                    PaperKind::Discrete => {
+                        Perturbation::discrete(params.kappa_hat, params.theta, params.delta_s)
+                    }
+                },
+            }),
+        };
+        let q = self.plant.n().max(1);
+        let disturbance = match &self.disturbance {
+            DisturbanceSpec::Zero => Disturbance::Zero,
+            DisturbanceSpec::BoundSin { amplitude, omega, phase } => {
+                Disturbance::BoundSin { amplitude: *amplitude, omega: *omega, phase: *phase }
+            }
+            DisturbanceSpec::BoundCos { amplitude, omega, phase } => {
+                Disturbance::BoundCos { amplitude: *amplitude, omega: *omega, phase: *phase }
+            }
+            DisturbanceSpec::Noise { amplitude, correlation_time_s, seed } => Disturbance::Noise {
+                amplitude: *amplitude,
+                correlation_time: *correlation_time_s,
+                seed: *seed,
+                components: if matches!(self.plant, PlantSpec::Linear { .. }) { q } else { 1 },
+            },
+            DisturbanceSpec::Sin { amplitude, omega, phase } => {
+                Disturbance::Sin { amplitude: *amplitude, omega: *omega, phase: *phase }
+            }
+            DisturbanceSpec::Pulse { amplitude, start_s, width_s } => {
+                Disturbance::Pulse { amplitude: *amplitude, start: *start_s, width: *width_s }
+            }
+        };
+        LoopModel { plant, controller, rule, disturbance }
+    }
+}
+
+/// The paper's design for `plant` with `params` (only for example plants).
+pub fn paper_design(plant: &PlantSpec, params: &PaperParams) -> PaperDesign {
+    match plant {
+        PlantSpec::Example1 { k, .. } => {
+            PaperDesign::Example1 { c: params.c, lambda: params.lambda, k: *k, form: params.form }
+        }
+        PlantSpec::Example2 { h_a, h_b, .. } => PaperDesign::Example2 {
+            c: params.c,
+            lambda: params.lambda,
+            l_f: params.l_f,
+            l_k: params.l_k,
+            c2: SectorNonlinearity { a: *h_a, b: *h_b }.c2(),
+            form: params.form,
+        },
+        PlantSpec::Example3 { a, b, .. } => PaperDesign::Example3 {
+            c: params.c,
+            lambda: params.lambda,
+            l_f: params.l_f,
+            a: *a,
+            b: *b,
+            form: params.form,
+        },
+        PlantSpec::Linear { .. } => unreachable!("validation rejects paper rules on linear plants"),
+    }
+}

@@ -1,0 +1,339 @@
+//! The scenario file as serde types: what may be written where, and of which
+//! type. Every section denies unknown fields; values are typed (a finite
+//! number, an integer in a range, a vector, a matrix of rows) and a mistake in
+//! a type becomes one [`ScenarioError`] line naming the dotted field, the value
+//! as written and what is allowed. Ranges, defaults and which fields apply to
+//! which kind are the business of [`super::validate`].
+
+use super::ScenarioError;
+use serde::Deserialize;
+use serde::de::{self, Deserializer, SeqAccess, Visitor};
+use std::fmt;
+use toml::{Table, Value};
+
+/// The whole file.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct File {
+    pub name: Option<Text>,
+    pub description: Option<Text>,
+    #[serde(default)]
+    pub plant: PlantFile,
+    #[serde(default)]
+    pub rule: RuleFile,
+    #[serde(default)]
+    pub disturbance: DisturbanceFile,
+    #[serde(default)]
+    pub timing: TimingFile,
+    #[serde(default)]
+    pub initial_conditions: IcFile,
+}
+
+/// The sections of a file, in the order they are checked.
+pub(crate) const SECTIONS: [&str; 5] = ["plant", "rule", "disturbance", "timing", "initial_conditions"];
+
+/// `[plant]`: the fields of every model (which apply depends on `model`).
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields, expecting = "a table ([section])")]
+pub(crate) struct PlantFile {
+    pub model: Option<Text>,
+    pub x0: Option<Vector>,
+    pub k: Option<Num>,
+    pub c_bar: Option<Num>,
+    pub h_a: Option<Num>,
+    pub h_b: Option<Num>,
+    pub a: Option<Num>,
+    pub b: Option<Num>,
+    #[serde(rename = "A")]
+    pub a_matrix: Option<Matrix>,
+    #[serde(rename = "B")]
+    pub b_matrix: Option<Matrix>,
+    #[serde(rename = "K")]
+    pub k_matrix: Option<Matrix>,
+    pub disturbance_gain: Option<Num>,
+    pub disturbance_direction: Option<Vector>,
+}
+
+/// `[rule]`: the fields of every rule kind (which apply depends on `kind` and the plant).
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields, expecting = "a table ([section])")]
+pub(crate) struct RuleFile {
+    pub kind: Option<Text>,
+    pub period_s: Option<Num>,
+    pub sigma: Option<Num>,
+    pub c: Option<Num>,
+    pub lambda: Option<Num>,
+    pub form: Option<Text>,
+    pub l_f: Option<Num>,
+    pub l_k: Option<Num>,
+    pub kappa: Option<Num>,
+    pub zeta: Option<Num>,
+    pub kappa_hat: Option<Num>,
+    pub theta: Option<Num>,
+    pub delta_s: Option<Num>,
+}
+
+/// `[disturbance]`: the fields of every disturbance kind.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields, expecting = "a table ([section])")]
+pub(crate) struct DisturbanceFile {
+    pub kind: Option<Text>,
+    pub amplitude: Option<Num>,
+    pub omega: Option<Num>,
+    pub phase: Option<Num>,
+    pub correlation_time_s: Option<Num>,
+    pub seed: Option<Int<0, { i64::MAX }>>,
+    pub start_s: Option<Num>,
+    pub width_s: Option<Num>,
+}
+
+/// `[timing]`.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields, expecting = "a table ([section])")]
+pub(crate) struct TimingFile {
+    pub rate_hz: Option<Num>,
+    pub substeps: Option<Int<1, { super::limits::MAX_SUBSTEPS }>>,
+    pub duration_s: Option<Num>,
+    pub realtime_factor: Option<Num>,
+}
+
+/// `[initial_conditions]`.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields, expecting = "a table ([section])")]
+pub(crate) struct IcFile {
+    pub count: Option<Int<1, 1_000_000>>,
+    pub radius: Option<Num>,
+    pub seed: Option<Int<0, { i64::MAX }>>,
+}
+
+/// A string.
+#[derive(Debug)]
+pub(crate) struct Text(pub String);
+
+/// A finite number (integers are accepted as numbers).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Num(pub f64);
+
+/// An integer in `[MIN, MAX]`.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Int<const MIN: i64, const MAX: i64>(pub i64);
+
+/// An array of finite numbers.
+#[derive(Debug)]
+pub(crate) struct Vector(pub Vec<f64>);
+
+/// A matrix: an array of rows of finite numbers.
+#[derive(Debug)]
+pub(crate) struct Matrix(pub Vec<Vec<f64>>);
+
+/// A row of a [`Matrix`].
+struct Row(Vec<f64>);
+
+struct TextVisitor;
+impl Visitor<'_> for TextVisitor {
+    type Value = Text;
+    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        f.write_str("a string")
+    }
+    fn visit_str<E: de::Error>(self, v: &str) -> Result<Text, E> {
+        Ok(Text(v.to_string()))
+    }
+}
+impl<'de> Deserialize<'de> for Text {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        d.deserialize_any(TextVisitor)
+    }
+}
+
+struct NumVisitor;
+impl Visitor<'_> for NumVisitor {
+    type Value = Num;
+    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        f.write_str("a number")
+    }
+    fn visit_f64<E: de::Error>(self, v: f64) -> Result<Num, E> {
+        if v.is_finite() { Ok(Num(v)) } else { Err(E::custom("a finite number")) }
+    }
+    fn visit_i64<E: de::Error>(self, v: i64) -> Result<Num, E> {
+        Ok(Num(v as f64))
+    }
+    fn visit_u64<E: de::Error>(self, v: u64) -> Result<Num, E> {
+        Ok(Num(v as f64))
+    }
+}
+impl<'de> Deserialize<'de> for Num {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        d.deserialize_any(NumVisitor)
+    }
+}
+
+struct IntVisitor<const MIN: i64, const MAX: i64>;
+impl<const MIN: i64, const MAX: i64> Visitor<'_> for IntVisitor<MIN, MAX> {
+    type Value = Int<MIN, MAX>;
+    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        write!(f, "an integer in [{MIN}, {MAX}]")
+    }
+    fn visit_i64<E: de::Error>(self, v: i64) -> Result<Self::Value, E> {
+        if (MIN..=MAX).contains(&v) {
+            Ok(Int(v))
+        } else {
+            Err(E::custom(format!("an integer in [{MIN}, {MAX}]")))
+        }
+    }
+    fn visit_u64<E: de::Error>(self, v: u64) -> Result<Self::Value, E> {
+        match i64::try_from(v) {
+            Ok(v) => self.visit_i64(v),
+            Err(_) => Err(E::custom(format!("an integer in [{MIN}, {MAX}]"))),
+        }
+    }
+}
+impl<'de, const MIN: i64, const MAX: i64> Deserialize<'de> for Int<MIN, MAX> {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        d.deserialize_any(IntVisitor::<MIN, MAX>)
+    }
+}
+
+/// Reads a sequence of `T` (path-tracked per element), mapping each with `f`.
+struct SeqVisitor<T, F> {
+    expecting: &'static str,
+    f: F,
+    _t: std::marker::PhantomData<T>,
+}
+impl<'de, T: Deserialize<'de>, U, F: Fn(T) -> U> Visitor<'de> for SeqVisitor<T, F> {
+    type Value = Vec<U>;
+    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
+        f.write_str(self.expecting)
+    }
+    fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Vec<U>, A::Error> {
+        let mut out = Vec::with_capacity(seq.size_hint().unwrap_or(0));
+        while let Some(item) = seq.next_element::<T>()? {
+            out.push((self.f)(item));
+        }
+        Ok(out)
+    }
+}
+fn seq<'de, D: Deserializer<'de>, T: Deserialize<'de>, U>(
+    d: D,
+    expecting: &'static str,
+    f: impl Fn(T) -> U,
+) -> Result<Vec<U>, D::Error> {
+    d.deserialize_seq(SeqVisitor { expecting, f, _t: std::marker::PhantomData })
+}
+impl<'de> Deserialize<'de> for Vector {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        seq(d, "an array of numbers, e.g. [1.0, 0.0]", |n: Num| n.0).map(Vector)
+    }
+}
+impl<'de> Deserialize<'de> for Row {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        seq(d, "a row: an array of numbers", |n: Num| n.0).map(Row)
+    }
+}
+impl<'de> Deserialize<'de> for Matrix {
+    fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        seq(d, "an array of rows, e.g. [[0.0, 1.0], [-2.0, 3.0]]", |r: Row| r.0).map(Matrix)
+    }
+}
+
+/// One step of the path to a failing value: a key or an array index.
+pub(crate) enum Step {
+    Key(String),
+    Index(usize),
+}
+
+/// A failure to read the file into [`File`]: where, and what serde said.
+pub(crate) struct ReadError {
+    /// The path of the failing value (for an unknown field, the field itself).
+    pub path: Vec<Step>,
+    /// True when the field is not a field of its section at all.
+    pub unknown: bool,
+    /// What would have been accepted (the `expecting` of the value's type).
+    pub allowed: String,
+}
+
+impl ReadError {
+    /// The dotted field name, e.g. `plant.A[0][1]`.
+    pub fn field(&self) -> String {
+        dotted(&self.path)
+    }
+}
+
+/// Reads the parsed document into [`File`].
+pub(crate) fn read(root: &Table) -> Result<File, ReadError> {
+    serde_path_to_error::deserialize(root.clone()).map_err(|e| {
+        let path = e
+            .path()
+            .iter()
+            .filter_map(|s| match s {
+                serde_path_to_error::Segment::Map { key } => Some(Step::Key(key.clone())),
+                serde_path_to_error::Segment::Seq { index } => Some(Step::Index(*index)),
+                _ => None,
+            })
+            .collect();
+        let message = e.into_inner().message().to_string();
+        let unknown = message.starts_with("unknown field");
+        // `invalid type: string "a", expected X`: the `expecting` of our types is X.
+        let allowed = match message.strip_prefix("invalid type: ").and_then(|m| m.rsplit_once(", expected "))
+        {
+            Some((_, expected)) => expected.to_string(),
+            None => message,
+        };
+        ReadError { path, unknown, allowed }
+    })
+}
+
+/// The dotted name of a path.
+pub(crate) fn dotted(path: &[Step]) -> String {
+    let mut s = String::new();
+    for step in path {
+        match step {
+            Step::Key(k) if s.is_empty() => s.push_str(k),
+            Step::Key(k) => {
+                s.push('.');
+                s.push_str(k);
+            }
+            Step::Index(i) => s.push_str(&format!("[{i}]")),
+        }
+    }
+    s
+}
+
+/// The value at `path` in the document.
+pub(crate) fn value_at<'a>(root: &'a Table, path: &[Step]) -> Option<&'a Value> {
+    let (Step::Key(first), rest) = path.split_first()? else { return None };
+    let mut v = root.get(first)?;
+    for step in rest {
+        v = match (step, v) {
+            (Step::Key(k), Value::Table(t)) => t.get(k)?,
+            (Step::Index(i), Value::Array(a)) => a.get(*i)?,
+            _ => return None,
+        };
+    }
+    Some(v)
+}
+
+/// A value as the user wrote it (strings quoted, long values cut at 60 characters).
+pub(crate) fn show(v: &Value) -> String {
+    match v {
+        Value::String(s) => format!("{s:?}"),
+        other => {
+            let s = other.to_string();
+            match s.char_indices().nth(60) {
+                Some((cut, _)) => format!("{}…", &s[..cut]),
+                None => s,
+            }
+        }
+    }
+}
+
+/// Formats a number the way a user would type it.
+pub(crate) fn fmt_num(x: f64) -> String {
+    if x == x.trunc() && x.abs() < 1e15 { format!("{x:.1}") } else { format!("{x}") }
+}
+
+impl From<(&Table, ReadError)> for ScenarioError {
+    fn from((root, e): (&Table, ReadError)) -> Self {
+        let value = value_at(root, &e.path).map_or_else(|| "(missing)".to_string(), show);
+        ScenarioError::new(e.field(), value, e.allowed)
+    }
+}
