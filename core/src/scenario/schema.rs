@@ -7,7 +7,7 @@
 
 use super::ScenarioError;
 use serde::Deserialize;
-use serde::de::{self, Deserializer, SeqAccess, Visitor};
+use serde::de::{Deserializer, Error as _, SeqAccess, Visitor};
 use std::fmt;
 use toml::{Table, Value};
 
@@ -129,67 +129,32 @@ pub(crate) struct Matrix(pub Vec<Vec<f64>>);
 /// A row of a [`Matrix`].
 struct Row(Vec<f64>);
 
-struct TextVisitor;
-impl Visitor<'_> for TextVisitor {
-    type Value = Text;
-    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
-        f.write_str("a string")
-    }
-    fn visit_str<E: de::Error>(self, v: &str) -> Result<Text, E> {
-        Ok(Text(v.to_string()))
-    }
-}
 impl<'de> Deserialize<'de> for Text {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        d.deserialize_any(TextVisitor)
+        match Value::deserialize(d)? {
+            Value::String(s) => Ok(Text(s)),
+            _ => Err(D::Error::custom("a string")),
+        }
     }
 }
 
-struct NumVisitor;
-impl Visitor<'_> for NumVisitor {
-    type Value = Num;
-    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
-        f.write_str("a number")
-    }
-    fn visit_f64<E: de::Error>(self, v: f64) -> Result<Num, E> {
-        if v.is_finite() { Ok(Num(v)) } else { Err(E::custom("a finite number")) }
-    }
-    fn visit_i64<E: de::Error>(self, v: i64) -> Result<Num, E> {
-        Ok(Num(v as f64))
-    }
-    fn visit_u64<E: de::Error>(self, v: u64) -> Result<Num, E> {
-        Ok(Num(v as f64))
-    }
-}
 impl<'de> Deserialize<'de> for Num {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        d.deserialize_any(NumVisitor)
+        match Value::deserialize(d)? {
+            Value::Float(x) if x.is_finite() => Ok(Num(x)),
+            Value::Float(_) => Err(D::Error::custom("a finite number")),
+            Value::Integer(i) => Ok(Num(i as f64)),
+            _ => Err(D::Error::custom("a number")),
+        }
     }
 }
 
-struct IntVisitor<const MIN: i64, const MAX: i64>;
-impl<const MIN: i64, const MAX: i64> Visitor<'_> for IntVisitor<MIN, MAX> {
-    type Value = Int<MIN, MAX>;
-    fn expecting(&self, f: &mut fmt::Formatter) -> fmt::Result {
-        write!(f, "an integer in [{MIN}, {MAX}]")
-    }
-    fn visit_i64<E: de::Error>(self, v: i64) -> Result<Self::Value, E> {
-        if (MIN..=MAX).contains(&v) {
-            Ok(Int(v))
-        } else {
-            Err(E::custom(format!("an integer in [{MIN}, {MAX}]")))
-        }
-    }
-    fn visit_u64<E: de::Error>(self, v: u64) -> Result<Self::Value, E> {
-        match i64::try_from(v) {
-            Ok(v) => self.visit_i64(v),
-            Err(_) => Err(E::custom(format!("an integer in [{MIN}, {MAX}]"))),
-        }
-    }
-}
 impl<'de, const MIN: i64, const MAX: i64> Deserialize<'de> for Int<MIN, MAX> {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        d.deserialize_any(IntVisitor::<MIN, MAX>)
+        match Value::deserialize(d)? {
+            Value::Integer(i) if (MIN..=MAX).contains(&i) => Ok(Int(i)),
+            _ => Err(D::Error::custom(format!("an integer in [{MIN}, {MAX}]"))),
+        }
     }
 }
 
@@ -235,81 +200,49 @@ impl<'de> Deserialize<'de> for Matrix {
     }
 }
 
-/// One step of the path to a failing value: a key or an array index.
-pub(crate) enum Step {
-    Key(String),
-    Index(usize),
-}
-
-/// A failure to read the file into [`File`]: where, and what serde said.
+/// A value of the file that does not fit its type.
 pub(crate) struct ReadError {
-    /// The path of the failing value (for an unknown field, the field itself).
-    pub path: Vec<Step>,
+    /// The keys leading to it: the section (or top-level field), then the field.
+    pub keys: Vec<String>,
     /// True when the field is not a field of its section at all.
     pub unknown: bool,
-    /// What would have been accepted (the `expecting` of the value's type).
-    pub allowed: String,
-}
-
-impl ReadError {
-    /// The dotted field name, e.g. `plant.A[0][1]`.
-    pub fn field(&self) -> String {
-        dotted(&self.path)
-    }
+    /// The line for the user: field, value as written, the type's `expecting`.
+    pub error: ScenarioError,
 }
 
 /// Reads the parsed document into [`File`].
 pub(crate) fn read(root: &Table) -> Result<File, ReadError> {
     serde_path_to_error::deserialize(root.clone()).map_err(|e| {
-        let path = e
-            .path()
-            .iter()
-            .filter_map(|s| match s {
-                serde_path_to_error::Segment::Map { key } => Some(Step::Key(key.clone())),
-                serde_path_to_error::Segment::Seq { index } => Some(Step::Index(*index)),
+        use serde_path_to_error::Segment;
+        let mut keys = Vec::new();
+        let mut value = Some(root);
+        let mut at: Option<&Value> = None;
+        for segment in e.path().iter() {
+            at = match (segment, at) {
+                (Segment::Map { key }, None) => value.take().and_then(|t| t.get(key)),
+                (Segment::Map { key }, Some(Value::Table(t))) => t.get(key),
+                (Segment::Seq { index }, Some(Value::Array(a))) => a.get(*index),
                 _ => None,
-            })
-            .collect();
+            };
+            if let Segment::Map { key } = segment {
+                keys.push(key.clone());
+            }
+        }
+        let field = e.path().to_string();
+        let value = at.map_or_else(|| "(missing)".to_string(), show);
         let message = e.into_inner().message().to_string();
-        let unknown = message.starts_with("unknown field");
-        // `invalid type: string "a", expected X`: the `expecting` of our types is X.
+        // `invalid type: string "a", expected X`: X is the `expecting` of our type.
         let allowed = match message.strip_prefix("invalid type: ").and_then(|m| m.rsplit_once(", expected "))
         {
             Some((_, expected)) => expected.to_string(),
-            None => message,
+            None => message.clone(),
         };
-        ReadError { path, unknown, allowed }
-    })
-}
-
-/// The dotted name of a path.
-pub(crate) fn dotted(path: &[Step]) -> String {
-    let mut s = String::new();
-    for step in path {
-        match step {
-            Step::Key(k) if s.is_empty() => s.push_str(k),
-            Step::Key(k) => {
-                s.push('.');
-                s.push_str(k);
-            }
-            Step::Index(i) => s.push_str(&format!("[{i}]")),
+        ReadError {
+            keys,
+            unknown: message.starts_with("unknown field"),
+            error: ScenarioError::new(field, value, allowed),
         }
-    }
-    s
-}
-
-/// The value at `path` in the document.
-pub(crate) fn value_at<'a>(root: &'a Table, path: &[Step]) -> Option<&'a Value> {
-    let (Step::Key(first), rest) = path.split_first()? else { return None };
-    let mut v = root.get(first)?;
-    for step in rest {
-        v = match (step, v) {
-            (Step::Key(k), Value::Table(t)) => t.get(k)?,
-            (Step::Index(i), Value::Array(a)) => a.get(*i)?,
-            _ => return None,
-        };
-    }
-    Some(v)
+    })
 }
 
 /// A value as the user wrote it (strings quoted, long values cut at 60 characters).
@@ -329,11 +262,4 @@ pub(crate) fn show(v: &Value) -> String {
 /// Formats a number the way a user would type it.
 pub(crate) fn fmt_num(x: f64) -> String {
     if x == x.trunc() && x.abs() < 1e15 { format!("{x:.1}") } else { format!("{x}") }
-}
-
-impl From<(&Table, ReadError)> for ScenarioError {
-    fn from((root, e): (&Table, ReadError)) -> Self {
-        let value = value_at(root, &e.path).map_or_else(|| "(missing)".to_string(), show);
-        ScenarioError::new(e.field(), value, e.allowed)
-    }
 }

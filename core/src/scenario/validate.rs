@@ -4,9 +4,7 @@
 //! allowed. [`check`] holds the cross-field constraints that command-line
 //! overrides must also meet.
 
-use super::schema::{
-    self, DisturbanceFile, File, IcFile, Num, PlantFile, RuleFile, SECTIONS, Step, TimingFile,
-};
+use super::schema::{self, DisturbanceFile, File, IcFile, Num, PlantFile, RuleFile, SECTIONS, TimingFile};
 use super::schema::{fmt_num, show};
 use super::{
     DisturbanceSpec, Example, IcSpec, PaperKind, PaperParams, PlantSpec, RuleSpec, Scenario, ScenarioError,
@@ -141,16 +139,16 @@ pub(crate) fn scenario(root: &Table, fallback_name: &str) -> Result<Scenario> {
     }
     let file = schema::read(root).map_err(|e| {
         // A field that is not one of its section's kind reads as unknown, whatever its type.
-        let section = match e.path.as_slice() {
-            [Step::Key(_)] => Some(""),
-            [Step::Key(s), Step::Key(k), ..] => known(root, s)
-                .filter(|(fields, _)| e.unknown || !fields.contains(&k.as_str()))
-                .map(|_| s.as_str()),
+        let section = match e.keys.as_slice() {
+            [_] => Some(""),
+            [s, k, ..] => {
+                known(root, s).filter(|(f, _)| e.unknown || !f.contains(&k.as_str())).map(|_| s.as_str())
+            }
             _ => None,
         };
         match section.map(|s| only_known(root, s)) {
             Some(Err(unknown)) => unknown,
-            _ => ScenarioError::from((root, e)),
+            _ => e.error,
         }
     })?;
     only_known(root, "")?;
@@ -158,8 +156,8 @@ pub(crate) fn scenario(root: &Table, fallback_name: &str) -> Result<Scenario> {
     let (plant, x0) = plant_spec(root, plant)?;
     let rule = rule_spec(root, rule, &plant)?;
     let disturbance = disturbance_spec(root, disturbance)?;
-    let timing = timing_spec(timing)?;
-    let initial_conditions = ic_spec(initial_conditions)?;
+    let timing = timing_spec(timing);
+    let initial_conditions = ic_spec(root, initial_conditions)?;
     let scenario = Scenario {
         name: name.map_or_else(|| fallback_name.to_string(), |t| t.0),
         description: description.map(|t| t.0).unwrap_or_default(),
@@ -174,53 +172,77 @@ pub(crate) fn scenario(root: &Table, fallback_name: &str) -> Result<Scenario> {
     Ok(scenario)
 }
 
-/// `field = value` checked against `ok`, or the default `or`.
-fn num(field: &str, v: Option<Num>, or: f64, ok: impl Fn(f64) -> bool, allowed: &str) -> Result<f64> {
-    match v {
-        Some(Num(x)) if !ok(x) => Err(ScenarioError::new(field, fmt_num(x), allowed)),
-        Some(Num(x)) => Ok(x),
-        None => Ok(or),
+/// What a number may be: a test, and what it allows in words.
+struct Range {
+    ok: fn(f64) -> bool,
+    allowed: &'static str,
+}
+
+/// The range of number `key` in `section` of kind `kind`: a test and what it allows.
+/// Rule and timing numbers are checked on the whole scenario by [`check`].
+fn range(section: &str, kind: &str, key: &str) -> Option<Range> {
+    let r = |ok: fn(f64) -> bool, allowed| Some(Range { ok, allowed });
+    match (section, kind, key) {
+        ("plant", _, "k") => r(|v| v > 0.0, "a gain k > 0"),
+        ("plant", "example2", "c_bar") => r(|v| v > 0.0 && v < 0.2, "c_bar in (0, 0.2) (c0 = 5·c_bar < 1)"),
+        ("plant", _, "c_bar") => r(|v| v > 0.0 && v < 1.0, "c_bar in (0, 1)"),
+        ("plant", _, "a") => r(|v| v > 0.0, "a > 0"),
+        ("plant", _, "b") => r(|v| v > 0.25, "b > 1/4 (the paper's condition for Q)"),
+        ("plant", _, "disturbance_gain") => r(|v| v >= 0.0, "ĉ ≥ 0"),
+        ("disturbance", "sin" | "pulse", "amplitude") => r(|v| v.abs() <= 1e6, "|amplitude| ≤ 1e6"),
+        ("disturbance", _, "amplitude") => {
+            r(|v| (0.0..=1.0).contains(&v), "a fraction of the admissible bound γ3 in [0, 1]")
+        }
+        ("disturbance", _, "omega") => r(|v| v >= 0.0, "ω ≥ 0 rad/s"),
+        ("disturbance", _, "correlation_time_s") => r(|v| v >= 1e-6, "a knot spacing ≥ 1e-6 s"),
+        ("disturbance", _, "start_s") => r(|v| v >= 0.0, "a start time ≥ 0 s"),
+        ("disturbance", _, "width_s") => r(|v| v > 0.0, "a width > 0 s"),
+        ("initial_conditions", _, "radius") => r(|v| v > 0.0, "a radius ε > 0"),
+        _ => None,
     }
 }
 
-fn any(_: f64) -> bool {
-    true
+/// Checks every number of `section` that has a [`range`].
+fn in_range(root: &Table, section: &str, kind: &str) -> Result<()> {
+    let Some(table) = root.get(section).and_then(Value::as_table) else { return Ok(()) };
+    for (key, value) in table {
+        let x = value.as_float().or(value.as_integer().map(|i| i as f64));
+        if let (Some(x), Some(Range { ok, allowed })) = (x, range(section, kind, key))
+            && !ok(x)
+        {
+            return Err(ScenarioError::new(format!("{section}.{key}"), fmt_num(x), allowed));
+        }
+    }
+    Ok(())
 }
 
-fn positive(x: f64) -> bool {
-    x > 0.0
+/// The value given, or the default.
+fn or(v: Option<Num>, default: f64) -> f64 {
+    v.map_or(default, |n| n.0)
+}
+
+fn fail<T>(field: &str, value: String, allowed: impl Into<String>) -> Result<T> {
+    Err(ScenarioError::new(field, value, allowed))
 }
 
 fn kind_error(field: &str, kind: &str, allowed: &str) -> ScenarioError {
     ScenarioError::new(field, format!("{kind:?}"), allowed)
 }
 
-fn plant_spec(root: &Table, p: PlantFile) -> Result<(PlantSpec, Vec<f64>)> {
-    let model = p.model.map_or_else(|| "example1".to_string(), |t| t.0);
+fn plant_spec(root: &Table, mut p: PlantFile) -> Result<(PlantSpec, Vec<f64>)> {
+    let model = p.model.take().map_or_else(|| "example1".to_string(), |t| t.0);
     if plant_fields(&model).is_none() {
-        return Err(kind_error(
-            "plant.model",
-            &model,
-            "one of \"example1\", \"example2\", \"example3\", \"linear\"",
-        ));
+        let allowed = "one of \"example1\", \"example2\", \"example3\", \"linear\"";
+        return Err(kind_error("plant.model", &model, allowed));
     }
     only_known(root, "plant")?;
+    in_range(root, "plant", &model)?;
     let plant = match example_of(&model).map(PlantSpec::paper) {
-        Some(PlantSpec::Example1 { k, c_bar }) => PlantSpec::Example1 {
-            k: num("plant.k", p.k, k, positive, "a gain k > 0")?,
-            c_bar: num("plant.c_bar", p.c_bar, c_bar, |v| v > 0.0 && v < 1.0, "c_bar in (0, 1)")?,
-        },
+        Some(PlantSpec::Example1 { k, c_bar }) => {
+            PlantSpec::Example1 { k: or(p.k, k), c_bar: or(p.c_bar, c_bar) }
+        }
         Some(PlantSpec::Example2 { k, c_bar, h_a, h_b }) => {
-            let k = num("plant.k", p.k, k, positive, "a gain k > 0")?;
-            let c_bar = num(
-                "plant.c_bar",
-                p.c_bar,
-                c_bar,
-                |v| v > 0.0 && v < 0.2,
-                "c_bar in (0, 0.2) (c0 = 5·c_bar < 1)",
-            )?;
-            let h_a = num("plant.h_a", p.h_a, h_a, any, "")?;
-            let h_b = num("plant.h_b", p.h_b, h_b, any, "")?;
+            let (h_a, h_b) = (or(p.h_a, h_a), or(p.h_b, h_b));
             let h = SectorNonlinearity { a: h_a, b: h_b };
             if h.c1() < 1.0 - 1e-12 || h.c2() > 2.0 + 1e-12 {
                 return Err(ScenarioError::new(
@@ -232,23 +254,18 @@ fn plant_spec(root: &Table, p: PlantFile) -> Result<(PlantSpec, Vec<f64>)> {
                     ),
                 ));
             }
-            PlantSpec::Example2 { k, c_bar, h_a, h_b }
+            PlantSpec::Example2 { k: or(p.k, k), c_bar: or(p.c_bar, c_bar), h_a, h_b }
         }
-        Some(PlantSpec::Example3 { a, b, c_bar }) => PlantSpec::Example3 {
-            a: num("plant.a", p.a, a, positive, "a > 0")?,
-            b: num("plant.b", p.b, b, |v| v > 0.25, "b > 1/4 (the paper's condition for Q)")?,
-            c_bar: num("plant.c_bar", p.c_bar, c_bar, |v| v > 0.0 && v < 1.0, "c_bar in (0, 1)")?,
-        },
-        _ => linear(p.a_matrix, p.b_matrix, p.k_matrix, p.disturbance_gain, p.disturbance_direction)?,
+        Some(PlantSpec::Example3 { a, b, c_bar }) => {
+            PlantSpec::Example3 { a: or(p.a, a), b: or(p.b, b), c_bar: or(p.c_bar, c_bar) }
+        }
+        _ => linear(&mut p)?,
     };
     let n = plant.n();
     let x0 = match p.x0 {
         Some(schema::Vector(v)) if v.len() != n => {
-            return Err(ScenarioError::new(
-                "plant.x0",
-                format!("{v:?}"),
-                format!("{n} entries (the state dimension of {})", plant.model()),
-            ));
+            let allowed = format!("{n} entries (the state dimension of {})", plant.model());
+            return Err(ScenarioError::new("plant.x0", format!("{v:?}"), allowed));
         }
         Some(schema::Vector(v)) => v,
         None => plant.default_x0().ok_or_else(|| {
@@ -258,117 +275,67 @@ fn plant_spec(root: &Table, p: PlantFile) -> Result<(PlantSpec, Vec<f64>)> {
     Ok((plant, x0))
 }
 
-fn linear(
-    a: Option<schema::Matrix>,
-    b: Option<schema::Matrix>,
-    k: Option<schema::Matrix>,
-    gain: Option<Num>,
-    direction: Option<schema::Vector>,
-) -> Result<PlantSpec> {
-    let rows = |m: &[Vec<f64>], name: &str, want: usize, allowed: &dyn Fn(usize) -> String| -> Result<()> {
-        for (i, row) in m.iter().enumerate() {
-            if row.len() != want {
-                return Err(ScenarioError::new(
-                    format!("plant.{name}[{i}]"),
-                    format!("{} entries", row.len()),
-                    allowed(want),
-                ));
-            }
-        }
-        Ok(())
+/// The dimensions of a linear plant: `A` n×n, `B` n×m, `K` m×n, a direction of n entries.
+fn linear(p: &mut PlantFile) -> Result<PlantSpec> {
+    let rows = |m: &[Vec<f64>], name: &str, want: usize, allowed: String| match m
+        .iter()
+        .position(|row| row.len() != want)
+    {
+        Some(i) => fail(&format!("plant.{name}[{i}]"), format!("{} entries", m[i].len()), allowed),
+        None => Ok(()),
     };
-    let missing = |name: &str, what: &str| ScenarioError::new(format!("plant.{name}"), "(missing)", what);
-    let a = a.ok_or_else(|| missing("A", "the n×n matrix A of a linear plant"))?.0;
+    let given = |m: Option<schema::Matrix>, name: &str, what: &str| match m {
+        Some(m) => Ok(m.0),
+        None => fail(&format!("plant.{name}"), "(missing)".into(), what),
+    };
+    let a = given(p.a_matrix.take(), "A", "the n×n matrix A of a linear plant")?;
     let n = a.len();
     if n == 0 || n > MAX_STATE {
-        return Err(ScenarioError::new(
-            "plant.A",
-            format!("{n} rows"),
-            format!("between 1 and {MAX_STATE} rows"),
-        ));
+        return fail("plant.A", format!("{n} rows"), format!("between 1 and {MAX_STATE} rows"));
     }
-    rows(&a, "A", n, &|n| format!("{n} entries (A must be square)"))?;
-    let b = b.ok_or_else(|| missing("B", "the n×m matrix B of a linear plant"))?.0;
+    rows(&a, "A", n, format!("{n} entries (A must be square)"))?;
+    let b = given(p.b_matrix.take(), "B", "the n×m matrix B of a linear plant")?;
     if b.len() != n {
-        return Err(ScenarioError::new(
-            "plant.B",
-            format!("{} rows", b.len()),
-            format!("{n} rows (A is {n}×{n})"),
-        ));
+        return fail("plant.B", format!("{} rows", b.len()), format!("{n} rows (A is {n}×{n})"));
     }
     let m = b[0].len();
     if m == 0 || m > MAX_INPUT {
-        return Err(ScenarioError::new(
-            "plant.B[0]",
-            format!("{m} entries"),
-            format!("between 1 and {MAX_INPUT} inputs"),
-        ));
+        return fail("plant.B[0]", format!("{m} entries"), format!("between 1 and {MAX_INPUT} inputs"));
     }
-    rows(&b, "B", m, &|m| format!("{m} entries (as B[0])"))?;
-    let k = k.ok_or_else(|| missing("K", "the m×n gain K of u = K·x"))?.0;
+    rows(&b, "B", m, format!("{m} entries (as B[0])"))?;
+    let k = given(p.k_matrix.take(), "K", "the m×n gain K of u = K·x")?;
     if k.len() != m {
-        return Err(ScenarioError::new(
-            "plant.K",
-            format!("{} rows", k.len()),
-            format!("{m} rows (B has {m} columns)"),
-        ));
+        return fail("plant.K", format!("{} rows", k.len()), format!("{m} rows (B has {m} columns)"));
     }
-    rows(&k, "K", n, &|n| format!("{n} entries (A is {n}×{n})"))?;
-    let disturbance_gain = num("plant.disturbance_gain", gain, 0.0, |v| v >= 0.0, "ĉ ≥ 0")?;
-    let disturbance_direction = match direction {
-        Some(schema::Vector(d)) => {
-            if d.len() != n {
-                return Err(ScenarioError::new(
-                    "plant.disturbance_direction",
-                    format!("{d:?}"),
-                    format!("{n} entries"),
-                ));
-            }
-            if d.iter().all(|v| *v == 0.0) {
-                return Err(ScenarioError::new(
-                    "plant.disturbance_direction",
-                    format!("{d:?}"),
-                    "a non-zero vector",
-                ));
-            }
-            d
+    rows(&k, "K", n, format!("{n} entries (A is {n}×{n})"))?;
+    let disturbance_direction = match &p.disturbance_direction {
+        Some(schema::Vector(d)) if d.len() != n => {
+            return fail("plant.disturbance_direction", format!("{d:?}"), format!("{n} entries"));
         }
+        Some(schema::Vector(d)) if d.iter().all(|v| *v == 0.0) => {
+            return fail("plant.disturbance_direction", format!("{d:?}"), "a non-zero vector");
+        }
+        Some(schema::Vector(d)) => d.clone(),
         None => vec![1.0; n],
     };
-    Ok(PlantSpec::Linear { a, b, k, disturbance_gain, disturbance_direction })
+    Ok(PlantSpec::Linear { a, b, k, disturbance_gain: or(p.disturbance_gain, 0.0), disturbance_direction })
 }
 
 fn rule_spec(root: &Table, r: RuleFile, plant: &PlantSpec) -> Result<RuleSpec> {
     let kind = r.kind.map_or_else(|| default_rule_kind(plant.model()).to_string(), |t| t.0);
-    let example = plant.example();
     if rule_fields(&kind, Some(Example::One)).is_none() {
-        return Err(kind_error(
-            "rule.kind",
-            &kind,
-            "one of \"periodic\", \"relative\", \"static\", \"continuous\", \"discrete\"",
-        ));
+        let allowed = "one of \"periodic\", \"relative\", \"static\", \"continuous\", \"discrete\"";
+        return Err(kind_error("rule.kind", &kind, allowed));
     }
-    if rule_fields(&kind, example).is_none() {
-        return Err(kind_error(
-            "rule.kind",
-            &kind,
-            "\"periodic\" or \"relative\" for a linear plant (the paper's rules are instantiated for examples 1–3)",
-        ));
+    if rule_fields(&kind, plant.example()).is_none() {
+        let allowed = "\"periodic\" or \"relative\" for a linear plant (the paper's rules are instantiated for examples 1–3)";
+        return Err(kind_error("rule.kind", &kind, allowed));
     }
     only_known(root, "rule")?;
+    // The ranges of the rule's numbers are checked in `check`.
     Ok(match kind.as_str() {
-        "periodic" => RuleSpec::Periodic {
-            period_s: num(
-                "rule.period_s",
-                r.period_s,
-                builtin::default_period(plant),
-                positive,
-                "a period > 0 s",
-            )?,
-        },
-        "relative" => RuleSpec::Relative {
-            sigma: num("rule.sigma", r.sigma, builtin::default_sigma(plant), positive, "σ > 0")?,
-        },
+        "periodic" => RuleSpec::Periodic { period_s: or(r.period_s, builtin::default_period(plant)) },
+        "relative" => RuleSpec::Relative { sigma: or(r.sigma, builtin::default_sigma(plant)) },
         paper => {
             let kind = PaperKind::ALL.into_iter().find(|k| k.name() == paper).expect("a kind of rule_fields");
             let d = plant.paper_params().expect("rule_fields admits paper rules on examples only");
@@ -378,18 +345,17 @@ fn rule_spec(root: &Table, r: RuleFile, plant: &PlantSpec) -> Result<RuleSpec> {
                 Some("lyapunov") => PerturbationForm::Lyapunov,
                 Some(other) => return Err(kind_error("rule.form", other, "\"additive\" or \"lyapunov\"")),
             };
-            // `c` is checked against the plant's `c_bar` in `check`.
             let params = PaperParams {
-                c: num("rule.c", r.c, d.c, any, "")?,
-                lambda: num("rule.lambda", r.lambda, d.lambda, positive, "λ > 0")?,
+                c: or(r.c, d.c),
+                lambda: or(r.lambda, d.lambda),
                 form,
-                l_f: num("rule.l_f", r.l_f, d.l_f, positive, "L_f > 0")?,
-                l_k: num("rule.l_k", r.l_k, d.l_k, positive, "L_k > 0")?,
-                kappa: num("rule.kappa", r.kappa, d.kappa, |v| v >= 0.0, "κ ≥ 0")?,
-                zeta: num("rule.zeta", r.zeta, d.zeta, positive, "ζ > 0 (1/s)")?,
-                kappa_hat: num("rule.kappa_hat", r.kappa_hat, d.kappa_hat, |v| v >= 0.0, "κ̂ ≥ 0")?,
-                theta: num("rule.theta", r.theta, d.theta, positive, "θ > 0")?,
-                delta_s: num("rule.delta_s", r.delta_s, d.delta_s, positive, "Δ > 0 s")?,
+                l_f: or(r.l_f, d.l_f),
+                l_k: or(r.l_k, d.l_k),
+                kappa: or(r.kappa, d.kappa),
+                zeta: or(r.zeta, d.zeta),
+                kappa_hat: or(r.kappa_hat, d.kappa_hat),
+                theta: or(r.theta, d.theta),
+                delta_s: or(r.delta_s, d.delta_s),
             };
             RuleSpec::Paper { kind, params }
         }
@@ -399,77 +365,53 @@ fn rule_spec(root: &Table, r: RuleFile, plant: &PlantSpec) -> Result<RuleSpec> {
 fn disturbance_spec(root: &Table, d: DisturbanceFile) -> Result<DisturbanceSpec> {
     let kind = d.kind.map_or_else(|| "bound-cos".to_string(), |t| t.0);
     let Some(default) = DisturbanceSpec::default_of(&kind) else {
-        return Err(kind_error(
-            "disturbance.kind",
-            &kind,
-            "one of \"zero\", \"bound-sin\", \"bound-cos\", \"noise\", \"sin\", \"pulse\"",
-        ));
+        let allowed = "one of \"zero\", \"bound-sin\", \"bound-cos\", \"noise\", \"sin\", \"pulse\"";
+        return Err(kind_error("disturbance.kind", &kind, allowed));
     };
     only_known(root, "disturbance")?;
-    let fraction = |or| {
-        num(
-            "disturbance.amplitude",
-            d.amplitude,
-            or,
-            |v| (0.0..=1.0).contains(&v),
-            "a fraction of the admissible bound γ3 in [0, 1]",
-        )
-    };
-    let amplitude =
-        |or| num("disturbance.amplitude", d.amplitude, or, |v: f64| v.abs() <= 1e6, "|amplitude| ≤ 1e6");
-    let omega = |or| num("disturbance.omega", d.omega, or, |v| v >= 0.0, "ω ≥ 0 rad/s");
-    let phase = |or| num("disturbance.phase", d.phase, or, any, "");
+    in_range(root, "disturbance", &kind)?;
+    let (amplitude, omega, phase) = (|a| or(d.amplitude, a), |w| or(d.omega, w), |p| or(d.phase, p));
     Ok(match default {
         DisturbanceSpec::Zero => DisturbanceSpec::Zero,
         DisturbanceSpec::BoundSin { amplitude: a, omega: w, phase: p } => {
-            DisturbanceSpec::BoundSin { amplitude: fraction(a)?, omega: omega(w)?, phase: phase(p)? }
+            DisturbanceSpec::BoundSin { amplitude: amplitude(a), omega: omega(w), phase: phase(p) }
         }
         DisturbanceSpec::BoundCos { amplitude: a, omega: w, phase: p } => {
-            DisturbanceSpec::BoundCos { amplitude: fraction(a)?, omega: omega(w)?, phase: phase(p)? }
+            DisturbanceSpec::BoundCos { amplitude: amplitude(a), omega: omega(w), phase: phase(p) }
         }
-        DisturbanceSpec::Noise { amplitude: a, correlation_time_s, seed } => DisturbanceSpec::Noise {
-            amplitude: fraction(a)?,
-            correlation_time_s: num(
-                "disturbance.correlation_time_s",
-                d.correlation_time_s,
-                correlation_time_s,
-                |v| v >= 1e-6,
-                "a knot spacing ≥ 1e-6 s",
-            )?,
+        DisturbanceSpec::Noise { amplitude: a, correlation_time_s: t, seed } => DisturbanceSpec::Noise {
+            amplitude: amplitude(a),
+            correlation_time_s: or(d.correlation_time_s, t),
             seed: d.seed.map_or(seed, |s| s.0 as u64),
         },
         DisturbanceSpec::Sin { amplitude: a, omega: w, phase: p } => {
-            DisturbanceSpec::Sin { amplitude: amplitude(a)?, omega: omega(w)?, phase: phase(p)? }
+            DisturbanceSpec::Sin { amplitude: amplitude(a), omega: omega(w), phase: phase(p) }
         }
         DisturbanceSpec::Pulse { amplitude: a, start_s, width_s } => DisturbanceSpec::Pulse {
-            amplitude: amplitude(a)?,
-            start_s: num("disturbance.start_s", d.start_s, start_s, |v| v >= 0.0, "a start time ≥ 0 s")?,
-            width_s: num("disturbance.width_s", d.width_s, width_s, positive, "a width > 0 s")?,
+            amplitude: amplitude(a),
+            start_s: or(d.start_s, start_s),
+            width_s: or(d.width_s, width_s),
         },
     })
 }
 
-fn timing_spec(t: TimingFile) -> Result<Timing> {
+/// The tick grid (its ranges are checked in `check`, as flags can change it).
+fn timing_spec(t: TimingFile) -> Timing {
     let d = Timing::default();
-    Ok(Timing {
-        rate_hz: num("timing.rate_hz", t.rate_hz, d.rate_hz, rate_ok, &rate_allowed())?,
+    Timing {
+        rate_hz: or(t.rate_hz, d.rate_hz),
         substeps: t.substeps.map_or(d.substeps, |s| s.0 as u32),
-        duration_s: num("timing.duration_s", t.duration_s, d.duration_s, duration_ok, &duration_allowed())?,
-        realtime_factor: num(
-            "timing.realtime_factor",
-            t.realtime_factor,
-            d.realtime_factor,
-            factor_ok,
-            &factor_allowed(),
-        )?,
-    })
+        duration_s: or(t.duration_s, d.duration_s),
+        realtime_factor: or(t.realtime_factor, d.realtime_factor),
+    }
 }
 
-fn ic_spec(ic: IcFile) -> Result<IcSpec> {
+fn ic_spec(root: &Table, ic: IcFile) -> Result<IcSpec> {
+    in_range(root, "initial_conditions", "")?;
     let d = IcSpec::default();
     Ok(IcSpec {
         count: ic.count.map_or(d.count, |c| c.0 as usize),
-        radius: num("initial_conditions.radius", ic.radius, d.radius, positive, "a radius ε > 0")?,
+        radius: or(ic.radius, d.radius),
         seed: ic.seed.map_or(d.seed, |s| s.0 as u64),
     })
 }
