@@ -2,12 +2,12 @@
 //! controller, the triggering rule and the disturbance.
 
 use super::{DisturbanceSpec, PaperKind, PaperParams, PlantSpec, RuleSpec, Scenario};
+use crate::Dist;
 use crate::closed_loop::LoopModel;
 use crate::controller::ControllerModel;
 use crate::disturbance::Disturbance;
 use crate::plant::{Example1, Example2, Example3, Linear, PlantModel, SectorNonlinearity};
 use crate::rule::{PaperDesign, PaperRule, Periodic, Perturbation, Relative, RuleModel};
-use crate::{Dist, MAX_INPUT, MAX_STATE};
 use nalgebra::SMatrix;
 
 impl Scenario {
@@ -25,20 +25,7 @@ impl Scenario {
                 (PlantModel::Example3(Example3 { a: *a, b: *b, c_bar: *c_bar }), ControllerModel::Example3)
             }
             PlantSpec::Linear { a, b, k, disturbance_gain, disturbance_direction } => {
-                let n = a.len();
-                let m = b.first().map_or(0, Vec::len);
-                let mut am = SMatrix::<f64, MAX_STATE, MAX_STATE>::zeros();
-                let mut bm = SMatrix::<f64, MAX_STATE, MAX_INPUT>::zeros();
-                let mut km = SMatrix::<f64, MAX_INPUT, MAX_STATE>::zeros();
-                for i in 0..n {
-                    for j in 0..n {
-                        am[(i, j)] = a[i][j];
-                    }
-                    for j in 0..m {
-                        bm[(i, j)] = b[i][j];
-                        km[(j, i)] = k[j][i];
-                    }
-                }
+                let (n, m) = (a.len(), b.first().map_or(0, Vec::len));
                 let mut d = Dist::zeros();
                 d.as_mut_slice()[..n].copy_from_slice(disturbance_direction);
                 let norm = d.norm();
@@ -49,12 +36,12 @@ impl Scenario {
                     PlantModel::Linear(Linear {
                         n,
                         m,
-                        a: am,
-                        b: bm,
+                        a: padded(a),
+                        b: padded(b),
                         disturbance_gain: *disturbance_gain,
                         direction: d,
                     }),
-                    ControllerModel::Linear { k: km },
+                    ControllerModel::Linear { k: padded(k) },
                 )
             }
         };
@@ -98,6 +85,11 @@ impl Scenario {
         };
         LoopModel { plant, controller, rule, disturbance }
     }
+}
+
+/// A matrix given as rows, padded with zeros to the fixed size.
+fn padded<const R: usize, const C: usize>(rows: &[Vec<f64>]) -> SMatrix<f64, R, C> {
+    SMatrix::from_fn(|i, j| rows.get(i).and_then(|r| r.get(j)).copied().unwrap_or(0.0))
 }
 
 /// The paper's design for `plant` with `params` (only for example plants).

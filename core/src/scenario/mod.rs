@@ -97,15 +97,6 @@ impl Example {
             Example::Three => 3,
         }
     }
-    /// From 1, 2 or 3.
-    pub fn from_number(n: u8) -> Option<Self> {
-        match n {
-            1 => Some(Example::One),
-            2 => Some(Example::Two),
-            3 => Some(Example::Three),
-            _ => None,
-        }
-    }
 }
 
 /// The plant of a scenario.

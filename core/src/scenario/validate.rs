@@ -119,11 +119,11 @@ fn only_known(root: &Table, section: &str) -> Result<()> {
         if !fields.contains(&key.as_str()) {
             fields.sort_unstable();
             let field = if section.is_empty() { key.clone() } else { format!("{section}.{key}") };
-            return Err(ScenarioError::new(
+            return fail(
                 field,
                 show(value),
                 format!("nothing: unknown field{context}; known fields: {}", fields.join(", ")),
-            ));
+            );
         }
     }
     Ok(())
@@ -221,7 +221,7 @@ fn or(v: Option<Num>, default: f64) -> f64 {
     v.map_or(default, |n| n.0)
 }
 
-fn fail<T>(field: &str, value: String, allowed: impl Into<String>) -> Result<T> {
+fn fail<T>(field: impl Into<String>, value: impl Into<String>, allowed: impl Into<String>) -> Result<T> {
     Err(ScenarioError::new(field, value, allowed))
 }
 
@@ -245,14 +245,8 @@ fn plant_spec(root: &Table, mut p: PlantFile) -> Result<(PlantSpec, Vec<f64>)> {
             let (h_a, h_b) = (or(p.h_a, h_a), or(p.h_b, h_b));
             let h = SectorNonlinearity { a: h_a, b: h_b };
             if h.c1() < 1.0 - 1e-12 || h.c2() > 2.0 + 1e-12 {
-                return Err(ScenarioError::new(
-                    "plant.h_b",
-                    fmt_num(h_b),
-                    format!(
-                        "h(r) = h_a·r + h_b·sin r in the paper's sector [1, 2], i.e. 1 ≤ h_a − |h_b| and h_a + |h_b| ≤ 2 (h_a = {})",
-                        fmt_num(h_a)
-                    ),
-                ));
+                let sector = "h(r) = h_a·r + h_b·sin r in the paper's sector [1, 2], i.e. 1 ≤ h_a − |h_b| and h_a + |h_b| ≤ 2";
+                return fail("plant.h_b", fmt_num(h_b), format!("{sector} (h_a = {})", fmt_num(h_a)));
             }
             PlantSpec::Example2 { k: or(p.k, k), c_bar: or(p.c_bar, c_bar), h_a, h_b }
         }
@@ -281,12 +275,12 @@ fn linear(p: &mut PlantFile) -> Result<PlantSpec> {
         .iter()
         .position(|row| row.len() != want)
     {
-        Some(i) => fail(&format!("plant.{name}[{i}]"), format!("{} entries", m[i].len()), allowed),
+        Some(i) => fail(format!("plant.{name}[{i}]"), format!("{} entries", m[i].len()), allowed),
         None => Ok(()),
     };
     let given = |m: Option<schema::Matrix>, name: &str, what: &str| match m {
         Some(m) => Ok(m.0),
-        None => fail(&format!("plant.{name}"), "(missing)".into(), what),
+        None => fail(format!("plant.{name}"), "(missing)", what),
     };
     let a = given(p.a_matrix.take(), "A", "the n×n matrix A of a linear plant")?;
     let n = a.len();
@@ -416,38 +410,28 @@ fn ic_spec(root: &Table, ic: IcFile) -> Result<IcSpec> {
     })
 }
 
-fn rate_ok(hz: f64) -> bool {
-    hz.is_finite() && hz > 0.0 && hz <= limits::MAX_RATE_HZ
-}
-fn rate_allowed() -> String {
-    format!("a rate in (0, {}] Hz", limits::MAX_RATE_HZ)
-}
-fn duration_ok(s: f64) -> bool {
-    s.is_finite() && s > 0.0 && s <= limits::MAX_DURATION_S
-}
-fn duration_allowed() -> String {
-    format!("a duration in (0, {}] s", limits::MAX_DURATION_S)
-}
-fn factor_ok(f: f64) -> bool {
-    f.is_finite() && f > 0.0 && f <= limits::MAX_REALTIME_FACTOR
-}
-fn factor_allowed() -> String {
-    format!("a factor in (0, {}]", limits::MAX_REALTIME_FACTOR)
+/// Checks `field = x` is in `(0, max]`: `what in (0, max]unit` is allowed.
+fn up_to(field: &str, x: f64, max: f64, what: &str, unit: &str) -> Result<()> {
+    if x.is_finite() && x > 0.0 && x <= max {
+        Ok(())
+    } else {
+        fail(field, fmt_num(x), format!("{what} in (0, {max}]{unit}"))
+    }
 }
 
 /// Checks a tick rate given as `field` (a command-line flag or a file field).
 pub(crate) fn rate(field: &str, hz: f64) -> Result<()> {
-    if rate_ok(hz) { Ok(()) } else { Err(ScenarioError::new(field, fmt_num(hz), rate_allowed())) }
+    up_to(field, hz, limits::MAX_RATE_HZ, "a rate", " Hz")
 }
 
 /// Checks a duration given as `field`.
 pub(crate) fn duration(field: &str, s: f64) -> Result<()> {
-    if duration_ok(s) { Ok(()) } else { Err(ScenarioError::new(field, fmt_num(s), duration_allowed())) }
+    up_to(field, s, limits::MAX_DURATION_S, "a duration", " s")
 }
 
 /// Checks a real-time factor given as `field`.
 pub(crate) fn realtime_factor(field: &str, f: f64) -> Result<()> {
-    if factor_ok(f) { Ok(()) } else { Err(ScenarioError::new(field, fmt_num(f), factor_allowed())) }
+    up_to(field, f, limits::MAX_REALTIME_FACTOR, "a factor", "")
 }
 
 /// The cross-field constraints of a whole scenario (also after command-line overrides).
@@ -456,34 +440,30 @@ pub(crate) fn check(s: &Scenario) -> Result<()> {
     rate("timing.rate_hz", t.rate_hz)?;
     duration("timing.duration_s", t.duration_s)?;
     if t.duration_s * t.rate_hz < 1.0 {
-        return Err(ScenarioError::new(
+        return fail(
             "timing.duration_s",
             fmt_num(t.duration_s),
             format!("at least one tick (≥ {} s at {} Hz)", 1.0 / t.rate_hz, fmt_num(t.rate_hz)),
-        ));
+        );
     }
     if t.duration_s * t.rate_hz > 1e10 {
-        return Err(ScenarioError::new(
-            "timing.duration_s",
-            fmt_num(t.duration_s),
-            "at most 1e10 ticks (duration × rate)",
-        ));
+        return fail("timing.duration_s", fmt_num(t.duration_s), "at most 1e10 ticks (duration × rate)");
     }
     realtime_factor("timing.realtime_factor", t.realtime_factor)?;
     check_rule(&s.plant, &s.rule)?;
     if s.x0.len() != s.plant.n() {
-        return Err(ScenarioError::new(
+        return fail(
             "plant.x0",
             format!("{:?}", s.x0),
             format!("{} entries (the plant's state dimension)", s.plant.n()),
-        ));
+        );
     }
     Ok(())
 }
 
 fn check_rule(plant: &PlantSpec, rule: &RuleSpec) -> Result<()> {
     let above = |field: &str, v: f64, ok: bool, allowed: &str| {
-        if ok { Ok(()) } else { Err(ScenarioError::new(field, fmt_num(v), allowed)) }
+        if ok { Ok(()) } else { fail(field, fmt_num(v), allowed) }
     };
     let (kind, p) = match rule {
         RuleSpec::Periodic { period_s } => {
@@ -499,11 +479,11 @@ fn check_rule(plant: &PlantSpec, rule: &RuleSpec) -> Result<()> {
         }
         PlantSpec::Example3 { c_bar, .. } => (1.0 - c_bar, " (c < 1 − c_bar for example3)"),
         PlantSpec::Linear { .. } => {
-            return Err(ScenarioError::new(
+            return fail(
                 "rule.kind",
                 format!("{:?}", kind.name()),
                 "periodic or relative for a linear plant (the paper's rules are instantiated for examples 1–3)",
-            ));
+            );
         }
     };
     above("rule.c", p.c, p.c > 0.0 && p.c < hi, &format!("c in (0, {}){why}", fmt_num_short(hi)))?;
