@@ -178,12 +178,13 @@ impl_message!(StateSample, EventSample, ControlUpdate, Verdict);
 
 /// A stable 64-bit hash (FNV-1a) of a run-id string, carried in every header.
 pub fn run_id_hash(run_id: &str) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in run_id.as_bytes() {
-        h ^= *b as u64;
-        h = h.wrapping_mul(0x0000_0100_0000_01B3);
-    }
-    h
+    fnv1a(run_id.as_bytes())
+}
+
+/// The 64-bit FNV-1a hash of `bytes`: stable across builds and processes
+/// (run ids here, payload type names in the Unix-socket hello).
+pub fn fnv1a(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01B3))
 }
 
 /// Copies the first `n` entries of `src` into a zeroed array.
@@ -221,6 +222,16 @@ mod tests {
         assert_eq!(std::mem::size_of::<EventSample>(), 40 + 16 + 8 + 8 * MAX_STATE + 48);
         assert_eq!(std::mem::size_of::<ControlUpdate>(), 40 + 16 + 8 + 8 * MAX_INPUT + 48);
         assert_eq!(std::mem::size_of::<Verdict>(), 40 + 16);
+    }
+
+    #[test]
+    fn fnv1a_keeps_the_published_values() {
+        // The FNV reference test vectors for 64-bit FNV-1a.
+        assert_eq!(fnv1a(b""), 0xcbf2_9ce4_8422_2325);
+        assert_eq!(fnv1a(b"a"), 0xaf63_dc4c_8601_ec8c);
+        assert_eq!(fnv1a(b"foobar"), 0x8594_4171_f739_67e8);
+        // Headers written before the two hashes became one carry this value.
+        assert_eq!(run_id_hash("run-1"), 0x7a18_676a_3393_1f5c);
     }
 
     #[test]
