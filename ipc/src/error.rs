@@ -99,11 +99,6 @@ impl IpcError {
         IpcError::Backend { transport, action, endpoint: endpoint.to_owned(), reason: reason.to_string() }
     }
 
-    /// A [`IpcError::Os`] from `errno`.
-    pub(crate) fn last_os(transport: TransportKind, action: &'static str, endpoint: &str) -> Self {
-        Self::os(transport, action, endpoint, std::io::Error::last_os_error())
-    }
-
     /// A [`IpcError::Os`] from an `io::Error`.
     pub(crate) fn os(
         transport: TransportKind,

@@ -72,8 +72,3 @@ pub(crate) fn poll_fds(fds: &[RawFd], watch_shutdown: bool, timeout_ns: u64) -> 
     }
     Ok(r)
 }
-
-/// The current `errno` as an `io::Error`.
-pub(crate) fn errno() -> std::io::Error {
-    std::io::Error::last_os_error()
-}

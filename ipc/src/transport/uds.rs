@@ -38,12 +38,24 @@
 //!   iceoryx2 drops the oldest instead). Either way the loss is a gap in
 //!   the sequence numbers; [`UdsSender::dropped_full`] counts them.
 //!
+//!
 //! Costs: two copies (user → kernel → user) and two system calls per hop;
 //! the receiver waits in `ppoll` on its listening socket, its connections
 //! and the shutdown eventfd.
+//!
+//! The sockets are [`socket2::Socket`]s: creating, binding, listening,
+//! connecting, accepting, socket pairs, abstract addresses, `send`/`recv`
+//! with flags and `SO_SNDBUF` all go through it (each a single system call,
+//! as before). Two things stay raw `libc`, as socket2 has no call for them:
+//! `SO_SNDBUFFORCE` (root's way past `net.core.wmem_max`), and polling
+//! (`poll` for a hang-up, `ppoll` with the shutdown eventfd in
+//! [`crate::sys`]).
 
 use std::mem::MaybeUninit;
-use std::os::fd::{AsRawFd, FromRawFd, OwnedFd, RawFd};
+use std::os::fd::AsRawFd;
+use std::os::unix::ffi::OsStrExt;
+
+use socket2::{Domain, SockAddr, Socket, Type};
 use std::sync::{Arc, Mutex, MutexGuard, Weak};
 
 use super::{
@@ -53,7 +65,8 @@ use crate::clock::now_ns;
 use crate::error::IpcError;
 use crate::names::{RunId, service_name};
 use crate::settings::channel_settings;
-use crate::sys::{MAX_POLL_FDS, errno, poll_fds};
+use crate::sys::{MAX_POLL_FDS, poll_fds};
+use etcosim_core::wire::fnv1a;
 
 const KIND: TransportKind = TransportKind::UnixSocket;
 
@@ -91,41 +104,20 @@ impl Hello {
     }
 }
 
-fn fnv1a(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01B3))
-}
-
 /// The abstract socket address of an endpoint (`\0` + the service name).
-fn abstract_addr(endpoint: &str) -> Result<(libc::sockaddr_un, libc::socklen_t), IpcError> {
-    // SAFETY: sockaddr_un is plain data; zeroed is valid (and makes sun_path[0] = 0: abstract).
-    let mut addr: libc::sockaddr_un = unsafe { std::mem::zeroed() };
-    addr.sun_family = libc::AF_UNIX as libc::sa_family_t;
-    let bytes = endpoint.as_bytes();
-    if bytes.len() + 1 > addr.sun_path.len() {
-        return Err(IpcError::backend(
-            KIND,
-            "address",
-            endpoint,
-            "the name is too long for a socket address",
-        ));
-    }
-    for (dst, &b) in addr.sun_path[1..].iter_mut().zip(bytes) {
-        *dst = b as libc::c_char;
-    }
-    let len = std::mem::offset_of!(libc::sockaddr_un, sun_path) + 1 + bytes.len();
-    Ok((addr, len as libc::socklen_t))
+fn abstract_addr(endpoint: &str) -> Result<SockAddr, IpcError> {
+    let mut path = Vec::with_capacity(1 + endpoint.len());
+    path.push(0);
+    path.extend_from_slice(endpoint.as_bytes());
+    SockAddr::unix(std::ffi::OsStr::from_bytes(&path)).map_err(|_| {
+        IpcError::backend(KIND, "address", endpoint, "the name is too long for a socket address")
+    })
 }
 
-fn new_socket(endpoint: &str) -> Result<OwnedFd, IpcError> {
-    // SAFETY: plain socket creation.
-    let fd = unsafe {
-        libc::socket(libc::AF_UNIX, libc::SOCK_SEQPACKET | libc::SOCK_NONBLOCK | libc::SOCK_CLOEXEC, 0)
-    };
-    if fd < 0 {
-        return Err(IpcError::last_os(KIND, "create a socket for", endpoint));
-    }
-    // SAFETY: `fd` is a fresh descriptor we own.
-    Ok(unsafe { OwnedFd::from_raw_fd(fd) })
+fn new_socket(endpoint: &str) -> Result<Socket, IpcError> {
+    // Close-on-exec is socket2's default.
+    Socket::new(Domain::UNIX, Type::SEQPACKET.nonblocking(), None)
+        .map_err(|e| IpcError::os(KIND, "create a socket for", endpoint, e))
 }
 
 /// The send buffer a connection of this channel asks for.
@@ -134,46 +126,29 @@ fn wanted_sndbuf(buffer: usize, size: usize) -> usize {
 }
 
 /// Sets `SO_SNDBUF` (forced as root) and returns what the kernel granted.
-fn set_sndbuf(fd: RawFd, bytes: usize) -> usize {
+fn set_sndbuf(socket: &Socket, bytes: usize) -> usize {
     let v = bytes.min(i32::MAX as usize / 2) as libc::c_int;
     let len = std::mem::size_of::<libc::c_int>() as libc::socklen_t;
-    // SAFETY: valid fd and option value; failure is fine (we read back what we got).
-    unsafe {
+    // socket2 has no SO_SNDBUFFORCE. SAFETY: valid fd and option value; failure is fine.
+    let forced = unsafe {
         let p = (&v as *const libc::c_int).cast();
-        if libc::setsockopt(fd, libc::SOL_SOCKET, libc::SO_SNDBUFFORCE, p, len) != 0 {
-            libc::setsockopt(fd, libc::SOL_SOCKET, libc::SO_SNDBUF, p, len);
-        }
-    }
-    let mut got: libc::c_int = 0;
-    let mut got_len = len;
-    // SAFETY: valid fd, out-pointers of the right size.
-    unsafe {
-        libc::getsockopt(
-            fd,
-            libc::SOL_SOCKET,
-            libc::SO_SNDBUF,
-            (&mut got as *mut libc::c_int).cast(),
-            &mut got_len,
-        )
+        libc::setsockopt(socket.as_raw_fd(), libc::SOL_SOCKET, libc::SO_SNDBUFFORCE, p, len) == 0
     };
-    got.max(0) as usize
+    if !forced {
+        // Not root: capped at `net.core.wmem_max`; we read back what we got.
+        let _ = socket.set_send_buffer_size(v as usize);
+    }
+    socket.send_buffer_size().unwrap_or(0)
 }
 
 /// Sends one message without blocking; `Ok(false)` when the queue is full.
-fn send_message(fd: RawFd, bytes: &[u8]) -> std::io::Result<bool> {
+fn send_message(socket: &Socket, bytes: &[u8]) -> std::io::Result<bool> {
     loop {
-        // SAFETY: `bytes` is valid for its length.
-        let n = unsafe {
-            libc::send(fd, bytes.as_ptr().cast(), bytes.len(), libc::MSG_DONTWAIT | libc::MSG_NOSIGNAL)
-        };
-        if n >= 0 {
-            return Ok(true);
-        }
-        let e = errno();
-        match e.raw_os_error() {
-            Some(libc::EINTR) => continue,
-            Some(libc::EAGAIN) => return Ok(false),
-            _ => return Err(e),
+        match socket.send_with_flags(bytes, libc::MSG_DONTWAIT | libc::MSG_NOSIGNAL) {
+            Ok(_) => return Ok(true),
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => return Ok(false),
+            Err(e) => return Err(e),
         }
     }
 }
@@ -181,20 +156,21 @@ fn send_message(fd: RawFd, bytes: &[u8]) -> std::io::Result<bool> {
 /// Receives one message without blocking into `buf`; returns its real
 /// length (`MSG_TRUNC`), `Ok(None)` when nothing is queued, `Ok(Some(0))` at
 /// end of stream.
-fn recv_message(fd: RawFd, buf: *mut u8, len: usize) -> std::io::Result<Option<usize>> {
+fn recv_message(socket: &Socket, buf: &mut [MaybeUninit<u8>]) -> std::io::Result<Option<usize>> {
     loop {
-        // SAFETY: the caller passes a buffer valid for `len` bytes.
-        let n = unsafe { libc::recv(fd, buf.cast(), len, libc::MSG_DONTWAIT | libc::MSG_TRUNC) };
-        if n >= 0 {
-            return Ok(Some(n as usize));
-        }
-        let e = errno();
-        match e.raw_os_error() {
-            Some(libc::EINTR) => continue,
-            Some(libc::EAGAIN) => return Ok(None),
-            _ => return Err(e),
+        match socket.recv_with_flags(buf, libc::MSG_DONTWAIT | libc::MSG_TRUNC) {
+            Ok(n) => return Ok(Some(n)),
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+            Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => return Ok(None),
+            Err(e) => return Err(e),
         }
     }
+}
+
+/// The bytes of a `MaybeUninit<T>`, to receive a `T` into.
+fn uninit_bytes<T>(v: &mut MaybeUninit<T>) -> &mut [MaybeUninit<u8>] {
+    // SAFETY: any memory is a valid `[MaybeUninit<u8>]`; same length and lifetime as `v`.
+    unsafe { std::slice::from_raw_parts_mut(v.as_mut_ptr().cast(), std::mem::size_of::<T>()) }
 }
 
 fn is_disconnect(e: &std::io::Error) -> bool {
@@ -216,7 +192,7 @@ fn slot_name(endpoint: &str, k: usize) -> String {
 #[derive(Debug)]
 struct SenderConns {
     endpoint: String,
-    conns: Vec<Option<OwnedFd>>,
+    conns: Vec<Option<Socket>>,
     hello: Hello,
     sndbuf: usize,
     last_probe_ns: u64,
@@ -230,13 +206,8 @@ impl SenderConns {
             if self.conns[k].is_some() {
                 continue;
             }
-            let fd = new_socket(&self.endpoint)?;
-            let (addr, len) = abstract_addr(&slot_name(&self.endpoint, k))?;
-            // SAFETY: valid fd and address of the given length.
-            let rc =
-                unsafe { libc::connect(fd.as_raw_fd(), (&addr as *const libc::sockaddr_un).cast(), len) };
-            if rc != 0 {
-                let e = errno();
+            let socket = new_socket(&self.endpoint)?;
+            if let Err(e) = socket.connect(&abstract_addr(&slot_name(&self.endpoint, k))?) {
                 match e.raw_os_error() {
                     // Nobody at this slot (or its backlog is full): next time.
                     Some(libc::ECONNREFUSED)
@@ -246,7 +217,7 @@ impl SenderConns {
                     _ => return Err(IpcError::os(KIND, "connect to a receiver of", &self.endpoint, e)),
                 }
             }
-            set_sndbuf(fd.as_raw_fd(), self.sndbuf);
+            set_sndbuf(&socket, self.sndbuf);
             // SAFETY: Hello is plain repr(C) integers without padding; viewing it as bytes is sound.
             let bytes = unsafe {
                 std::slice::from_raw_parts(
@@ -255,8 +226,8 @@ impl SenderConns {
                 )
             };
             // A receiver that left at once is skipped.
-            if let Ok(true) = send_message(fd.as_raw_fd(), bytes) {
-                self.conns[k] = Some(fd);
+            if let Ok(true) = send_message(&socket, bytes) {
+                self.conns[k] = Some(socket);
             }
         }
         Ok(())
@@ -265,8 +236,8 @@ impl SenderConns {
     /// Forgets connections whose receiver hung up.
     fn prune(&mut self) {
         for slot in &mut self.conns {
-            if let Some(fd) = slot
-                && hung_up(fd.as_raw_fd())
+            if let Some(socket) = slot
+                && hung_up(socket)
             {
                 *slot = None;
             }
@@ -280,8 +251,8 @@ impl SenderConns {
 
 /// True when the peer of a connected socket has gone (and, for a
 /// receiving socket, `POLLIN` may still report queued data).
-fn hung_up(fd: RawFd) -> bool {
-    let mut p = libc::pollfd { fd, events: 0, revents: 0 };
+fn hung_up(socket: &Socket) -> bool {
+    let mut p = libc::pollfd { fd: socket.as_raw_fd(), events: 0, revents: 0 };
     // SAFETY: one valid pollfd, zero timeout.
     let rc = unsafe { libc::poll(&mut p, 1, 0) };
     rc > 0 && p.revents & (libc::POLLHUP | libc::POLLERR) != 0
@@ -395,21 +366,13 @@ impl Transport for UdsTransport {
         let slots = channel_settings(channel).max_subscribers;
         for k in 0..slots {
             let listener = new_socket(&endpoint)?;
-            let (addr, len) = abstract_addr(&slot_name(&endpoint, k))?;
-            // SAFETY: valid fd and address of the given length.
-            if unsafe { libc::bind(listener.as_raw_fd(), (&addr as *const libc::sockaddr_un).cast(), len) }
-                != 0
-            {
-                let e = errno();
+            if let Err(e) = listener.bind(&abstract_addr(&slot_name(&endpoint, k))?) {
                 if e.raw_os_error() == Some(libc::EADDRINUSE) {
                     continue;
                 }
                 return Err(IpcError::os(KIND, "bind a receiver of", &endpoint, e));
             }
-            // SAFETY: valid, bound fd.
-            if unsafe { libc::listen(listener.as_raw_fd(), 16) } != 0 {
-                return Err(IpcError::last_os(KIND, "listen on", &endpoint));
-            }
+            listener.listen(16).map_err(|e| IpcError::os(KIND, "listen on", &endpoint, e))?;
             return Ok(UdsReceiver {
                 registry: self.registry.clone(),
                 listener,
@@ -433,18 +396,10 @@ impl Transport for UdsTransport {
 /// What `SO_SNDBUF` a connection would get (on a throw-away socket pair):
 /// the largest message it can send.
 fn probe_sndbuf(endpoint: &str, wanted: usize) -> Result<usize, IpcError> {
-    let mut fds = [-1; 2];
-    // SAFETY: valid out-array of two descriptors.
-    if unsafe {
-        libc::socketpair(libc::AF_UNIX, libc::SOCK_SEQPACKET | libc::SOCK_CLOEXEC, 0, fds.as_mut_ptr())
-    } != 0
-    {
-        return Err(IpcError::last_os(KIND, "probe the send buffer for", endpoint));
-    }
-    // SAFETY: fresh descriptors we own.
-    let (a, _b) = unsafe { (OwnedFd::from_raw_fd(fds[0]), OwnedFd::from_raw_fd(fds[1])) };
+    let (a, _b) = Socket::pair(Domain::UNIX, Type::SEQPACKET, None)
+        .map_err(|e| IpcError::os(KIND, "probe the send buffer for", endpoint, e))?;
     // A message may be up to `SO_SNDBUF - 32` bytes.
-    Ok(set_sndbuf(a.as_raw_fd(), wanted).saturating_sub(32))
+    Ok(set_sndbuf(&a, wanted).saturating_sub(32))
 }
 
 /// Sending end of a Unix-socket channel: one connection per receiver.
@@ -478,8 +433,8 @@ impl<T: Payload> UdsSender<T> {
         };
         let mut delivered = 0;
         for slot in &mut conns.conns {
-            let Some(fd) = slot else { continue };
-            match send_message(fd.as_raw_fd(), bytes) {
+            let Some(socket) = slot else { continue };
+            match send_message(socket, bytes) {
                 Ok(true) => delivered += 1,
                 Ok(false) => self.dropped_full += 1,
                 Err(e) if is_disconnect(&e) => *slot = None,
@@ -526,7 +481,7 @@ impl<T: Payload> Sender<T> for UdsSender<T> {
 /// One accepted connection of a receiver.
 #[derive(Debug)]
 struct RecvConn {
-    fd: OwnedFd,
+    socket: Socket,
     /// The sender's hello was read and matched.
     greeted: bool,
 }
@@ -536,7 +491,7 @@ struct RecvConn {
 #[derive(Debug)]
 pub struct UdsReceiver<T: Payload> {
     registry: Arc<Registry>,
-    listener: OwnedFd,
+    listener: Socket,
     conns: Vec<RecvConn>,
     /// Connection to read first next time (round robin).
     next: usize,
@@ -559,39 +514,31 @@ impl<T: Payload> UdsReceiver<T> {
     fn accept_pending(&mut self) -> Result<(), IpcError> {
         self.last_accept_ns = now_ns();
         loop {
-            // SAFETY: valid listening fd; peer address not wanted.
-            let fd = unsafe {
-                libc::accept4(
-                    self.listener.as_raw_fd(),
-                    std::ptr::null_mut(),
-                    std::ptr::null_mut(),
-                    libc::SOCK_NONBLOCK | libc::SOCK_CLOEXEC,
-                )
-            };
-            if fd < 0 {
-                let e = errno();
-                match e.raw_os_error() {
+            let socket = match self.listener.accept() {
+                Ok((socket, _peer)) => socket,
+                Err(e) => match e.raw_os_error() {
                     Some(libc::EAGAIN) => return Ok(()),
                     Some(libc::EINTR) | Some(libc::ECONNABORTED) => continue,
                     _ => return Err(IpcError::os(KIND, "accept a sender on", &self.endpoint, e)),
-                }
-            }
-            // SAFETY: fresh descriptor we own.
-            let fd = unsafe { OwnedFd::from_raw_fd(fd) };
+                },
+            };
+            // One call more per connection (not per message): socket2's accept sets only close-on-exec.
+            socket
+                .set_nonblocking(true)
+                .map_err(|e| IpcError::os(KIND, "accept a sender on", &self.endpoint, e))?;
             if self.conns.len() >= MAX_RECEIVER_CONNS {
                 tracing::warn!(endpoint = %self.endpoint, "more than {MAX_RECEIVER_CONNS} senders; closing one");
                 continue;
             }
-            self.conns.push(RecvConn { fd, greeted: false });
+            self.conns.push(RecvConn { socket, greeted: false });
         }
     }
 
     /// Reads the hello (if not yet) or one message from connection `i`.
     fn read_conn(&mut self, i: usize) -> Result<Read, IpcError> {
-        let fd = self.conns[i].fd.as_raw_fd();
         if !self.conns[i].greeted {
             let mut hello = MaybeUninit::<Hello>::zeroed();
-            let n = match recv_message(fd, hello.as_mut_ptr().cast(), std::mem::size_of::<Hello>()) {
+            let n = match recv_message(&self.conns[i].socket, uninit_bytes(&mut hello)) {
                 Ok(None) => return Ok(Read::Nothing),
                 Ok(Some(0)) => return Ok(Read::Closed),
                 Ok(Some(n)) => n,
@@ -620,7 +567,7 @@ impl<T: Payload> UdsReceiver<T> {
             self.conns[i].greeted = true;
         }
         let size = std::mem::size_of::<T>();
-        match recv_message(fd, self.buf.as_mut_ptr().cast(), size) {
+        match recv_message(&self.conns[i].socket, uninit_bytes(&mut *self.buf)) {
             Ok(None) => Ok(Read::Nothing),
             Ok(Some(0)) => Ok(Read::Closed),
             Ok(Some(n)) if n == size => {
@@ -705,7 +652,7 @@ impl<T: Payload> Receiver<T> for UdsReceiver<T> {
                     continue;
                 }
             }
-            if self.conns[i].greeted && !hung_up(self.conns[i].fd.as_raw_fd()) {
+            if self.conns[i].greeted && !hung_up(&self.conns[i].socket) {
                 live += 1;
             }
             i += 1;
@@ -726,7 +673,7 @@ impl<T: Payload> Receiver<T> for UdsReceiver<T> {
         fds[0] = self.listener.as_raw_fd();
         let n = 1 + self.conns.len().min(MAX_RECEIVER_CONNS);
         for (slot, c) in fds[1..n].iter_mut().zip(&self.conns) {
-            *slot = c.fd.as_raw_fd();
+            *slot = c.socket.as_raw_fd();
         }
         let r = poll_fds(&fds[..n], wake_on_shutdown, timeout_ns)
             .map_err(|e| IpcError::os(KIND, "ppoll the sockets of", &self.endpoint, e))?;
@@ -757,10 +704,9 @@ mod tests {
 
     #[test]
     fn abstract_addresses_start_with_nul() {
-        let (addr, len) = abstract_addr("etcosim/r/state").unwrap();
-        assert_eq!(addr.sun_path[0], 0);
-        assert_eq!(addr.sun_path[1] as u8, b'e');
-        assert_eq!(len as usize, std::mem::offset_of!(libc::sockaddr_un, sun_path) + 1 + 15);
+        let addr = abstract_addr("etcosim/r/state").unwrap();
+        assert_eq!(addr.as_abstract_namespace(), Some(&b"etcosim/r/state"[..]));
+        assert_eq!(addr.len() as usize, std::mem::offset_of!(libc::sockaddr_un, sun_path) + 1 + 15);
         assert!(abstract_addr(&"x".repeat(200)).is_err());
     }
 }
