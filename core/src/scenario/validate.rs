@@ -1,0 +1,511 @@
+//! From the file's serde types to a checked [`Scenario`]: which fields apply
+//! to which kind, the defaults of omitted fields, and every range, each
+//! mistake one [`ScenarioError`] line naming the field, the value and what is
+//! allowed. [`check`] holds the cross-field constraints that command-line
+//! overrides must also meet.
+
+use super::schema::{self, DisturbanceFile, File, IcFile, Num, PlantFile, RuleFile, SECTIONS, TimingFile};
+use super::schema::{fmt_num, show};
+use super::{
+    DisturbanceSpec, Example, IcSpec, PaperKind, PaperParams, PlantSpec, RuleSpec, Scenario, ScenarioError,
+    Timing, builtin, limits,
+};
+use crate::plant::SectorNonlinearity;
+use crate::rule::PerturbationForm;
+use crate::{MAX_INPUT, MAX_STATE};
+use toml::{Table, Value};
+
+type Result<T> = std::result::Result<T, ScenarioError>;
+
+/// Fields of the top level.
+const TOP: [&str; 7] =
+    ["name", "description", "plant", "rule", "disturbance", "timing", "initial_conditions"];
+
+/// The fields of plant `model`, or `None` for a model that does not exist.
+fn plant_fields(model: &str) -> Option<&'static [&'static str]> {
+    Some(match model {
+        "example1" => &["model", "x0", "k", "c_bar"],
+        "example2" => &["model", "x0", "k", "c_bar", "h_a", "h_b"],
+        "example3" => &["model", "x0", "a", "b", "c_bar"],
+        "linear" => &["model", "x0", "A", "B", "K", "disturbance_gain", "disturbance_direction"],
+        _ => return None,
+    })
+}
+
+/// The fields of rule `kind` on `example` (`None`: a linear plant), or `None`
+/// for a kind that does not exist or does not apply.
+fn rule_fields(kind: &str, example: Option<Example>) -> Option<Vec<&'static str>> {
+    let mut f = vec!["kind"];
+    match kind {
+        "periodic" => f.push("period_s"),
+        "relative" => f.push("sigma"),
+        "static" | "continuous" | "discrete" => {
+            let example = example?;
+            f.extend(["c", "lambda", "form"]);
+            if example != Example::One {
+                f.push("l_f");
+            }
+            if example == Example::Two {
+                f.push("l_k");
+            }
+            match kind {
+                "continuous" => f.extend(["kappa", "zeta"]),
+                "discrete" => f.extend(["kappa_hat", "theta", "delta_s"]),
+                _ => {}
+            }
+        }
+        _ => return None,
+    }
+    Some(f)
+}
+
+/// The fields of disturbance `kind`.
+fn disturbance_fields(kind: &str) -> Option<&'static [&'static str]> {
+    Some(match kind {
+        "zero" => &["kind"],
+        "bound-sin" | "bound-cos" | "sin" => &["kind", "amplitude", "omega", "phase"],
+        "noise" => &["kind", "amplitude", "correlation_time_s", "seed"],
+        "pulse" => &["kind", "amplitude", "start_s", "width_s"],
+        _ => return None,
+    })
+}
+
+/// A string field as written, if it is one.
+fn raw_str<'a>(root: &'a Table, section: &str, key: &str) -> Option<&'a str> {
+    root.get(section)?.as_table()?.get(key)?.as_str()
+}
+
+fn example_of(model: &str) -> Option<Example> {
+    Some(match model {
+        "example1" => Example::One,
+        "example2" => Example::Two,
+        "example3" => Example::Three,
+        _ => return None,
+    })
+}
+
+/// The default rule kind for plant `model`.
+fn default_rule_kind(model: &str) -> &'static str {
+    if example_of(model).is_some() { "static" } else { "relative" }
+}
+
+/// The known fields of `section` as the file sets its kinds, with the context
+/// that names those kinds in an unknown-field message (`None`: a kind is itself wrong).
+fn known(root: &Table, section: &str) -> Option<(Vec<&'static str>, String)> {
+    let model = raw_str(root, "plant", "model").unwrap_or("example1");
+    Some(match section {
+        "" => (TOP.to_vec(), " at the top level".to_string()),
+        "plant" => (plant_fields(model)?.to_vec(), format!(" for plant model {model:?}")),
+        "rule" => {
+            let kind = raw_str(root, "rule", "kind").unwrap_or(default_rule_kind(model));
+            plant_fields(model)?;
+            (rule_fields(kind, example_of(model))?, format!(" for rule kind {kind:?} on {model}"))
+        }
+        "disturbance" => {
+            let kind = raw_str(root, "disturbance", "kind").unwrap_or("bound-cos");
+            (disturbance_fields(kind)?.to_vec(), format!(" for disturbance kind {kind:?}"))
+        }
+        "timing" => (vec!["rate_hz", "substeps", "duration_s", "realtime_factor"], String::new()),
+        "initial_conditions" => (vec!["count", "radius", "seed"], String::new()),
+        _ => return None,
+    })
+}
+
+/// Fails on the first field of `section` (`""`: the top level) that is not known there.
+fn only_known(root: &Table, section: &str) -> Result<()> {
+    let table = if section.is_empty() { Some(root) } else { root.get(section).and_then(Value::as_table) };
+    let (Some(table), Some((mut fields, context))) = (table, known(root, section)) else { return Ok(()) };
+    for (key, value) in table {
+        if !fields.contains(&key.as_str()) {
+            fields.sort_unstable();
+            let field = if section.is_empty() { key.clone() } else { format!("{section}.{key}") };
+            return fail(
+                field,
+                show(value),
+                format!("nothing: unknown field{context}; known fields: {}", fields.join(", ")),
+            );
+        }
+    }
+    Ok(())
+}
+
+/// Reads and checks the parsed document `root`.
+pub(crate) fn scenario(root: &Table, fallback_name: &str) -> Result<Scenario> {
+    // A section written as an array would otherwise be read as a struct's fields in order.
+    for s in SECTIONS {
+        if let Some(v) = root.get(s).filter(|v| !v.is_table()) {
+            return Err(ScenarioError::new(s, show(v), "a table ([section])"));
+        }
+    }
+    let file = schema::read(root).map_err(|e| {
+        // A field that is not one of its section's kind reads as unknown, whatever its type.
+        let section = match e.keys.as_slice() {
+            [_] => Some(""),
+            [s, k, ..] => {
+                known(root, s).filter(|(f, _)| e.unknown || !f.contains(&k.as_str())).map(|_| s.as_str())
+            }
+            _ => None,
+        };
+        match section.map(|s| only_known(root, s)) {
+            Some(Err(unknown)) => unknown,
+            _ => e.error,
+        }
+    })?;
+    only_known(root, "")?;
+    let File { name, description, plant, rule, disturbance, timing, initial_conditions } = file;
+    let (plant, x0) = plant_spec(root, plant)?;
+    let rule = rule_spec(root, rule, &plant)?;
+    let disturbance = disturbance_spec(root, disturbance)?;
+    let timing = timing_spec(timing);
+    let initial_conditions = ic_spec(root, initial_conditions)?;
+    let scenario = Scenario {
+        name: name.map_or_else(|| fallback_name.to_string(), |t| t.0),
+        description: description.map(|t| t.0).unwrap_or_default(),
+        plant,
+        x0,
+        rule,
+        disturbance,
+        timing,
+        initial_conditions,
+    };
+    check(&scenario)?;
+    Ok(scenario)
+}
+
+/// What a number may be: a test, and what it allows in words.
+struct Range {
+    ok: fn(f64) -> bool,
+    allowed: &'static str,
+}
+
+/// The range of number `key` in `section` of kind `kind`: a test and what it allows.
+/// Rule and timing numbers are checked on the whole scenario by [`check`].
+fn range(section: &str, kind: &str, key: &str) -> Option<Range> {
+    let r = |ok: fn(f64) -> bool, allowed| Some(Range { ok, allowed });
+    match (section, kind, key) {
+        ("plant", _, "k") => r(|v| v > 0.0, "a gain k > 0"),
+        ("plant", "example2", "c_bar") => r(|v| v > 0.0 && v < 0.2, "c_bar in (0, 0.2) (c0 = 5·c_bar < 1)"),
+        ("plant", _, "c_bar") => r(|v| v > 0.0 && v < 1.0, "c_bar in (0, 1)"),
+        ("plant", _, "a") => r(|v| v > 0.0, "a > 0"),
+        ("plant", _, "b") => r(|v| v > 0.25, "b > 1/4 (the paper's condition for Q)"),
+        ("plant", _, "disturbance_gain") => r(|v| v >= 0.0, "ĉ ≥ 0"),
+        ("disturbance", "sin" | "pulse", "amplitude") => r(|v| v.abs() <= 1e6, "|amplitude| ≤ 1e6"),
+        ("disturbance", _, "amplitude") => {
+            r(|v| (0.0..=1.0).contains(&v), "a fraction of the admissible bound γ3 in [0, 1]")
+        }
+        ("disturbance", _, "omega") => r(|v| v >= 0.0, "ω ≥ 0 rad/s"),
+        ("disturbance", _, "correlation_time_s") => r(|v| v >= 1e-6, "a knot spacing ≥ 1e-6 s"),
+        ("disturbance", _, "start_s") => r(|v| v >= 0.0, "a start time ≥ 0 s"),
+        ("disturbance", _, "width_s") => r(|v| v > 0.0, "a width > 0 s"),
+        ("initial_conditions", _, "radius") => r(|v| v > 0.0, "a radius ε > 0"),
+        _ => None,
+    }
+}
+
+/// Checks every number of `section` that has a [`range`].
+fn in_range(root: &Table, section: &str, kind: &str) -> Result<()> {
+    let Some(table) = root.get(section).and_then(Value::as_table) else { return Ok(()) };
+    for (key, value) in table {
+        let x = value.as_float().or(value.as_integer().map(|i| i as f64));
+        if let (Some(x), Some(Range { ok, allowed })) = (x, range(section, kind, key))
+            && !ok(x)
+        {
+            return Err(ScenarioError::new(format!("{section}.{key}"), fmt_num(x), allowed));
+        }
+    }
+    Ok(())
+}
+
+/// The value given, or the default.
+fn or(v: Option<Num>, default: f64) -> f64 {
+    v.map_or(default, |n| n.0)
+}
+
+fn fail<T>(field: impl Into<String>, value: impl Into<String>, allowed: impl Into<String>) -> Result<T> {
+    Err(ScenarioError::new(field, value, allowed))
+}
+
+fn kind_error(field: &str, kind: &str, allowed: &str) -> ScenarioError {
+    ScenarioError::new(field, format!("{kind:?}"), allowed)
+}
+
+fn plant_spec(root: &Table, mut p: PlantFile) -> Result<(PlantSpec, Vec<f64>)> {
+    let model = p.model.take().map_or_else(|| "example1".to_string(), |t| t.0);
+    if plant_fields(&model).is_none() {
+        let allowed = "one of \"example1\", \"example2\", \"example3\", \"linear\"";
+        return Err(kind_error("plant.model", &model, allowed));
+    }
+    only_known(root, "plant")?;
+    in_range(root, "plant", &model)?;
+    let plant = match example_of(&model).map(PlantSpec::paper) {
+        Some(PlantSpec::Example1 { k, c_bar }) => {
+            PlantSpec::Example1 { k: or(p.k, k), c_bar: or(p.c_bar, c_bar) }
+        }
+        Some(PlantSpec::Example2 { k, c_bar, h_a, h_b }) => {
+            let (h_a, h_b) = (or(p.h_a, h_a), or(p.h_b, h_b));
+            let h = SectorNonlinearity { a: h_a, b: h_b };
+            if h.c1() < 1.0 - 1e-12 || h.c2() > 2.0 + 1e-12 {
+                let sector = "h(r) = h_a·r + h_b·sin r in the paper's sector [1, 2], i.e. 1 ≤ h_a − |h_b| and h_a + |h_b| ≤ 2";
+                return fail("plant.h_b", fmt_num(h_b), format!("{sector} (h_a = {})", fmt_num(h_a)));
+            }
+            PlantSpec::Example2 { k: or(p.k, k), c_bar: or(p.c_bar, c_bar), h_a, h_b }
+        }
+        Some(PlantSpec::Example3 { a, b, c_bar }) => {
+            PlantSpec::Example3 { a: or(p.a, a), b: or(p.b, b), c_bar: or(p.c_bar, c_bar) }
+        }
+        _ => linear(&mut p)?,
+    };
+    let n = plant.n();
+    let x0 = match p.x0 {
+        Some(schema::Vector(v)) if v.len() != n => {
+            let allowed = format!("{n} entries (the state dimension of {})", plant.model());
+            return Err(ScenarioError::new("plant.x0", format!("{v:?}"), allowed));
+        }
+        Some(schema::Vector(v)) => v,
+        None => plant.default_x0().ok_or_else(|| {
+            ScenarioError::new("plant.x0", "(missing)", format!("{n} entries for a linear plant"))
+        })?,
+    };
+    Ok((plant, x0))
+}
+
+/// The dimensions of a linear plant: `A` n×n, `B` n×m, `K` m×n, a direction of n entries.
+fn linear(p: &mut PlantFile) -> Result<PlantSpec> {
+    let rows = |m: &[Vec<f64>], name: &str, want: usize, allowed: String| match m
+        .iter()
+        .position(|row| row.len() != want)
+    {
+        Some(i) => fail(format!("plant.{name}[{i}]"), format!("{} entries", m[i].len()), allowed),
+        None => Ok(()),
+    };
+    let given = |m: Option<schema::Matrix>, name: &str, what: &str| match m {
+        Some(m) => Ok(m.0),
+        None => fail(format!("plant.{name}"), "(missing)", what),
+    };
+    let a = given(p.a_matrix.take(), "A", "the n×n matrix A of a linear plant")?;
+    let n = a.len();
+    if n == 0 || n > MAX_STATE {
+        return fail("plant.A", format!("{n} rows"), format!("between 1 and {MAX_STATE} rows"));
+    }
+    rows(&a, "A", n, format!("{n} entries (A must be square)"))?;
+    let b = given(p.b_matrix.take(), "B", "the n×m matrix B of a linear plant")?;
+    if b.len() != n {
+        return fail("plant.B", format!("{} rows", b.len()), format!("{n} rows (A is {n}×{n})"));
+    }
+    let m = b[0].len();
+    if m == 0 || m > MAX_INPUT {
+        return fail("plant.B[0]", format!("{m} entries"), format!("between 1 and {MAX_INPUT} inputs"));
+    }
+    rows(&b, "B", m, format!("{m} entries (as B[0])"))?;
+    let k = given(p.k_matrix.take(), "K", "the m×n gain K of u = K·x")?;
+    if k.len() != m {
+        return fail("plant.K", format!("{} rows", k.len()), format!("{m} rows (B has {m} columns)"));
+    }
+    rows(&k, "K", n, format!("{n} entries (A is {n}×{n})"))?;
+    let disturbance_direction = match &p.disturbance_direction {
+        Some(schema::Vector(d)) if d.len() != n => {
+            return fail("plant.disturbance_direction", format!("{d:?}"), format!("{n} entries"));
+        }
+        Some(schema::Vector(d)) if d.iter().all(|v| *v == 0.0) => {
+            return fail("plant.disturbance_direction", format!("{d:?}"), "a non-zero vector");
+        }
+        Some(schema::Vector(d)) => d.clone(),
+        None => vec![1.0; n],
+    };
+    Ok(PlantSpec::Linear { a, b, k, disturbance_gain: or(p.disturbance_gain, 0.0), disturbance_direction })
+}
+
+fn rule_spec(root: &Table, r: RuleFile, plant: &PlantSpec) -> Result<RuleSpec> {
+    let kind = r.kind.map_or_else(|| default_rule_kind(plant.model()).to_string(), |t| t.0);
+    if rule_fields(&kind, Some(Example::One)).is_none() {
+        let allowed = "one of \"periodic\", \"relative\", \"static\", \"continuous\", \"discrete\"";
+        return Err(kind_error("rule.kind", &kind, allowed));
+    }
+    if rule_fields(&kind, plant.example()).is_none() {
+        let allowed = "\"periodic\" or \"relative\" for a linear plant (the paper's rules are instantiated for examples 1–3)";
+        return Err(kind_error("rule.kind", &kind, allowed));
+    }
+    only_known(root, "rule")?;
+    // The ranges of the rule's numbers are checked in `check`.
+    Ok(match kind.as_str() {
+        "periodic" => RuleSpec::Periodic { period_s: or(r.period_s, builtin::default_period(plant)) },
+        "relative" => RuleSpec::Relative { sigma: or(r.sigma, builtin::default_sigma(plant)) },
+        paper => {
+            let kind = PaperKind::ALL.into_iter().find(|k| k.name() == paper).expect("a kind of rule_fields");
+            let d = plant.paper_params().expect("rule_fields admits paper rules on examples only");
+            let form = match r.form.as_ref().map(|t| t.0.as_str()) {
+                None => d.form,
+                Some("additive") => PerturbationForm::Additive,
+                Some("lyapunov") => PerturbationForm::Lyapunov,
+                Some(other) => return Err(kind_error("rule.form", other, "\"additive\" or \"lyapunov\"")),
+            };
+            let params = PaperParams {
+                c: or(r.c, d.c),
+                lambda: or(r.lambda, d.lambda),
+                form,
+                l_f: or(r.l_f, d.l_f),
+                l_k: or(r.l_k, d.l_k),
+                kappa: or(r.kappa, d.kappa),
+                zeta: or(r.zeta, d.zeta),
+                kappa_hat: or(r.kappa_hat, d.kappa_hat),
+                theta: or(r.theta, d.theta),
+                delta_s: or(r.delta_s, d.delta_s),
+            };
+            RuleSpec::Paper { kind, params }
+        }
+    })
+}
+
+fn disturbance_spec(root: &Table, d: DisturbanceFile) -> Result<DisturbanceSpec> {
+    let kind = d.kind.map_or_else(|| "bound-cos".to_string(), |t| t.0);
+    let Some(default) = DisturbanceSpec::default_of(&kind) else {
+        let allowed = "one of \"zero\", \"bound-sin\", \"bound-cos\", \"noise\", \"sin\", \"pulse\"";
+        return Err(kind_error("disturbance.kind", &kind, allowed));
+    };
+    only_known(root, "disturbance")?;
+    in_range(root, "disturbance", &kind)?;
+    let (amplitude, omega, phase) = (|a| or(d.amplitude, a), |w| or(d.omega, w), |p| or(d.phase, p));
+    Ok(match default {
+        DisturbanceSpec::Zero => DisturbanceSpec::Zero,
+        DisturbanceSpec::BoundSin { amplitude: a, omega: w, phase: p } => {
+            DisturbanceSpec::BoundSin { amplitude: amplitude(a), omega: omega(w), phase: phase(p) }
+        }
+        DisturbanceSpec::BoundCos { amplitude: a, omega: w, phase: p } => {
+            DisturbanceSpec::BoundCos { amplitude: amplitude(a), omega: omega(w), phase: phase(p) }
+        }
+        DisturbanceSpec::Noise { amplitude: a, correlation_time_s: t, seed } => DisturbanceSpec::Noise {
+            amplitude: amplitude(a),
+            correlation_time_s: or(d.correlation_time_s, t),
+            seed: d.seed.map_or(seed, |s| s.0 as u64),
+        },
+        DisturbanceSpec::Sin { amplitude: a, omega: w, phase: p } => {
+            DisturbanceSpec::Sin { amplitude: amplitude(a), omega: omega(w), phase: phase(p) }
+        }
+        DisturbanceSpec::Pulse { amplitude: a, start_s, width_s } => DisturbanceSpec::Pulse {
+            amplitude: amplitude(a),
+            start_s: or(d.start_s, start_s),
+            width_s: or(d.width_s, width_s),
+        },
+    })
+}
+
+/// The tick grid (its ranges are checked in `check`, as flags can change it).
+fn timing_spec(t: TimingFile) -> Timing {
+    let d = Timing::default();
+    Timing {
+        rate_hz: or(t.rate_hz, d.rate_hz),
+        substeps: t.substeps.map_or(d.substeps, |s| s.0 as u32),
+        duration_s: or(t.duration_s, d.duration_s),
+        realtime_factor: or(t.realtime_factor, d.realtime_factor),
+    }
+}
+
+fn ic_spec(root: &Table, ic: IcFile) -> Result<IcSpec> {
+    in_range(root, "initial_conditions", "")?;
+    let d = IcSpec::default();
+    Ok(IcSpec {
+        count: ic.count.map_or(d.count, |c| c.0 as usize),
+        radius: or(ic.radius, d.radius),
+        seed: ic.seed.map_or(d.seed, |s| s.0 as u64),
+    })
+}
+
+/// Checks `field = x` is in `(0, max]`: `what in (0, max]unit` is allowed.
+fn up_to(field: &str, x: f64, max: f64, what: &str, unit: &str) -> Result<()> {
+    if x.is_finite() && x > 0.0 && x <= max {
+        Ok(())
+    } else {
+        fail(field, fmt_num(x), format!("{what} in (0, {max}]{unit}"))
+    }
+}
+
+/// Checks a tick rate given as `field` (a command-line flag or a file field).
+pub(crate) fn rate(field: &str, hz: f64) -> Result<()> {
+    up_to(field, hz, limits::MAX_RATE_HZ, "a rate", " Hz")
+}
+
+/// Checks a duration given as `field`.
+pub(crate) fn duration(field: &str, s: f64) -> Result<()> {
+    up_to(field, s, limits::MAX_DURATION_S, "a duration", " s")
+}
+
+/// Checks a real-time factor given as `field`.
+pub(crate) fn realtime_factor(field: &str, f: f64) -> Result<()> {
+    up_to(field, f, limits::MAX_REALTIME_FACTOR, "a factor", "")
+}
+
+/// The cross-field constraints of a whole scenario (also after command-line overrides).
+pub(crate) fn check(s: &Scenario) -> Result<()> {
+    let t = &s.timing;
+    rate("timing.rate_hz", t.rate_hz)?;
+    duration("timing.duration_s", t.duration_s)?;
+    if t.duration_s * t.rate_hz < 1.0 {
+        return fail(
+            "timing.duration_s",
+            fmt_num(t.duration_s),
+            format!("at least one tick (≥ {} s at {} Hz)", 1.0 / t.rate_hz, fmt_num(t.rate_hz)),
+        );
+    }
+    if t.duration_s * t.rate_hz > 1e10 {
+        return fail("timing.duration_s", fmt_num(t.duration_s), "at most 1e10 ticks (duration × rate)");
+    }
+    realtime_factor("timing.realtime_factor", t.realtime_factor)?;
+    check_rule(&s.plant, &s.rule)?;
+    if s.x0.len() != s.plant.n() {
+        return fail(
+            "plant.x0",
+            format!("{:?}", s.x0),
+            format!("{} entries (the plant's state dimension)", s.plant.n()),
+        );
+    }
+    Ok(())
+}
+
+fn check_rule(plant: &PlantSpec, rule: &RuleSpec) -> Result<()> {
+    let above = |field: &str, v: f64, ok: bool, allowed: &str| {
+        if ok { Ok(()) } else { fail(field, fmt_num(v), allowed) }
+    };
+    let (kind, p) = match rule {
+        RuleSpec::Periodic { period_s } => {
+            return above("rule.period_s", *period_s, *period_s > 0.0, "a period > 0 s");
+        }
+        RuleSpec::Relative { sigma } => return above("rule.sigma", *sigma, *sigma > 0.0, "σ > 0"),
+        RuleSpec::Paper { kind, params } => (kind, params),
+    };
+    let (hi, why) = match plant {
+        PlantSpec::Example1 { c_bar, .. } => (1.0 - c_bar, " (c + c_bar < 1 for example1)"),
+        PlantSpec::Example2 { c_bar, .. } => {
+            (1.0 - 5.0 * c_bar, " (c < 1 − c0 with c0 = 5·c_bar for example2)")
+        }
+        PlantSpec::Example3 { c_bar, .. } => (1.0 - c_bar, " (c < 1 − c_bar for example3)"),
+        PlantSpec::Linear { .. } => {
+            return fail(
+                "rule.kind",
+                format!("{:?}", kind.name()),
+                "periodic or relative for a linear plant (the paper's rules are instantiated for examples 1–3)",
+            );
+        }
+    };
+    above("rule.c", p.c, p.c > 0.0 && p.c < hi, &format!("c in (0, {}){why}", fmt_num_short(hi)))?;
+    above("rule.lambda", p.lambda, p.lambda > 0.0, "λ > 0")?;
+    above("rule.l_f", p.l_f, p.l_f > 0.0, "L_f > 0")?;
+    above("rule.l_k", p.l_k, p.l_k > 0.0, "L_k > 0")?;
+    match kind {
+        PaperKind::Static => Ok(()),
+        PaperKind::Continuous => {
+            above("rule.kappa", p.kappa, p.kappa >= 0.0, "κ ≥ 0")?;
+            above("rule.zeta", p.zeta, p.zeta > 0.0, "ζ > 0 (1/s)")
+        }
+        PaperKind::Discrete => {
+            above("rule.kappa_hat", p.kappa_hat, p.kappa_hat >= 0.0, "κ̂ ≥ 0")?;
+            above("rule.theta", p.theta, p.theta > 0.0, "θ > 0")?;
+            above("rule.delta_s", p.delta_s, p.delta_s > 0.0, "Δ > 0 s")
+        }
+    }
+}
+
+fn fmt_num_short(x: f64) -> String {
+    let s = format!("{x:.6}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    s.to_string()
+}
