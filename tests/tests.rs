@@ -10,4 +10,5 @@ mod faults;
 mod leftovers;
 mod lockstep;
 mod realtime;
+mod report_keys;
 mod soak;
