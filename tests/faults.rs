@@ -1,8 +1,7 @@
 //! Faults: a killed process, an interrupted launcher, concurrent runs, a
 //! stale run left by a crashed launcher, a diverging plant, bad input.
 
-use crate::util::{Run, assert_success, etcosim, read_json};
-use std::path::Path;
+use crate::util::{Run, assert_success, diverging_scenario, etcosim, read_json};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -270,17 +269,6 @@ fn a_stale_run_left_by_a_crashed_launcher_is_cleaned_up_by_the_next_start() {
     assert_success(&out, "the next run");
     let left = stale.leftovers();
     assert!(left.is_empty(), "the next start left the stale run's files: {left:?}");
-}
-
-fn diverging_scenario(dir: &Path) -> std::path::PathBuf {
-    let path = dir.join("diverge.toml");
-    std::fs::write(
-        &path,
-        "name = \"diverge\"\n[plant]\nmodel = \"linear\"\nA = [[500.0]]\nB = [[1.0]]\nK = [[0.0]]\nx0 = [1.0]\n\
-         [rule]\nkind = \"relative\"\nsigma = 0.1\n[disturbance]\nkind = \"zero\"\n[timing]\nduration_s = 3.0\n",
-    )
-    .unwrap();
-    path
 }
 
 #[test]

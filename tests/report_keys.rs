@@ -4,7 +4,7 @@
 //! (one path per line, `a.b` for a key inside an object, `a.[]` for the
 //! elements of an array) and each case here re-runs the command that made one.
 
-use crate::util::{Run, etcosim, read_json};
+use crate::util::{Run, diverging_scenario, etcosim, read_json};
 use serde_json::Value;
 use std::collections::BTreeSet;
 use std::path::Path;
@@ -57,17 +57,6 @@ fn assert_same_keys(case: &str, dir: &Path) {
         lost.is_empty() && new.is_empty(),
         "{case}: keys no longer written {lost:?}, keys not written before {new:?}"
     );
-}
-
-fn diverging_scenario(dir: &Path) -> std::path::PathBuf {
-    let path = dir.join("diverge.toml");
-    std::fs::write(
-        &path,
-        "name = \"diverge\"\n[plant]\nmodel = \"linear\"\nA = [[500.0]]\nB = [[1.0]]\nK = [[0.0]]\nx0 = [1.0]\n\
-         [rule]\nkind = \"relative\"\nsigma = 0.1\n[disturbance]\nkind = \"zero\"\n[timing]\nduration_s = 3.0\n",
-    )
-    .unwrap();
-    path
 }
 
 /// Runs `etcosim sim <args> --no-plots --out DIR` and compares its keys.

@@ -82,3 +82,15 @@ pub fn leading_columns(path: &Path, cols: usize) -> Vec<String> {
         .map(|l| l.split(',').take(cols).collect::<Vec<_>>().join(","))
         .collect()
 }
+
+/// Writes a scenario whose linear plant diverges (A = 500, no feedback) to `dir`.
+pub fn diverging_scenario(dir: &Path) -> std::path::PathBuf {
+    let path = dir.join("diverge.toml");
+    std::fs::write(
+        &path,
+        "name = \"diverge\"\n[plant]\nmodel = \"linear\"\nA = [[500.0]]\nB = [[1.0]]\nK = [[0.0]]\nx0 = [1.0]\n\
+         [rule]\nkind = \"relative\"\nsigma = 0.1\n[disturbance]\nkind = \"zero\"\n[timing]\nduration_s = 3.0\n",
+    )
+    .unwrap();
+    path
+}
