@@ -37,7 +37,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, anyhow, bail};
 use etcosim::cmd::run::{RunArgs, launch};
-use etcosim_core::report::LatencySummary;
+use etcosim_core::report::{LatencySummary, Processes};
 use etcosim_core::wire::StateSample;
 use etcosim_ipc::clock::{now_ns, sleep_until_ns};
 use etcosim_ipc::{LocalTransport, RunId, TransportKind};
@@ -641,37 +641,28 @@ fn run_processes(spec: &LoopSpec, run_id: &RunId, scratch: &Path, dir: &Path) ->
         ticks: r.ticks,
         overruns: r.overruns,
         events: r.events.count as u64,
-        lost: r.messages.values().map(|m| m.lost).sum(),
+        lost: r.lost_total(),
         failed: r.error.clone(),
-        wall_s: r.extra.get("wall_s").and_then(Value::as_f64).unwrap_or(0.0),
+        wall_s: r.wall_s.unwrap_or(0.0),
         ..LoopOutcome::default()
     };
-    if let Some(procs) = r.extra.get("processes").and_then(Value::as_object) {
-        for (role, p) in procs {
-            let cpu = p["cpu_percent"].as_f64().unwrap_or(0.0);
-            o.cpu_percent += cpu;
-            // Peak of the sampled resident set: the report's max_rss_kib is
-            // getrusage's ru_maxrss, which a child inherits from the process
-            // that forked it (here this benchmark) until its exec.
-            let sampled = p["rss_samples_kib"]
-                .as_array()
-                .into_iter()
-                .flatten()
-                .filter_map(|s| s[1].as_u64())
-                .chain(p["rss_kib"].as_u64())
-                .max();
-            o.processes.insert(
-                role.clone(),
-                json!({
-                    "cpu_percent": crate::results::round3(cpu),
-                    "cpu_s": p["cpu_s"],
-                    "rss_kib": sampled,
-                    "ru_maxrss_kib": p["max_rss_kib"],
-                }),
-            );
-            for w in p["warnings"].as_array().into_iter().flatten() {
-                o.warnings.push(format!("{role}: {}", w.as_str().unwrap_or_default()));
-            }
+    for (role, p) in r.processes.iter().flat_map(Processes::iter) {
+        o.cpu_percent += p.cpu_percent;
+        // Peak of the sampled resident set: the report's max_rss_kib is
+        // getrusage's ru_maxrss, which a child inherits from the process
+        // that forked it (here this benchmark) until its exec.
+        let sampled = p.rss_samples_kib.iter().map(|s| s.1).chain(p.rss_kib).max();
+        o.processes.insert(
+            role.to_string(),
+            json!({
+                "cpu_percent": crate::results::round3(p.cpu_percent),
+                "cpu_s": p.cpu_s,
+                "rss_kib": sampled,
+                "ru_maxrss_kib": p.max_rss_kib,
+            }),
+        );
+        for w in &p.warnings {
+            o.warnings.push(format!("{role}: {w}"));
         }
     }
     Ok(o)

@@ -10,16 +10,19 @@ use crate::launcher::Gap;
 use crate::output;
 use anyhow::{Context, Result};
 use etcosim_core::metrics::interval_stats;
-use etcosim_core::report::{LatencySummary, MessageCounts, Report};
+use etcosim_core::report::{
+    ActuationDelay, GapRecord, LatencySummary, MessageCounts, PerChannel, PerHop, ProcessSummary, Processes,
+    Report,
+};
 use etcosim_runtime::latency::{LatencyHistogram, SmallCounts};
 use etcosim_runtime::live::{Counter, LiveCounters, LiveSnapshot};
 use etcosim_runtime::part::{ChannelCounts, ProcessPart, read_parts};
 use etcosim_runtime::records::parse_vector;
-use serde_json::json;
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
 
-/// Hops whose latency is reported, with the role that measures each.
+/// Hops whose latency is reported (as named in [`etcosim_core::report::HOPS`]),
+/// with the role that measures each.
 pub const HOPS: [(&str, &str); 4] = [
     ("plant_to_detector", "detector"),
     ("detector_to_controller", "controller"),
@@ -317,10 +320,8 @@ pub fn fill_report(
     report.overruns = parts.counter("plant", "overruns");
     let times: Vec<f64> = rows.iter().map(|r| r.t).collect();
     report.events = interval_stats(&times, f64::MAX).into();
-    for (hop, _) in HOPS {
-        let s = hists.get(hop).map(LatencyHistogram::summary).unwrap_or_default();
-        report.latency_ns.insert(hop.to_string(), s);
-    }
+    report.latency_ns =
+        Some(PerHop::from_fn(|hop| hists.get(hop).map(LatencyHistogram::summary).unwrap_or_default()));
     let mut delays = SmallCounts::new();
     for p in parts.of("plant") {
         if let Some(b) = p.vectors.get("actuation_delay_ticks") {
@@ -328,15 +329,17 @@ pub fn fill_report(
             delays.add(&SmallCounts::from_buckets(&b));
         }
     }
-    let mut ad = BTreeMap::new();
-    ad.insert("count".to_string(), delays.len() as f64);
-    ad.insert("p50".to_string(), delays.quantile(0.5) as f64);
-    ad.insert("p99".to_string(), delays.quantile(0.99) as f64);
-    ad.insert("max".to_string(), delays.max() as f64);
-    report.actuation_delay_ticks = Some(ad);
-    report.messages.insert("state".into(), parts.channel("state", "plant", "detector"));
-    report.messages.insert("event".into(), parts.channel("event", "detector", "controller"));
-    report.messages.insert("control".into(), parts.channel("control", "controller", "plant"));
+    report.actuation_delay_ticks = Some(ActuationDelay {
+        count: delays.len() as f64,
+        p50: delays.quantile(0.5) as f64,
+        p99: delays.quantile(0.99) as f64,
+        max: delays.max() as f64,
+    });
+    report.messages = Some(PerChannel {
+        state: parts.channel("state", "plant", "detector"),
+        event: parts.channel("event", "detector", "controller"),
+        control: parts.channel("control", "controller", "plant"),
+    });
     if let Some(x) = plant.and_then(|p| p.vectors.get("x_end")) {
         report.x_end = x.clone();
     }
@@ -344,20 +347,18 @@ pub fn fill_report(
     // process death explains (what a dead process missed is not a gap here).
     let seq_gaps =
         |role: &str, channel: &str| -> u64 { parts.of(role).map(|p| p.channel(channel).gaps).sum() };
-    report.extra.insert(
-        "sequence_gaps".into(),
-        json!({"state": seq_gaps("detector", "state"), "event": seq_gaps("controller", "event"), "control": seq_gaps("plant", "control")}),
-    );
-    let lateness = hists.get("timer_lateness").map(LatencyHistogram::summary).unwrap_or_default();
-    report.extra.insert("timer_lateness_ns".into(), json!(lateness));
-    report.extra.insert("stale_ticks".into(), json!(parts.counter("plant", "stale_ticks")));
+    report.sequence_gaps = Some(PerChannel {
+        state: seq_gaps("detector", "state"),
+        event: seq_gaps("controller", "event"),
+        control: seq_gaps("plant", "control"),
+    });
+    report.timer_lateness_ns =
+        Some(hists.get("timer_lateness").map(LatencyHistogram::summary).unwrap_or_default());
+    report.stale_ticks = Some(parts.counter("plant", "stale_ticks"));
     // Received by a replacement detector while it started, but not evaluated.
-    report.extra.insert(
-        "states_skipped_on_restart".into(),
-        json!(parts.counter("detector", "states_skipped_on_restart")),
-    );
-    report.extra.insert("wall_s".into(), json!(wall_s));
-    let mut procs = serde_json::Map::new();
+    report.states_skipped_on_restart = Some(parts.counter("detector", "states_skipped_on_restart"));
+    report.wall_s = Some(wall_s);
+    let mut procs = Processes::default();
     for role in ["plant", "detector", "controller"] {
         let ps: Vec<&ProcessPart> = parts.of(role).collect();
         if ps.is_empty() {
@@ -365,34 +366,32 @@ pub fn fill_report(
         }
         let cpu: f64 = ps.iter().map(|p| p.usage.cpu_s()).sum();
         let alive_s: f64 = ps.iter().map(|p| p.stopped_ns.saturating_sub(p.started_ns) as f64 * 1e-9).sum();
-        let max_rss = ps.iter().map(|p| p.usage.max_rss_kib).max().unwrap_or(0);
-        let warnings: Vec<&String> = ps
-            .iter()
-            .flat_map(|p| p.notes.iter().map(|(_, n)| n))
-            .filter(|n| n.starts_with("warning:"))
-            .collect();
-        let rss: Vec<(f64, u64)> = ps.iter().flat_map(|p| p.rss_samples.iter().copied()).collect();
-        procs.insert(
-            role.to_string(),
-            json!({
-                "pids": ps.iter().map(|p| p.pid).collect::<Vec<_>>(),
-                "incarnations": ps.len(),
-                "status": ps.last().map(|p| p.status.clone()),
-                "error": ps.iter().find_map(|p| p.error.clone()),
-                "cpu_s": cpu,
-                "cpu_percent": if wall_s > 0.0 { 100.0 * cpu / wall_s } else { 0.0 },
-                "loop_s": alive_s,
-                "max_rss_kib": max_rss,
-                "rss_kib": ps.last().map(|p| p.usage.rss_kib),
-                "rss_samples_kib": rss,
-                "warnings": warnings,
-            }),
-        );
+        let summary = ProcessSummary {
+            pids: ps.iter().map(|p| p.pid).collect(),
+            incarnations: ps.len(),
+            status: ps.last().map(|p| p.status.clone()),
+            error: ps.iter().find_map(|p| p.error.clone()),
+            cpu_s: cpu,
+            cpu_percent: if wall_s > 0.0 { 100.0 * cpu / wall_s } else { 0.0 },
+            loop_s: alive_s,
+            max_rss_kib: ps.iter().map(|p| p.usage.max_rss_kib).max().unwrap_or(0),
+            rss_kib: ps.last().map(|p| p.usage.rss_kib),
+            rss_samples_kib: ps.iter().flat_map(|p| p.rss_samples.iter().copied()).collect(),
+            warnings: ps
+                .iter()
+                .flat_map(|p| p.notes.iter().map(|(_, n)| n))
+                .filter(|n| n.starts_with("warning:"))
+                .cloned()
+                .collect(),
+        };
+        if let Some(slot) = procs.slot(role) {
+            *slot = Some(summary);
+        }
     }
-    report.extra.insert("processes".into(), serde_json::Value::Object(procs));
+    report.processes = Some(procs);
     if !gaps.is_empty() {
         let start = parts.of("plant").map(|p| p.started_ns).filter(|t| *t > 0).min().unwrap_or(0);
-        let list: Vec<_> = gaps
+        let list = gaps
             .iter()
             .map(|g| {
                 // The gap closes when the replacement's loop started (it had
@@ -402,37 +401,22 @@ pub fn fill_report(
                     .find(|p| p.incarnation == g.incarnation + 1)
                     .map(|p| p.started_ns)
                     .filter(|t| *t > g.noticed_ns);
-                json!({
-                    "process": g.role.name(),
-                    "incarnation": g.incarnation,
-                    "cause": g.cause,
-                    "at_s": g.noticed_ns.saturating_sub(start) as f64 * 1e-9,
-                    "restarted": g.restarted_ns.is_some(),
-                    "recovered": back.is_some(),
-                    "duration_s": back.map(|b| (b - g.noticed_ns) as f64 * 1e-9),
-                })
+                GapRecord {
+                    process: g.role.name().to_string(),
+                    incarnation: g.incarnation,
+                    cause: g.cause.clone(),
+                    at_s: g.noticed_ns.saturating_sub(start) as f64 * 1e-9,
+                    restarted: g.restarted_ns.is_some(),
+                    recovered: back.is_some(),
+                    duration_s: back.map(|b| (b - g.noticed_ns) as f64 * 1e-9),
+                }
             })
             .collect();
-        report.extra.insert("gaps".into(), json!(list));
+        report.gaps = Some(list);
     }
     if !parts.unreadable.is_empty() {
-        report.extra.insert("unreadable_parts".into(), json!(parts.unreadable));
+        report.unreadable_parts = Some(parts.unreadable.clone());
     }
-}
-
-/// Whether every channel's accounting shows zero losses.
-pub fn lossless(report: &Report) -> bool {
-    report.messages.values().all(|m| m.lost == 0)
-}
-
-/// Messages missing from the middle of a live stream (sequence gaps), that
-/// is, lost while no process was down.
-pub fn lost_outside_gaps(report: &Report) -> u64 {
-    report
-        .extra
-        .get("sequence_gaps")
-        .and_then(|g| g.as_object())
-        .map_or(0, |g| g.values().filter_map(|v| v.as_u64()).sum())
 }
 
 /// A latency summary in µs for printing.

@@ -17,7 +17,7 @@ use crate::metrics::{IntervalStats, L2Check, interval_stats, l2_certificate};
 use crate::rng::Xoshiro256;
 use crate::scenario::Scenario;
 use rayon::prelude::*;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// `count` initial states uniform in the `n`-ball of radius `radius`, seeded.
 pub fn uniform_ball(n: usize, count: usize, radius: f64, seed: u64) -> Vec<State> {
@@ -108,7 +108,7 @@ pub fn sweep_grid(
 }
 
 /// The runs of a sweep up to one horizon.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct HorizonSummary {
     /// Horizon, s: events at `t < horizon` count.
     pub horizon_s: f64,
@@ -140,7 +140,7 @@ pub struct HorizonSummary {
 }
 
 /// A whole sweep, as `etcosim sim --monte-carlo` reports it.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SweepSummary {
     /// Initial conditions run.
     pub initial_conditions: usize,

@@ -6,8 +6,8 @@
 
 use crate::closed_loop::{EventRecord, TrajectoryPoint};
 use crate::metrics::{IntervalStats, L2Check};
+use crate::montecarlo::SweepSummary;
 use serde::{Deserialize, Serialize};
-use std::collections::BTreeMap;
 use std::io::{self, Write};
 
 /// Inter-event statistics as written in the report.
@@ -119,8 +119,212 @@ pub struct Divergence {
     pub t: f64,
 }
 
-/// `report.json`.
+/// One value per channel of the loop (`state`, `event`, `control`).
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PerChannel<T> {
+    /// Controller → plant.
+    pub control: T,
+    /// Detector → controller.
+    pub event: T,
+    /// Plant → detector.
+    pub state: T,
+}
+
+impl<T> PerChannel<T> {
+    /// The channels by name, in the loop's order.
+    pub fn iter(&self) -> [(&'static str, &T); 3] {
+        [("state", &self.state), ("event", &self.event), ("control", &self.control)]
+    }
+}
+
+/// One value per latency hop of the loop.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PerHop<T> {
+    /// Controller publishes → plant takes the update.
+    pub controller_to_plant: T,
+    /// Detector publishes → controller takes the event.
+    pub detector_to_controller: T,
+    /// Plant publishes a state → plant takes the control it caused.
+    #[serde(rename = "loop")]
+    pub loop_: T,
+    /// Plant publishes → detector takes the state.
+    pub plant_to_detector: T,
+}
+
+/// The names of the latency hops, in the loop's order (as [`PerHop::iter`] yields them).
+pub const HOPS: [&str; 4] = ["plant_to_detector", "detector_to_controller", "controller_to_plant", "loop"];
+
+impl<T> PerHop<T> {
+    /// The hops by name, in the loop's order.
+    pub fn iter(&self) -> [(&'static str, &T); 4] {
+        [
+            (HOPS[0], &self.plant_to_detector),
+            (HOPS[1], &self.detector_to_controller),
+            (HOPS[2], &self.controller_to_plant),
+            (HOPS[3], &self.loop_),
+        ]
+    }
+
+    /// Builds one from a function of the hop's name.
+    pub fn from_fn(mut f: impl FnMut(&'static str) -> T) -> Self {
+        PerHop {
+            plant_to_detector: f(HOPS[0]),
+            detector_to_controller: f(HOPS[1]),
+            controller_to_plant: f(HOPS[2]),
+            loop_: f(HOPS[3]),
+        }
+    }
+}
+
+/// Ticks between a state sample and the application of its control.
+/// (Written as floats, as they always were.)
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ActuationDelay {
+    /// Updates applied.
+    pub count: f64,
+    /// Largest delay.
+    pub max: f64,
+    /// Median delay.
+    pub p50: f64,
+    /// 99th percentile.
+    pub p99: f64,
+}
+
+/// Samples and inter-event times of `sim` up to one horizon.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct HorizonEvents {
+    /// The horizon in s.
+    pub horizon_s: f64,
+    /// Mean inter-event interval before it, in s.
+    pub mean_interval_s: Option<f64>,
+    /// Smallest inter-event interval before it, in s.
+    pub min_interval_s: Option<f64>,
+    /// Events before it, including `t_0`.
+    pub samples: u64,
+}
+
+/// A time a process was out of the loop (dead, then maybe restarted).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct GapRecord {
+    /// When the launcher noticed the death, s after the plant started.
+    pub at_s: f64,
+    /// How it died.
+    pub cause: String,
+    /// Until its replacement's loop started, s (if it did).
+    pub duration_s: Option<f64>,
+    /// The incarnation that died.
+    pub incarnation: u32,
+    /// `plant`, `detector` or `controller`.
+    pub process: String,
+    /// Whether a replacement came back into the loop.
+    pub recovered: bool,
+    /// Whether a replacement was started.
+    pub restarted: bool,
+}
+
+/// One process of a run over all its incarnations.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ProcessSummary {
+    /// CPU time as % of the run's wall-clock time.
+    pub cpu_percent: f64,
+    /// CPU time (user + system), s.
+    pub cpu_s: f64,
+    /// The first error any incarnation reported.
+    pub error: Option<String>,
+    /// Incarnations (1 + restarts).
+    pub incarnations: usize,
+    /// Time the incarnations were alive, s.
+    pub loop_s: f64,
+    /// Largest peak resident set of an incarnation, KiB.
+    pub max_rss_kib: u64,
+    /// Pid of each incarnation (0: recovered from its live file).
+    pub pids: Vec<u32>,
+    /// Resident set of the last incarnation at its end, KiB.
+    pub rss_kib: Option<u64>,
+    /// `(s since start, KiB)` samples of the resident set.
+    pub rss_samples_kib: Vec<(f64, u64)>,
+    /// Status of the last incarnation.
+    pub status: Option<String>,
+    /// Warnings the incarnations noted (`warning: …`).
+    pub warnings: Vec<String>,
+}
+
+/// The processes of a run, those that wrote (or left) a part.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Processes {
+    /// The controller.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub controller: Option<ProcessSummary>,
+    /// The detector.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub detector: Option<ProcessSummary>,
+    /// The plant.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub plant: Option<ProcessSummary>,
+}
+
+impl Processes {
+    /// The slot of a role by name (`plant`, `detector`, `controller`).
+    pub fn slot(&mut self, role: &str) -> Option<&mut Option<ProcessSummary>> {
+        match role {
+            "controller" => Some(&mut self.controller),
+            "detector" => Some(&mut self.detector),
+            "plant" => Some(&mut self.plant),
+            _ => None,
+        }
+    }
+
+    /// The processes present, by role name, in alphabetical order.
+    pub fn iter(&self) -> impl Iterator<Item = (&'static str, &ProcessSummary)> {
+        [("controller", &self.controller), ("detector", &self.detector), ("plant", &self.plant)]
+            .into_iter()
+            .filter_map(|(r, p)| p.as_ref().map(|p| (r, p)))
+    }
+}
+
+/// How the launcher set a process run up (as given on its command line).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct LauncherSetup {
+    /// CPUs available to the launcher.
+    pub cpus: usize,
+    /// Whether idle CPUs were kept polling (`--idle-poll` granted).
+    pub idle_poll: bool,
+    /// Why `--idle-poll` was not granted.
+    pub idle_poll_warning: Option<String>,
+    /// `--pin`.
+    pub pin: Option<String>,
+    /// `--restart`: `never` or `onfailure`.
+    pub restart: String,
+    /// `--rt-priority`.
+    pub rt_priority: Option<i32>,
+    /// `--transport`.
+    pub transport: String,
+    /// `--wait`.
+    pub wait: String,
+}
+
+/// How a process run was set up.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum Setup {
+    /// By `etcosim run` (or `soak`).
+    Launcher(LauncherSetup),
+    /// By hand, merged by `etcosim report`.
+    ByHand {
+        /// `by hand`.
+        launched: String,
+    },
+}
+
+fn is_false(b: &bool) -> bool {
+    !*b
+}
+
+/// `report.json`: every key any mode writes. A key a mode does not have is
+/// left out, so the fields of process runs and of `sim` are `Option`s.
+/// Fields are in the order the keys have always been written in.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct Report {
     /// etcosim version that wrote it.
     pub etcosim_version: String,
@@ -129,7 +333,7 @@ pub struct Report {
     /// `ok`, or `failed` with `error` set.
     pub status: String,
     /// Why the run failed.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
     /// Scenario name.
     pub scenario: String,
@@ -140,14 +344,14 @@ pub struct Report {
     /// Disturbance kind.
     pub disturbance: String,
     /// Run id (process runs).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub run_id: Option<String>,
     /// Tick rate in Hz.
     pub rate_hz: f64,
     /// Requested duration in s.
     pub duration_s: f64,
     /// Real-time factor (process runs).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub realtime_factor: Option<f64>,
     /// Ticks executed.
     pub ticks: u64,
@@ -156,33 +360,90 @@ pub struct Report {
     /// Event statistics.
     pub events: EventsSummary,
     /// The ideal `sim` reference (process runs).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub ideal: Option<Ideal>,
     /// Initial state.
     pub x0: Vec<f64>,
     /// Final state.
     pub x_end: Vec<f64>,
     /// L2-gain check, for the paper's example plants.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub l2: Option<L2Summary>,
     /// The paper's lower bound on inter-event times (linear plant, relative rule).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub tau_bound_s: Option<f64>,
     /// Where the state diverged, if it did.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub diverged: Option<Divergence>,
     /// Latency percentiles per hop (process runs).
-    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
-    pub latency_ns: BTreeMap<String, LatencySummary>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub latency_ns: Option<PerHop<LatencySummary>>,
     /// Ticks between a state sample and the application of its control (process runs).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub actuation_delay_ticks: Option<BTreeMap<String, f64>>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub actuation_delay_ticks: Option<ActuationDelay>,
     /// Message accounting per channel (process runs).
-    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
-    pub messages: BTreeMap<String, MessageCounts>,
-    /// Everything else a mode adds (timer lateness, CPU, memory, gaps…).
-    #[serde(default, flatten)]
-    pub extra: BTreeMap<String, serde_json::Value>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub messages: Option<PerChannel<MessageCounts>>,
+    /// Samples and inter-event times per horizon (`sim`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub events_by_horizon: Option<Vec<HorizonEvents>>,
+    /// The times a process was out of the loop (process runs that had any).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gaps: Option<Vec<GapRecord>>,
+    /// Files of the run left in /dev/shm or /tmp/iceoryx2 after clean-up (process runs).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub leftover_files: Option<Vec<String>>,
+    /// Whether events were localised inside their tick (`sim --localize`).
+    #[serde(skip_serializing_if = "is_false")]
+    pub localized: bool,
+    /// Why the report lacks the plant's part.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub missing_parts: Option<String>,
+    /// The Monte Carlo sweep (`sim --monte-carlo`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub monte_carlo: Option<SweepSummary>,
+    /// CPU, memory and status per process (process runs).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub processes: Option<Processes>,
+    /// Sequence-number gaps per channel: messages lost while no process was down (process runs).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub sequence_gaps: Option<PerChannel<u64>>,
+    /// How the run was set up (process runs).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub setup: Option<Setup>,
+    /// Ticks the plant computed with a control older than it should be (process runs).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stale_ticks: Option<u64>,
+    /// States a replacement detector received while it started, not evaluated (process runs).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub states_skipped_on_restart: Option<u64>,
+    /// How late the plant's timer woke it, ns (process runs).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub timer_lateness_ns: Option<LatencySummary>,
+    /// Part files that could not be read (process runs that had any).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub unreadable_parts: Option<Vec<String>>,
+    /// Wall-clock length of the run, s (process runs).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub wall_s: Option<f64>,
+}
+
+impl Report {
+    /// Whether every channel's accounting shows zero losses.
+    pub fn lossless(&self) -> bool {
+        self.messages.iter().flat_map(PerChannel::iter).all(|(_, m)| m.lost == 0)
+    }
+
+    /// Messages lost over all channels.
+    pub fn lost_total(&self) -> u64 {
+        self.messages.iter().flat_map(PerChannel::iter).map(|(_, m)| m.lost).sum()
+    }
+
+    /// Messages missing from the middle of a live stream (sequence gaps),
+    /// that is, lost while no process was down.
+    pub fn lost_outside_gaps(&self) -> u64 {
+        self.sequence_gaps.iter().flat_map(PerChannel::iter).map(|(_, n)| *n).sum()
+    }
 }
 
 /// Writes the header of `events.csv`: `index,tick,t,x0,…,x{n-1},u0,…,u{m-1}`
@@ -272,4 +533,63 @@ pub fn write_trajectory<W: Write>(
         write_trajectory_row(w, pt, n, m, p, q)?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn keys(r: &Report) -> Vec<String> {
+        let v = serde_json::to_value(r).unwrap();
+        v.as_object().unwrap().keys().cloned().collect()
+    }
+
+    #[test]
+    fn absent_fields_write_no_key_and_present_ones_their_contract_name() {
+        let sim = Report::default();
+        let k = keys(&sim);
+        for absent in ["error", "run_id", "latency_ns", "messages", "gaps", "localized", "setup", "wall_s"] {
+            assert!(!k.contains(&absent.to_string()), "{absent} written by a default report: {k:?}");
+        }
+        let r = Report {
+            localized: true,
+            missing_parts: Some("the plant wrote no part of the report".into()),
+            unreadable_parts: Some(vec!["plant-0.part".into()]),
+            setup: Some(Setup::ByHand { launched: "by hand".into() }),
+            latency_ns: Some(PerHop::default()),
+            ..Report::default()
+        };
+        let v = serde_json::to_value(&r).unwrap();
+        assert_eq!(v["localized"], true);
+        assert_eq!(v["missing_parts"], "the plant wrote no part of the report");
+        assert_eq!(v["unreadable_parts"][0], "plant-0.part");
+        assert_eq!(v["setup"]["launched"], "by hand");
+        let hops: Vec<&String> = v["latency_ns"].as_object().unwrap().keys().collect();
+        assert_eq!(hops, ["controller_to_plant", "detector_to_controller", "loop", "plant_to_detector"]);
+    }
+
+    #[test]
+    fn a_report_reads_back_as_written() {
+        let r = Report {
+            mode: "realtime".into(),
+            messages: Some(PerChannel {
+                state: MessageCounts { sent: 5, received: 4, lost: 1 },
+                ..PerChannel::default()
+            }),
+            sequence_gaps: Some(PerChannel { event: 2, ..PerChannel::default() }),
+            setup: Some(Setup::Launcher(LauncherSetup {
+                cpus: 2,
+                wait: "block".into(),
+                ..Default::default()
+            })),
+            gaps: Some(vec![GapRecord { process: "detector".into(), recovered: true, ..Default::default() }]),
+            processes: Some(Processes { plant: Some(ProcessSummary::default()), ..Processes::default() }),
+            ..Report::default()
+        };
+        let text = serde_json::to_string(&r).unwrap();
+        let back: Report = serde_json::from_str(&text).unwrap();
+        assert_eq!(back, r);
+        assert!(!r.lossless());
+        assert_eq!((r.lost_total(), r.lost_outside_gaps()), (1, 2));
+    }
 }

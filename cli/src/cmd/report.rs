@@ -8,6 +8,7 @@ use crate::merge::Parts;
 use crate::{CmdResult, Failure, bad_input};
 use anyhow::anyhow;
 use clap::Args;
+use etcosim_core::report::Setup;
 use etcosim_core::scenario::Scenario;
 use etcosim_ipc::RunId;
 use etcosim_runtime::config::Role;
@@ -65,7 +66,7 @@ pub fn run(args: ReportArgs) -> CmdResult {
     let how = Assembly {
         mode: &mode,
         plots: !args.no_plots,
-        setup: serde_json::json!({"launched": "by hand"}),
+        setup: Setup::ByHand { launched: "by hand".into() },
         wall_s,
     };
     let report = assemble(&scenario, &how, &run_id, &args.dir, &ending, &[])?;

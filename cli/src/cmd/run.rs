@@ -9,12 +9,11 @@ use crate::{CmdResult, Failure, bad_input};
 use anyhow::{Context, anyhow};
 use clap::Args;
 use etcosim_core::metrics::interval_stats;
-use etcosim_core::report::{Ideal, Report};
+use etcosim_core::report::{Ideal, LauncherSetup, PerChannel, PerHop, Report, Setup};
 use etcosim_core::scenario::Scenario;
 use etcosim_ipc::RunId;
 use etcosim_runtime::config::{Mode, ProcessArgs};
 use etcosim_runtime::duration::{Seconds, parse_duration};
-use serde_json::json;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -175,15 +174,15 @@ pub fn launch(args: &RunArgs, on_poll: &mut dyn FnMut(&mut Supervisor)) -> Resul
     let idle_poll = poll_idle.is_some();
     drop(poll_idle);
 
-    let setup = json!({
-        "transport": args.transport,
-        "wait": args.wait,
-        "idle_poll": idle_poll,
-        "idle_poll_warning": idle_warning,
-        "pin": args.pin,
-        "rt_priority": args.rt_priority,
-        "restart": format!("{:?}", args.restart).to_lowercase(),
-        "cpus": std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
+    let setup = Setup::Launcher(LauncherSetup {
+        transport: args.transport.clone(),
+        wait: args.wait.clone(),
+        idle_poll,
+        idle_poll_warning: idle_warning,
+        pin: args.pin.clone(),
+        rt_priority: args.rt_priority,
+        restart: format!("{:?}", args.restart).to_lowercase(),
+        cpus: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
     });
     let how = Assembly { mode: args.mode.name(), plots: !args.no_plots, setup, wall_s };
     let report = assemble(&scenario, &how, &run_id, &dir, &ending, &sup.gaps)?;
@@ -242,7 +241,7 @@ pub struct Assembly<'a> {
     /// Whether to write plots.
     pub plots: bool,
     /// The run's set-up (transport, wait, pinning…), as given.
-    pub setup: serde_json::Value,
+    pub setup: Setup,
     /// Wall-clock length of the run in s.
     pub wall_s: f64,
 }
@@ -280,7 +279,7 @@ pub fn assemble(
     let ideal = simulate(scenario, false, false);
     let ideal_times: Vec<f64> = ideal.events.iter().map(|e| e.event.t).collect();
     report.ideal = Some(Ideal { events: interval_stats(&ideal_times, f64::MAX).into() });
-    report.extra.insert("setup".into(), how.setup.clone());
+    report.setup = Some(how.setup.clone());
 
     let error = match ending {
         Ending::Completed => parts.plant().filter(|p| p.status != "ok").and_then(|p| p.error.clone()),
@@ -296,7 +295,7 @@ pub fn assemble(
         Ending::Interrupted { signal } => Some(format!("interrupted by signal {signal}")),
     };
     if parts.plant().is_none() {
-        report.extra.insert("missing_parts".into(), json!("the plant wrote no part of the report"));
+        report.missing_parts = Some("the plant wrote no part of the report".into());
     }
     if let Some(e) = &error {
         report.status = "failed".into();
@@ -307,7 +306,7 @@ pub fn assemble(
     let _ = etcosim_ipc::cleanup::remove_run(run_id);
     let left: Vec<String> =
         etcosim_ipc::cleanup::leftover_files(Some(run_id)).iter().map(|p| p.display().to_string()).collect();
-    report.extra.insert("leftover_files".into(), json!(left));
+    report.leftover_files = Some(left);
 
     output::write_json(&dir.join("report.json"), &report)?;
     if how.plots {
@@ -348,81 +347,62 @@ pub fn print_summary(r: &Report, dir: &Path) {
         "  {:<24} {:>8} {:>9} {:>9} {:>9} {:>10}",
         "latency (µs)", "count", "p50", "p99", "p99.9", "max"
     );
-    for (hop, _) in merge::HOPS {
-        if let Some(s) = r.latency_ns.get(hop) {
-            println!("{}", merge::summary_row(hop, s));
-        }
+    for (hop, s) in r.latency_ns.iter().flat_map(PerHop::iter) {
+        println!("{}", merge::summary_row(hop, s));
     }
-    if let Some(v) = r.extra.get("timer_lateness_ns")
-        && let Ok(s) = serde_json::from_value::<etcosim_core::report::LatencySummary>(v.clone())
+    if let Some(s) = &r.timer_lateness_ns
         && s.count > 0
     {
-        println!("{}", merge::summary_row("timer lateness", &s));
+        println!("{}", merge::summary_row("timer lateness", s));
     }
     if let Some(a) = &r.actuation_delay_ticks {
-        println!(
-            "actuation delay: p50 {} ticks, max {} ticks",
-            a.get("p50").copied().unwrap_or(0.0),
-            a.get("max").copied().unwrap_or(0.0)
-        );
+        println!("actuation delay: p50 {} ticks, max {} ticks", a.p50, a.max);
     }
     let pct = if r.ticks > 0 { 100.0 * r.overruns as f64 / r.ticks as f64 } else { 0.0 };
     println!("overruns: {} of {} ticks ({pct:.2} %)", r.overruns, r.ticks);
-    let msgs: Vec<String> = ["state", "event", "control"]
+    let msgs: Vec<String> = r
+        .messages
         .iter()
-        .filter_map(|c| {
-            r.messages.get(*c).map(|m| format!("{c} {}/{} ({} lost)", m.received, m.sent, m.lost))
-        })
+        .flat_map(PerChannel::iter)
+        .map(|(c, m)| format!("{c} {}/{} ({} lost)", m.received, m.sent, m.lost))
         .collect();
-    let outside = merge::lost_outside_gaps(r);
-    let note = if merge::lossless(r) {
+    let note = if r.lossless() {
         ""
-    } else if outside == 0 && r.extra.contains_key("gaps") {
+    } else if r.lost_outside_gaps() == 0 && r.gaps.is_some() {
         "  (all within the recorded gaps below)"
     } else {
         "  ← LOSSES"
     };
     println!("messages received/sent: {}{note}", msgs.join(", "));
-    if let Some(procs) = r.extra.get("processes").and_then(|p| p.as_object()) {
+    if let Some(procs) = &r.processes {
         let line: Vec<String> = procs
             .iter()
             .map(|(role, p)| {
-                format!(
-                    "{role} {:.1} % CPU, {:.1} MB",
-                    p["cpu_percent"].as_f64().unwrap_or(0.0),
-                    p["max_rss_kib"].as_f64().unwrap_or(0.0) / 1024.0
-                )
+                format!("{role} {:.1} % CPU, {:.1} MB", p.cpu_percent, p.max_rss_kib as f64 / 1024.0)
             })
             .collect();
-        let idle = if r.extra.get("setup").is_some_and(|s| s["idle_poll"] == true) {
+        let idle = if matches!(&r.setup, Some(Setup::Launcher(s)) if s.idle_poll) {
             " (idle CPUs polling: --idle-poll)"
         } else {
             ""
         };
         println!("processes: {}{idle}", line.join("; "));
-        for (role, p) in procs {
-            for w in p["warnings"].as_array().into_iter().flatten() {
-                println!("{role}: {}", w.as_str().unwrap_or_default());
+        for (role, p) in procs.iter() {
+            for w in &p.warnings {
+                println!("{role}: {w}");
             }
         }
     }
-    if let Some(gaps) = r.extra.get("gaps").and_then(|g| g.as_array()) {
-        for g in gaps {
-            // A process that was not restarted has no end to its gap.
-            let after = match (g["restarted"].as_bool(), g["duration_s"].as_f64()) {
-                (Some(true), Some(d)) => format!("down {d:.3} s, restarted"),
-                (Some(true), None) => "restarted, not back in the loop before the end".to_string(),
-                _ => "not restarted".to_string(),
-            };
-            println!(
-                "gap: {} {} at {:.2} s, {after}",
-                g["process"].as_str().unwrap_or("?"),
-                g["cause"].as_str().unwrap_or(""),
-                g["at_s"].as_f64().unwrap_or(0.0),
-            );
-        }
+    for g in r.gaps.iter().flatten() {
+        // A process that was not restarted has no end to its gap.
+        let after = match (g.restarted, g.duration_s) {
+            (true, Some(d)) => format!("down {d:.3} s, restarted"),
+            (true, None) => "restarted, not back in the loop before the end".to_string(),
+            _ => "not restarted".to_string(),
+        };
+        println!("gap: {} {} at {:.2} s, {after}", g.process, g.cause, g.at_s);
     }
-    if let Some(left) = r.extra.get("leftover_files").and_then(|l| l.as_array())
+    if let Some(left) = &r.leftover_files
         && !left.is_empty()
     {
         println!("leftover iceoryx2 files: {}", left.len());

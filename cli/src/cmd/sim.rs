@@ -8,7 +8,7 @@ use etcosim_core::closed_loop::{GridOptions, SimOutcome, simulate_grid};
 use etcosim_core::metrics::{L2Check, interval_stats, l2_certificate, tau_bound};
 use etcosim_core::montecarlo::{SweepSummary, summarise, sweep_grid, uniform_ball};
 
-use etcosim_core::report::{Divergence, L2Summary, Report};
+use etcosim_core::report::{Divergence, HorizonEvents, L2Summary, Report};
 use etcosim_core::scenario::{DEFAULT_SCENARIO, Scenario};
 use etcosim_runtime::duration::{Seconds, parse_duration};
 use std::path::{Path, PathBuf};
@@ -169,13 +169,16 @@ pub fn run(args: SimArgs) -> CmdResult {
         .iter()
         .map(|h| {
             let st = interval_stats(&times, *h + 1e-9 * h.max(1.0));
-            serde_json::json!({"horizon_s": h, "samples": st.count, "min_interval_s": st.min_interval, "mean_interval_s": st.mean_interval})
+            HorizonEvents {
+                horizon_s: *h,
+                samples: st.count as u64,
+                min_interval_s: st.min_interval,
+                mean_interval_s: st.mean_interval,
+            }
         })
         .collect();
-    report.extra.insert("events_by_horizon".into(), serde_json::Value::Array(by_horizon));
-    if args.localize {
-        report.extra.insert("localized".into(), serde_json::Value::Bool(true));
-    }
+    report.events_by_horizon = Some(by_horizon);
+    report.localized = args.localize;
     // The folder first: a bad --out is reported before a long sweep, not after it.
     let dir = output::run_dir(args.out.as_deref(), &s.name, "sim")?;
     // What an earlier run left here (figures this one may not draw, parts of
@@ -185,9 +188,7 @@ pub fn run(args: SimArgs) -> CmdResult {
         Some((m, mins)) => (Some(m), mins),
         None => (None, Vec::new()),
     };
-    if let Some(m) = &sweep {
-        report.extra.insert("monte_carlo".into(), serde_json::to_value(m)?);
-    }
+    report.monte_carlo = sweep;
     if let Some(tick) = out.diverged_at {
         let t = tick as f64 * s.timing.h();
         report.status = "failed".into();
@@ -195,7 +196,7 @@ pub fn run(args: SimArgs) -> CmdResult {
         report.diverged = Some(Divergence { tick, t });
     }
     write_run_folder(&dir, &s, &out, &report, !args.no_plots)?;
-    if let (Some(m), false) = (&sweep, args.no_plots) {
+    if let (Some(m), false) = (&report.monte_carlo, args.no_plots) {
         let horizon = m.horizons.last().map_or(s.timing.duration_s, |h| h.horizon_s);
         crate::cmd::plots::monte_carlo_plot(&dir, &s, &sweep_minima, horizon)?;
     }
@@ -204,7 +205,7 @@ pub fn run(args: SimArgs) -> CmdResult {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         print_summary(&report);
-        if let Some(m) = &sweep {
+        if let Some(m) = &report.monte_carlo {
             print_sweep(m, report.l2.as_ref().is_some_and(|l| l.guaranteed), report.tau_bound_s);
         }
         println!("wrote {}", dir.display());

@@ -22,7 +22,6 @@
 
 use crate::cmd::run::{RunArgs, launch, print_summary};
 use crate::launcher::Supervisor;
-use crate::merge::lost_outside_gaps;
 use crate::output::{self, progress};
 use crate::{CmdResult, Failure, bad_input};
 use anyhow::anyhow;
@@ -420,15 +419,11 @@ fn judge(
     hlog: &[HlogInterval],
 ) -> Value {
     let mut reasons: Vec<String> = Vec::new();
-    let gaps: Vec<Value> = r.extra.get("gaps").and_then(|g| g.as_array()).cloned().unwrap_or_default();
+    let gaps = r.gaps.as_deref().unwrap_or_default();
     // Every kill is matched by a recovered gap of that process and incarnation.
     let mut unrecovered = Vec::new();
     for k in kills {
-        let ok = gaps.iter().any(|g| {
-            g["process"] == k.role
-                && g["incarnation"].as_u64() == Some(k.incarnation as u64)
-                && g["recovered"] == true
-        });
+        let ok = gaps.iter().any(|g| g.process == k.role && g.incarnation == k.incarnation && g.recovered);
         if !ok {
             unrecovered.push(format!("{} (pid {}) killed at {:.1} s", k.role, k.pid, k.at_s));
         }
@@ -436,8 +431,8 @@ fn judge(
     if !unrecovered.is_empty() {
         reasons.push(format!("not recovered: {}", unrecovered.join("; ")));
     }
-    let lost_total: u64 = r.messages.values().map(|m| m.lost).sum();
-    let outside = lost_outside_gaps(r);
+    let lost_total = r.lost_total();
+    let outside = r.lost_outside_gaps();
     if outside > 0 {
         reasons.push(format!("{outside} messages lost outside any recorded gap"));
     }
@@ -459,8 +454,8 @@ fn judge(
         "duration_s": r.duration_s,
         "ticks": r.ticks,
         "overruns": r.overruns,
-        "stale_ticks": r.extra.get("stale_ticks"),
-        "states_skipped_on_restart": r.extra.get("states_skipped_on_restart"),
+        "stale_ticks": r.stale_ticks,
+        "states_skipped_on_restart": r.states_skipped_on_restart,
         "kills": kills.iter().map(|k| json!({"at_s": k.at_s, "process": k.role, "pid": k.pid, "incarnation": k.incarnation})).collect::<Vec<_>>(),
         "gaps": gaps,
         "messages": r.messages,
