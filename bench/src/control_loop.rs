@@ -1,7 +1,7 @@
 //! Part 2, `loop`: the real plant → detector → controller → plant loop.
 //!
 //! - **iceoryx2** and **Unix sockets**: the three processes exactly as
-//!   `etcosim run` starts them ([`etcosim::cmd::run::launch`]; this binary
+//!   `etcosim run` starts them ([`etcosim_launch::run::launch`]; this binary
 //!   answers the launcher's `__role` re-execution), with `--transport
 //!   iceoryx2|uds`;
 //! - **crossbeam**: the same three process libraries
@@ -36,11 +36,11 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, anyhow, bail};
-use etcosim::cmd::run::{RunArgs, launch};
 use etcosim_core::report::{LatencySummary, Processes};
 use etcosim_core::wire::StateSample;
 use etcosim_ipc::clock::{now_ns, sleep_until_ns};
 use etcosim_ipc::{LocalTransport, RunId, TransportKind};
+use etcosim_launch::run::{RunArgs, launch};
 use etcosim_runtime::config::{Role, prepare};
 use etcosim_runtime::latency::LatencyHistogram;
 use etcosim_runtime::part::{ProcessPart, read_parts};
@@ -582,10 +582,10 @@ pub fn measure(spec: &LoopSpec, scratch: &Path) -> Vec<Row> {
 }
 
 /// Unwraps the launcher's failure into an error.
-fn failure(f: etcosim::Failure) -> anyhow::Error {
+fn failure(f: etcosim_launch::Failure) -> anyhow::Error {
     match f {
-        etcosim::Failure::BadInput(e) => e.context("the launcher rejected the arguments"),
-        etcosim::Failure::RunFailed(e) => e,
+        etcosim_launch::Failure::BadInput(e) => e.context("the launcher rejected the arguments"),
+        etcosim_launch::Failure::RunFailed(e) => e,
     }
 }
 

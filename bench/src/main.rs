@@ -62,8 +62,8 @@ use crate::results::{Part, Row, fill_ratios};
 
 fn main() -> ExitCode {
     // The loop's launcher re-executes this binary as each of its processes.
-    if std::env::args().nth(1).as_deref() == Some("__role") {
-        return etcosim::main_with(etcosim::Cli::parse());
+    if let Some(code) = etcosim_launch::role::main_if_role() {
+        return code;
     }
     let cli = Cli::try_parse().unwrap_or_else(|e| e.exit());
     match cli.command {
@@ -140,7 +140,7 @@ fn run_parts(o: &Options, parts: &[Part]) -> Result<ExitCode> {
         }
     };
     let started = Instant::now();
-    let started_at = etcosim::output::timestamp();
+    let started_at = etcosim_launch::output::timestamp();
     let names: Vec<&str> = parts.iter().map(|p| p.name()).collect();
     let mut text = format!(
         "etcosim bench {}{} — {}\n{}\n",

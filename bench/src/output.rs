@@ -17,13 +17,12 @@
 //! it measured, and first removes the `.hgrm`, `.hlog` and plot files an
 //! earlier invocation left, so the folder always describes one run.
 
-use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::{SystemTime, UNIX_EPOCH};
 
 use anyhow::{Context, Result};
 use etcosim_runtime::latency::LatencyHistogram;
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 use serde_json::{Value, json};
 
 use crate::results::{BenchTransport, Row};
@@ -98,17 +97,7 @@ impl IntervalLog {
 
 /// A progress bar on stderr; hidden when stderr is not a terminal.
 pub fn progress(len: u64, what: &str) -> ProgressBar {
-    if !std::io::stderr().is_terminal() {
-        return ProgressBar::hidden();
-    }
-    let bar = ProgressBar::new(len);
-    bar.set_style(
-        ProgressStyle::with_template("{prefix:>8} [{bar:30}] {pos}/{len} {msg}")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
-    );
-    bar.set_prefix(what.to_string());
-    bar
+    etcosim_launch::output::progress(len, what, false)
 }
 
 /// The output folder.
@@ -156,7 +145,7 @@ impl OutputDir {
     }
 
     fn write(&self, rel: &str, bytes: &[u8]) -> Result<()> {
-        etcosim::output::write_atomic(&self.root.join(rel), bytes)
+        etcosim_launch::output::write_atomic(&self.root.join(rel), bytes)
             .with_context(|| format!("writing {}", self.root.join(rel).display()))
     }
 

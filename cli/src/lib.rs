@@ -1,8 +1,9 @@
 //! # etcosim (library)
 //!
-//! The `etcosim` command as a library, so the benchmarks can launch the very
-//! same three-process loop: [`cmd::run::launch`] starts, supervises and
-//! reports a run, and [`cmd::role::run`] is what each re-executed child runs.
+//! The `etcosim` command: its sub-commands parse their flags and print; a
+//! process run itself (supervisor, merging, the run folder) is
+//! [`etcosim_launch`]'s, which the benchmarks use too. [`cmd::role::run`] is
+//! what each re-executed child runs.
 //!
 //! Exit codes: 0 success, 1 the run failed, 2 bad input.
 
@@ -11,9 +12,10 @@
 #![allow(rustdoc::invalid_html_tags, rustdoc::broken_intra_doc_links)]
 
 pub mod cmd;
-pub mod launcher;
-pub mod merge;
 pub mod output;
+pub mod summary;
+
+pub use etcosim_launch::{Failure, bad_input};
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -28,7 +30,7 @@ pub struct Cli {
 #[derive(Subcommand, Debug)]
 enum Command {
     /// Run the loop as three processes (plant, detector, controller) over iceoryx2 and write a report.
-    Run(cmd::run::RunArgs),
+    Run(etcosim_launch::run::RunArgs),
     /// Run a scenario in-process on the tick grid and write a run folder.
     Sim(cmd::sim::SimArgs),
     /// Reproduce the paper's Tables 1–4 (Monte Carlo over initial conditions, all cores).
@@ -46,28 +48,8 @@ enum Command {
     Role(cmd::role::RoleArgs),
 }
 
-/// How a command failed, which decides the exit code.
-#[derive(Debug)]
-pub enum Failure {
-    /// The user's input was wrong (exit 2).
-    BadInput(anyhow::Error),
-    /// The run itself failed (exit 1).
-    RunFailed(anyhow::Error),
-}
-
-impl<E: Into<anyhow::Error>> From<E> for Failure {
-    fn from(e: E) -> Self {
-        Failure::RunFailed(e.into())
-    }
-}
-
 /// Result of a command.
 pub type CmdResult = Result<(), Failure>;
-
-/// Marks an error as bad input (exit code 2).
-pub fn bad_input(e: impl Into<anyhow::Error>) -> Failure {
-    Failure::BadInput(e.into())
-}
 
 /// Runs the command line `cli` and returns the process exit code.
 pub fn main_with(cli: Cli) -> ExitCode {

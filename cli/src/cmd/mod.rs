@@ -1,7 +1,8 @@
 //! One module per sub-command.
 
 pub mod check;
-pub mod plots;
+/// The figures (the launch library's, which writes them into run folders).
+pub use etcosim_launch::plots;
 pub mod report;
 pub mod reproduce;
 pub mod role;

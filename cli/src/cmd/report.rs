@@ -2,15 +2,16 @@
 //! by hand (plant-proc, detector-proc and controller-proc with the same run
 //! id and `--out DIR`) into the same report `etcosim run` writes.
 
-use crate::cmd::run::{Assembly, assemble, print_summary};
-use crate::launcher::Ending;
-use crate::merge::Parts;
+use crate::summary::print_run;
 use crate::{CmdResult, Failure, bad_input};
 use anyhow::anyhow;
 use clap::Args;
 use etcosim_core::report::Setup;
 use etcosim_core::scenario::Scenario;
 use etcosim_ipc::RunId;
+use etcosim_launch::merge::Parts;
+use etcosim_launch::run::{Assembly, assemble};
+use etcosim_launch::supervisor::Ending;
 use etcosim_runtime::config::Role;
 use std::path::PathBuf;
 
@@ -73,7 +74,7 @@ pub fn run(args: ReportArgs) -> CmdResult {
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
-        print_summary(&report, &args.dir);
+        print_run(&report, &args.dir);
     }
     match &report.error {
         None => Ok(()),

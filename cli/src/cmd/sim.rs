@@ -4,12 +4,13 @@ use crate::output::{self, fmt_s, progress};
 use crate::{CmdResult, Failure, bad_input};
 use anyhow::anyhow;
 use clap::Args;
-use etcosim_core::closed_loop::{GridOptions, SimOutcome, simulate_grid};
-use etcosim_core::metrics::{L2Check, interval_stats, l2_certificate, tau_bound};
+use etcosim_core::closed_loop::SimOutcome;
+use etcosim_core::metrics::interval_stats;
 use etcosim_core::montecarlo::{SweepSummary, summarise, sweep_grid, uniform_ball};
-
-use etcosim_core::report::{Divergence, HorizonEvents, L2Summary, Report};
-use etcosim_core::scenario::{DEFAULT_SCENARIO, Scenario};
+use etcosim_core::report::{Divergence, HorizonEvents, Report};
+use etcosim_core::scenario::Scenario;
+use etcosim_launch::plots;
+use etcosim_launch::report::{add_l2, base_report, grid_options, load_scenario, simulate};
 use etcosim_runtime::duration::{Seconds, parse_duration};
 use std::path::{Path, PathBuf};
 
@@ -56,40 +57,6 @@ pub struct SimArgs {
     pub seed: Option<u64>,
 }
 
-/// Loads a scenario by name or path and applies `--duration` / `--rate`.
-pub fn load_scenario(
-    name: Option<&str>,
-    duration: Option<Seconds>,
-    rate: Option<f64>,
-) -> Result<Scenario, Failure> {
-    let mut s = Scenario::load(name.unwrap_or(DEFAULT_SCENARIO)).map_err(bad_input)?;
-    if let Some(d) = duration {
-        s.set_duration(d.0).map_err(bad_input)?;
-    }
-    if let Some(r) = rate {
-        s.set_rate(r).map_err(bad_input)?;
-    }
-    s.validate().map_err(bad_input)?;
-    Ok(s)
-}
-
-/// The tick grid of a scenario (what `sim` runs, and the ideal of `run`).
-fn grid_options(s: &Scenario, localize: bool, trajectory: bool) -> GridOptions {
-    let ticks = s.timing.ticks();
-    GridOptions {
-        h: s.timing.h(),
-        substeps: s.timing.substeps,
-        ticks,
-        localize,
-        trajectory_every: if trajectory { (ticks / 20_000).max(1) } else { 0 },
-    }
-}
-
-/// Runs the scenario on the tick grid (what `sim` does, and the ideal of `run`).
-pub fn simulate(s: &Scenario, localize: bool, trajectory: bool) -> SimOutcome {
-    simulate_grid(&s.loop_model(), s.x0_state(), &grid_options(s, localize, trajectory))
-}
-
 /// `--monte-carlo`: the scenario from `count` initial states of its ball, on all
 /// cores; the summary, and each finite run's minimum inter-event time before the
 /// last horizon (for the figure).
@@ -109,34 +76,6 @@ fn monte_carlo(s: &Scenario, args: &SimArgs, horizons: &[f64]) -> (SweepSummary,
         .filter_map(|r| r.by_horizon.get(last).and_then(|st| st.min_interval))
         .collect();
     (summarise(&runs, n, ic.radius, seed, horizons), mins)
-}
-
-/// The report fields every mode shares, from a scenario and the events it produced.
-pub fn base_report(s: &Scenario, mode: &str, event_times: &[f64], ticks: u64) -> Report {
-    Report {
-        etcosim_version: env!("CARGO_PKG_VERSION").to_string(),
-        mode: mode.to_string(),
-        status: "ok".to_string(),
-        scenario: s.name.clone(),
-        plant: s.plant.model().to_string(),
-        rule: s.rule.kind().to_string(),
-        disturbance: s.disturbance.kind().to_string(),
-        rate_hz: s.timing.rate_hz,
-        duration_s: s.timing.duration_s,
-        ticks,
-        events: interval_stats(event_times, f64::MAX).into(),
-        x0: s.x0.clone(),
-        tau_bound_s: tau_bound(s),
-        ..Report::default()
-    }
-}
-
-/// Adds the L2 check to a report, for the paper's example plants.
-pub fn add_l2(report: &mut Report, s: &Scenario, z_energy: f64, w_energy: f64) {
-    if let Some(cert) = l2_certificate(s, &s.x0_state()) {
-        let guaranteed = s.loop_model().rule.has_l2_guarantee();
-        report.l2 = Some(L2Summary::new(&L2Check::new(cert, z_energy, w_energy), guaranteed));
-    }
 }
 
 /// Runs `etcosim sim`.
@@ -198,7 +137,7 @@ pub fn run(args: SimArgs) -> CmdResult {
     write_run_folder(&dir, &s, &out, &report, !args.no_plots)?;
     if let (Some(m), false) = (&report.monte_carlo, args.no_plots) {
         let horizon = m.horizons.last().map_or(s.timing.duration_s, |h| h.horizon_s);
-        crate::cmd::plots::monte_carlo_plot(&dir, &s, &sweep_minima, horizon)?;
+        plots::monte_carlo_plot(&dir, &s, &sweep_minima, horizon)?;
     }
 
     if args.json {
@@ -240,8 +179,8 @@ pub fn write_run_folder(
     output::write_atomic(&dir.join("trajectory.csv"), &traj)?;
     output::write_json(&dir.join("report.json"), report)?;
     if plots {
-        let series = crate::cmd::plots::read_series(dir, n, m)?;
-        crate::cmd::plots::run_plots(dir, s, &series, &[])?;
+        let series = plots::read_series(dir, n, m)?;
+        plots::run_plots(dir, s, &series, &[])?;
     }
     Ok(())
 }

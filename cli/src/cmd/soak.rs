@@ -20,15 +20,16 @@
 //! one interval per 10 s, across every plant incarnation), `rss.csv` (the
 //! memory samples) and `soak.json` (the verdict and its evidence).
 
-use crate::cmd::run::{RunArgs, launch, print_summary};
-use crate::launcher::Supervisor;
 use crate::output::{self, progress};
+use crate::summary::print_run;
 use crate::{CmdResult, Failure, bad_input};
 use anyhow::anyhow;
 use clap::Args;
 use etcosim_core::report::Report;
 use etcosim_core::rng::Xoshiro256;
 use etcosim_ipc::names::RunId;
+use etcosim_launch::run::{RunArgs, launch};
+use etcosim_launch::supervisor::Supervisor;
 use etcosim_runtime::duration::{Seconds, parse_duration};
 use etcosim_runtime::latency::LatencyHistogram;
 use serde_json::{Value, json};
@@ -297,7 +298,7 @@ pub fn run(args: SoakArgs) -> CmdResult {
     if args.json {
         println!("{}", serde_json::to_string_pretty(&verdict)?);
     } else {
-        print_summary(&outcome.report, &outcome.dir);
+        print_run(&outcome.report, &outcome.dir);
         print_verdict(&verdict);
     }
     if verdict["pass"] == true {

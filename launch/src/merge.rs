@@ -6,8 +6,8 @@
 //! the sender published (over all its incarnations), `received` what the
 //! receiver took, and `lost` the difference. Nothing is estimated.
 
-use crate::launcher::Gap;
 use crate::output;
+use crate::supervisor::Gap;
 use anyhow::{Context, Result};
 use etcosim_core::metrics::interval_stats;
 use etcosim_core::report::{

@@ -1,0 +1,310 @@
+//! A process run from start to report: check the arguments, start and
+//! supervise the three processes, merge their parts into the run folder.
+//! `etcosim run`, `etcosim soak` and the loop benchmark all go through [`launch`].
+
+use crate::merge::{self, Parts};
+use crate::output;
+use crate::plots::{self, LatencySeries};
+use crate::report::{add_l2, base_report, load_scenario, simulate};
+use crate::supervisor::{ChildSpec, Ending, Gap, RestartPolicy, Supervisor};
+use crate::{Failure, bad_input};
+use anyhow::{Context, anyhow};
+use clap::Args;
+use etcosim_core::metrics::interval_stats;
+use etcosim_core::report::{Ideal, LauncherSetup, Report, Setup};
+use etcosim_core::scenario::Scenario;
+use etcosim_ipc::RunId;
+use etcosim_runtime::config::{Mode, ProcessArgs};
+use etcosim_runtime::duration::{Seconds, parse_duration};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Arguments of `etcosim run`.
+#[derive(Args, Debug, Clone)]
+pub struct RunArgs {
+    /// Built-in scenario name or TOML file (default: example1-static).
+    pub scenario: Option<String>,
+    /// Duration, e.g. 10s, 2m (default: the scenario's).
+    #[arg(long, value_parser = parse_duration)]
+    pub duration: Option<Seconds>,
+    /// Tick rate in Hz (default: the scenario's, usually 1000).
+    #[arg(long)]
+    pub rate: Option<f64>,
+    /// Real-time factor: simulated seconds per wall-clock second (default: the scenario's, 1).
+    #[arg(long)]
+    pub realtime_factor: Option<f64>,
+    /// realtime (paced by CLOCK_MONOTONIC) or lockstep (as fast as possible, equal to `sim` bit for bit).
+    #[arg(long, value_enum, default_value = "realtime")]
+    pub mode: Mode,
+    /// Run folder (default runs/<scenario>-<mode>-<timestamp>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Pin the processes: "same" (all three on one core: fastest here), "0", "0,1", "0-1".
+    #[arg(long)]
+    pub pin: Option<String>,
+    /// SCHED_FIFO priority base N (plant N, detector N+1, controller N+2); falls back with a warning.
+    #[arg(long)]
+    pub rt_priority: Option<i32>,
+    /// How the processes wait: block, spin-then-block[:ns] or busy-poll.
+    #[arg(long, default_value = "block")]
+    pub wait: String,
+    /// Keep idle CPUs polling instead of halting for the run (a 0 µs PM QoS
+    /// request on /dev/cpu_dma_latency, as cyclictest does): wake-ups get
+    /// cheaper and steadier, idle CPUs spin (a hypervisor sees busy vCPUs);
+    /// root only, falls back with a warning.
+    #[arg(long)]
+    pub idle_poll: bool,
+    /// Transport between the processes: iceoryx2 or uds.
+    #[arg(long, default_value = "iceoryx2")]
+    pub transport: String,
+    /// Run id (default: a fresh unique one); names the services etcosim/<run-id>/<channel>.
+    #[arg(long)]
+    pub run_id: Option<String>,
+    /// What to do when a process dies: never (stop and report) or on-failure (restart it).
+    #[arg(long, value_enum, default_value = "never")]
+    pub restart: RestartPolicy,
+    /// How long the processes wait for each other at start-up.
+    #[arg(long, value_parser = parse_duration, default_value = "10s")]
+    pub connect_timeout: Seconds,
+    /// Write a loop-latency interval log (loop.hlog), one interval per this long.
+    #[arg(long, value_parser = parse_duration)]
+    pub hlog_interval: Option<Seconds>,
+    /// Do not write plots.
+    #[arg(long)]
+    pub no_plots: bool,
+    /// Print report.json to stdout instead of the summary.
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl RunArgs {
+    /// Parses `etcosim run` arguments from a list (without the `run` itself),
+    /// e.g. `["example1-static", "--duration", "2s", "--pin", "same"]`.
+    pub fn from_args<I, S>(args: I) -> Result<RunArgs, clap::Error>
+    where
+        I: IntoIterator<Item = S>,
+        S: Into<String>,
+    {
+        use clap::Parser;
+        #[derive(clap::Parser)]
+        struct Wrapper {
+            #[command(flatten)]
+            run: RunArgs,
+        }
+        let argv = std::iter::once("run".to_string()).chain(args.into_iter().map(Into::into));
+        Ok(Wrapper::try_parse_from(argv)?.run)
+    }
+}
+
+/// What a finished run left behind.
+pub struct RunOutcome {
+    /// The report as written.
+    pub report: Report,
+    /// The run folder.
+    pub dir: PathBuf,
+}
+
+/// Launches, supervises and reports a run. `on_poll` is called with the
+/// supervisor at every poll while the run goes on (the soak test kills
+/// processes from there).
+pub fn launch(args: &RunArgs, on_poll: &mut dyn FnMut(&mut Supervisor)) -> Result<RunOutcome, Failure> {
+    let mut scenario = load_scenario(args.scenario.as_deref(), args.duration, args.rate)?;
+    if let Some(f) = args.realtime_factor {
+        scenario.set_realtime_factor(f).map_err(bad_input)?;
+    }
+    let run_id = match &args.run_id {
+        Some(r) => RunId::new(r).map_err(|e| bad_input(anyhow!("--run-id: {e}")))?,
+        None => RunId::unique("run").map_err(|e| anyhow!("making a run id: {e}"))?,
+    };
+    let existed = args.out.as_deref().is_some_and(|d| d.exists());
+    let dir = output::run_dir(args.out.as_deref(), &scenario.name, args.mode.name())?;
+    // Check every argument the children will get before starting any of them,
+    // and before touching what an earlier run left in the folder.
+    let pending = dir.join(".scenario.toml.pending");
+    output::write_atomic(&pending, scenario.to_toml().as_bytes())?;
+    if let Err(e) = validate_child_args(&child_args(args, &pending, &run_id, &dir)) {
+        // Bad input leaves no half-made run folder behind (a folder the user
+        // made beforehand stays, even if empty).
+        let _ = std::fs::remove_file(&pending);
+        if !existed {
+            let _ = std::fs::remove_dir(&dir);
+        }
+        return Err(e);
+    }
+    output::clear_earlier_run_noted(&dir)?;
+    let scenario_file = dir.join("scenario.toml");
+    std::fs::rename(&pending, &scenario_file)
+        .with_context(|| format!("writing {}", scenario_file.display()))?;
+    let common = child_args(args, &scenario_file, &run_id, &dir);
+
+    // A crashed launcher may have left dead nodes behind: clean them up first.
+    let _ = etcosim_ipc::cleanup::cleanup_dead_nodes();
+    let _ = etcosim_ipc::shutdown::install_shutdown_handlers();
+
+    let exe = std::env::current_exe().context("locating the etcosim executable")?;
+    // Held until the run is over; the kernel drops it if the launcher dies.
+    let (poll_idle, idle_warning) = if args.idle_poll {
+        match etcosim_ipc::rt::PollIdle::hold() {
+            Ok(h) => (Some(h), None),
+            Err(e) => {
+                let w = format!("warning: --idle-poll: {e}");
+                eprintln!("{w}");
+                (None, Some(w))
+            }
+        }
+    } else {
+        (None, None)
+    };
+    let started = Instant::now();
+    let mut sup = Supervisor::start(ChildSpec { exe, common, dir: dir.clone() }, args.restart)?;
+    let ending = sup.supervise(etcosim_ipc::shutdown::shutdown_signal, on_poll);
+    let wall_s = started.elapsed().as_secs_f64();
+    let idle_poll = poll_idle.is_some();
+    drop(poll_idle);
+
+    let setup = Setup::Launcher(LauncherSetup {
+        transport: args.transport.clone(),
+        wait: args.wait.clone(),
+        idle_poll,
+        idle_poll_warning: idle_warning,
+        pin: args.pin.clone(),
+        rt_priority: args.rt_priority,
+        restart: format!("{:?}", args.restart).to_lowercase(),
+        cpus: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
+    });
+    let how = Assembly { mode: args.mode.name(), plots: !args.no_plots, setup, wall_s };
+    let report = assemble(&scenario, &how, &run_id, &dir, &ending, &sup.gaps)?;
+    Ok(RunOutcome { report, dir })
+}
+
+fn child_args(args: &RunArgs, scenario_file: &Path, run_id: &RunId, dir: &Path) -> Vec<String> {
+    let mut v = vec![
+        "--scenario".to_string(),
+        scenario_file.display().to_string(),
+        "--run-id".into(),
+        run_id.as_str().to_string(),
+        "--mode".into(),
+        args.mode.name().into(),
+        "--out".into(),
+        dir.display().to_string(),
+        "--wait".into(),
+        args.wait.clone(),
+        "--transport".into(),
+        args.transport.clone(),
+        "--connect-timeout".into(),
+        format!("{}s", args.connect_timeout.0),
+    ];
+    if let Some(p) = &args.pin {
+        v.extend(["--pin".into(), p.clone()]);
+    }
+    if let Some(p) = args.rt_priority {
+        v.extend(["--rt-priority".into(), p.to_string()]);
+    }
+    if let Some(h) = args.hlog_interval {
+        v.extend(["--hlog-interval".into(), format!("{}s", h.0)]);
+    }
+    v
+}
+
+fn validate_child_args(common: &[String]) -> Result<(), Failure> {
+    use clap::Parser;
+    #[derive(clap::Parser)]
+    struct Probe {
+        #[command(flatten)]
+        p: ProcessArgs,
+    }
+    let argv = std::iter::once("etcosim".to_string()).chain(common.iter().cloned());
+    let probe = Probe::try_parse_from(argv).map_err(|e| {
+        let msg = e.to_string();
+        bad_input(anyhow!("{}", msg.trim().trim_start_matches("error: ")))
+    })?;
+    probe.p.into_config().map_err(bad_input)?;
+    Ok(())
+}
+
+/// How to assemble a report.
+pub struct Assembly<'a> {
+    /// `realtime` or `lockstep`.
+    pub mode: &'a str,
+    /// Whether to write plots.
+    pub plots: bool,
+    /// The run's set-up (transport, wait, pinning…), as given.
+    pub setup: Setup,
+    /// Wall-clock length of the run in s.
+    pub wall_s: f64,
+}
+
+/// Merges a run folder's parts and records into report.json, events.csv,
+/// the .hgrm files and the plots, and removes what the run left in shared memory.
+pub fn assemble(
+    scenario: &Scenario,
+    how: &Assembly,
+    run_id: &RunId,
+    dir: &Path,
+    ending: &Ending,
+    gaps: &[Gap],
+) -> Result<Report, Failure> {
+    let parts = Parts::read(dir);
+    let rows = merge::read_events(dir)?;
+    let (n, m) = (scenario.plant.n(), scenario.plant.m());
+    merge::write_events_csv(dir, &rows, n, m)?;
+    let hists = merge::write_hgrms(dir, &parts)?;
+
+    let times: Vec<f64> = rows.iter().map(|r| r.t).collect();
+    let mut report = base_report(scenario, how.mode, &times, 0);
+    report.run_id = Some(run_id.as_str().to_string());
+    report.realtime_factor = Some(scenario.timing.realtime_factor);
+    merge::fill_report(&mut report, &parts, &rows, &hists, gaps, how.wall_s);
+    if let Some(p) = parts.plant() {
+        let (z, w) = (p.values.get("z_energy").copied(), p.values.get("w_energy").copied());
+        if let (Some(z), Some(w)) = (z, w) {
+            add_l2(&mut report, scenario, z, w);
+        }
+        if let (Some(tick), Some(t)) = (p.counters.get("diverged_tick"), p.values.get("diverged_t")) {
+            report.diverged = Some(etcosim_core::report::Divergence { tick: *tick, t: *t });
+        }
+    }
+    let ideal = simulate(scenario, false, false);
+    let ideal_times: Vec<f64> = ideal.events.iter().map(|e| e.event.t).collect();
+    report.ideal = Some(Ideal { events: interval_stats(&ideal_times, f64::MAX).into() });
+    report.setup = Some(how.setup.clone());
+
+    let error = match ending {
+        Ending::Completed => parts.plant().filter(|p| p.status != "ok").and_then(|p| p.error.clone()),
+        Ending::ChildFailed { role, pid, cause } => {
+            // The plant's own error (divergence…) if it wrote one before exiting.
+            let own =
+                parts.of(role.name()).last().filter(|p| p.status != "killed").and_then(|p| p.error.clone());
+            Some(match own {
+                Some(e) if *role == etcosim_runtime::config::Role::Plant => e,
+                _ => format!("the {} process (pid {pid}) {cause}", role.name()),
+            })
+        }
+        Ending::Interrupted { signal } => Some(format!("interrupted by signal {signal}")),
+    };
+    if parts.plant().is_none() {
+        report.missing_parts = Some("the plant wrote no part of the report".into());
+    }
+    if let Some(e) = &error {
+        report.status = "failed".into();
+        report.error = Some(e.clone());
+    }
+
+    // Everything of this run must be gone from /dev/shm and /tmp/iceoryx2.
+    let _ = etcosim_ipc::cleanup::remove_run(run_id);
+    let left: Vec<String> =
+        etcosim_ipc::cleanup::leftover_files(Some(run_id)).iter().map(|p| p.display().to_string()).collect();
+    report.leftover_files = Some(left);
+
+    output::write_json(&dir.join("report.json"), &report)?;
+    if how.plots {
+        let series = plots::read_series(dir, n, m)?;
+        let latency: Vec<LatencySeries> = merge::HOPS
+            .iter()
+            .filter_map(|(hop, _)| hists.get(*hop).filter(|h| !h.is_empty()).map(|h| (hop, h)))
+            .map(|(hop, h)| (hop.to_string(), h.percentile_curve(), h.log_buckets()))
+            .collect();
+        plots::run_plots(dir, scenario, &series, &latency)?;
+    }
+    Ok(report)
+}
