@@ -1,7 +1,7 @@
 //! Part 2, `loop`: the real plant → detector → controller → plant loop.
 //!
 //! - **iceoryx2** and **Unix sockets**: the three processes exactly as
-//!   `etcosim run` starts them ([`etcosim::cmd::run::launch`]; this binary
+//!   `etcosim run` starts them ([`etcosim_launch::run::launch`]; this binary
 //!   answers the launcher's `__role` re-execution), with `--transport
 //!   iceoryx2|uds`;
 //! - **crossbeam**: the same three process libraries
@@ -36,11 +36,11 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, anyhow, bail};
-use etcosim::cmd::run::{RunArgs, launch};
-use etcosim_core::report::LatencySummary;
+use etcosim_core::report::{LatencySummary, Processes};
 use etcosim_core::wire::StateSample;
 use etcosim_ipc::clock::{now_ns, sleep_until_ns};
 use etcosim_ipc::{LocalTransport, RunId, TransportKind};
+use etcosim_launch::run::{RunArgs, launch};
 use etcosim_runtime::config::{Role, prepare};
 use etcosim_runtime::latency::LatencyHistogram;
 use etcosim_runtime::part::{ProcessPart, read_parts};
@@ -582,10 +582,10 @@ pub fn measure(spec: &LoopSpec, scratch: &Path) -> Vec<Row> {
 }
 
 /// Unwraps the launcher's failure into an error.
-fn failure(f: etcosim::Failure) -> anyhow::Error {
+fn failure(f: etcosim_launch::Failure) -> anyhow::Error {
     match f {
-        etcosim::Failure::BadInput(e) => e.context("the launcher rejected the arguments"),
-        etcosim::Failure::RunFailed(e) => e,
+        etcosim_launch::Failure::BadInput(e) => e.context("the launcher rejected the arguments"),
+        etcosim_launch::Failure::RunFailed(e) => e,
     }
 }
 
@@ -641,37 +641,28 @@ fn run_processes(spec: &LoopSpec, run_id: &RunId, scratch: &Path, dir: &Path) ->
         ticks: r.ticks,
         overruns: r.overruns,
         events: r.events.count as u64,
-        lost: r.messages.values().map(|m| m.lost).sum(),
+        lost: r.lost_total(),
         failed: r.error.clone(),
-        wall_s: r.extra.get("wall_s").and_then(Value::as_f64).unwrap_or(0.0),
+        wall_s: r.wall_s.unwrap_or(0.0),
         ..LoopOutcome::default()
     };
-    if let Some(procs) = r.extra.get("processes").and_then(Value::as_object) {
-        for (role, p) in procs {
-            let cpu = p["cpu_percent"].as_f64().unwrap_or(0.0);
-            o.cpu_percent += cpu;
-            // Peak of the sampled resident set: the report's max_rss_kib is
-            // getrusage's ru_maxrss, which a child inherits from the process
-            // that forked it (here this benchmark) until its exec.
-            let sampled = p["rss_samples_kib"]
-                .as_array()
-                .into_iter()
-                .flatten()
-                .filter_map(|s| s[1].as_u64())
-                .chain(p["rss_kib"].as_u64())
-                .max();
-            o.processes.insert(
-                role.clone(),
-                json!({
-                    "cpu_percent": crate::results::round3(cpu),
-                    "cpu_s": p["cpu_s"],
-                    "rss_kib": sampled,
-                    "ru_maxrss_kib": p["max_rss_kib"],
-                }),
-            );
-            for w in p["warnings"].as_array().into_iter().flatten() {
-                o.warnings.push(format!("{role}: {}", w.as_str().unwrap_or_default()));
-            }
+    for (role, p) in r.processes.iter().flat_map(Processes::iter) {
+        o.cpu_percent += p.cpu_percent;
+        // Peak of the sampled resident set: the report's max_rss_kib is
+        // getrusage's ru_maxrss, which a child inherits from the process
+        // that forked it (here this benchmark) until its exec.
+        let sampled = p.rss_samples_kib.iter().map(|s| s.1).chain(p.rss_kib).max();
+        o.processes.insert(
+            role.to_string(),
+            json!({
+                "cpu_percent": crate::results::round3(p.cpu_percent),
+                "cpu_s": p.cpu_s,
+                "rss_kib": sampled,
+                "ru_maxrss_kib": p.max_rss_kib,
+            }),
+        );
+        for w in &p.warnings {
+            o.warnings.push(format!("{role}: {w}"));
         }
     }
     Ok(o)

@@ -4,12 +4,13 @@ use crate::output::{self, fmt_s, progress};
 use crate::{CmdResult, Failure, bad_input};
 use anyhow::anyhow;
 use clap::Args;
-use etcosim_core::closed_loop::{GridOptions, SimOutcome, simulate_grid};
-use etcosim_core::metrics::{L2Check, interval_stats, l2_certificate, tau_bound};
+use etcosim_core::closed_loop::SimOutcome;
+use etcosim_core::metrics::interval_stats;
 use etcosim_core::montecarlo::{SweepSummary, summarise, sweep_grid, uniform_ball};
-
-use etcosim_core::report::{Divergence, L2Summary, Report};
-use etcosim_core::scenario::{DEFAULT_SCENARIO, Scenario};
+use etcosim_core::report::{Divergence, HorizonEvents, Report};
+use etcosim_core::scenario::Scenario;
+use etcosim_launch::plots;
+use etcosim_launch::report::{add_l2, base_report, grid_options, load_scenario, simulate};
 use etcosim_runtime::duration::{Seconds, parse_duration};
 use std::path::{Path, PathBuf};
 
@@ -56,40 +57,6 @@ pub struct SimArgs {
     pub seed: Option<u64>,
 }
 
-/// Loads a scenario by name or path and applies `--duration` / `--rate`.
-pub fn load_scenario(
-    name: Option<&str>,
-    duration: Option<Seconds>,
-    rate: Option<f64>,
-) -> Result<Scenario, Failure> {
-    let mut s = Scenario::load(name.unwrap_or(DEFAULT_SCENARIO)).map_err(bad_input)?;
-    if let Some(d) = duration {
-        s.set_duration(d.0).map_err(bad_input)?;
-    }
-    if let Some(r) = rate {
-        s.set_rate(r).map_err(bad_input)?;
-    }
-    s.validate().map_err(bad_input)?;
-    Ok(s)
-}
-
-/// The tick grid of a scenario (what `sim` runs, and the ideal of `run`).
-fn grid_options(s: &Scenario, localize: bool, trajectory: bool) -> GridOptions {
-    let ticks = s.timing.ticks();
-    GridOptions {
-        h: s.timing.h(),
-        substeps: s.timing.substeps,
-        ticks,
-        localize,
-        trajectory_every: if trajectory { (ticks / 20_000).max(1) } else { 0 },
-    }
-}
-
-/// Runs the scenario on the tick grid (what `sim` does, and the ideal of `run`).
-pub fn simulate(s: &Scenario, localize: bool, trajectory: bool) -> SimOutcome {
-    simulate_grid(&s.loop_model(), s.x0_state(), &grid_options(s, localize, trajectory))
-}
-
 /// `--monte-carlo`: the scenario from `count` initial states of its ball, on all
 /// cores; the summary, and each finite run's minimum inter-event time before the
 /// last horizon (for the figure).
@@ -109,34 +76,6 @@ fn monte_carlo(s: &Scenario, args: &SimArgs, horizons: &[f64]) -> (SweepSummary,
         .filter_map(|r| r.by_horizon.get(last).and_then(|st| st.min_interval))
         .collect();
     (summarise(&runs, n, ic.radius, seed, horizons), mins)
-}
-
-/// The report fields every mode shares, from a scenario and the events it produced.
-pub fn base_report(s: &Scenario, mode: &str, event_times: &[f64], ticks: u64) -> Report {
-    Report {
-        etcosim_version: env!("CARGO_PKG_VERSION").to_string(),
-        mode: mode.to_string(),
-        status: "ok".to_string(),
-        scenario: s.name.clone(),
-        plant: s.plant.model().to_string(),
-        rule: s.rule.kind().to_string(),
-        disturbance: s.disturbance.kind().to_string(),
-        rate_hz: s.timing.rate_hz,
-        duration_s: s.timing.duration_s,
-        ticks,
-        events: interval_stats(event_times, f64::MAX).into(),
-        x0: s.x0.clone(),
-        tau_bound_s: tau_bound(s),
-        ..Report::default()
-    }
-}
-
-/// Adds the L2 check to a report, for the paper's example plants.
-pub fn add_l2(report: &mut Report, s: &Scenario, z_energy: f64, w_energy: f64) {
-    if let Some(cert) = l2_certificate(s, &s.x0_state()) {
-        let guaranteed = s.loop_model().rule.has_l2_guarantee();
-        report.l2 = Some(L2Summary::new(&L2Check::new(cert, z_energy, w_energy), guaranteed));
-    }
 }
 
 /// Runs `etcosim sim`.
@@ -169,13 +108,16 @@ pub fn run(args: SimArgs) -> CmdResult {
         .iter()
         .map(|h| {
             let st = interval_stats(&times, *h + 1e-9 * h.max(1.0));
-            serde_json::json!({"horizon_s": h, "samples": st.count, "min_interval_s": st.min_interval, "mean_interval_s": st.mean_interval})
+            HorizonEvents {
+                horizon_s: *h,
+                samples: st.count as u64,
+                min_interval_s: st.min_interval,
+                mean_interval_s: st.mean_interval,
+            }
         })
         .collect();
-    report.extra.insert("events_by_horizon".into(), serde_json::Value::Array(by_horizon));
-    if args.localize {
-        report.extra.insert("localized".into(), serde_json::Value::Bool(true));
-    }
+    report.events_by_horizon = Some(by_horizon);
+    report.localized = args.localize;
     // The folder first: a bad --out is reported before a long sweep, not after it.
     let dir = output::run_dir(args.out.as_deref(), &s.name, "sim")?;
     // What an earlier run left here (figures this one may not draw, parts of
@@ -185,9 +127,7 @@ pub fn run(args: SimArgs) -> CmdResult {
         Some((m, mins)) => (Some(m), mins),
         None => (None, Vec::new()),
     };
-    if let Some(m) = &sweep {
-        report.extra.insert("monte_carlo".into(), serde_json::to_value(m)?);
-    }
+    report.monte_carlo = sweep;
     if let Some(tick) = out.diverged_at {
         let t = tick as f64 * s.timing.h();
         report.status = "failed".into();
@@ -195,16 +135,16 @@ pub fn run(args: SimArgs) -> CmdResult {
         report.diverged = Some(Divergence { tick, t });
     }
     write_run_folder(&dir, &s, &out, &report, !args.no_plots)?;
-    if let (Some(m), false) = (&sweep, args.no_plots) {
+    if let (Some(m), false) = (&report.monte_carlo, args.no_plots) {
         let horizon = m.horizons.last().map_or(s.timing.duration_s, |h| h.horizon_s);
-        crate::cmd::plots::monte_carlo_plot(&dir, &s, &sweep_minima, horizon)?;
+        plots::monte_carlo_plot(&dir, &s, &sweep_minima, horizon)?;
     }
 
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         print_summary(&report);
-        if let Some(m) = &sweep {
+        if let Some(m) = &report.monte_carlo {
             print_sweep(m, report.l2.as_ref().is_some_and(|l| l.guaranteed), report.tau_bound_s);
         }
         println!("wrote {}", dir.display());
@@ -239,8 +179,8 @@ pub fn write_run_folder(
     output::write_atomic(&dir.join("trajectory.csv"), &traj)?;
     output::write_json(&dir.join("report.json"), report)?;
     if plots {
-        let series = crate::cmd::plots::read_series(dir, n, m)?;
-        crate::cmd::plots::run_plots(dir, s, &series, &[])?;
+        let series = plots::read_series(dir, n, m)?;
+        plots::run_plots(dir, s, &series, &[])?;
     }
     Ok(())
 }
