@@ -14,6 +14,7 @@
 use crate::closed_loop::{AdaptiveOptions, simulate_adaptive};
 use crate::metrics::interval_stats;
 use crate::montecarlo::{HorizonSummary, horizon_summary, par_map, uniform_ball};
+use crate::rule::PerturbationForm;
 use crate::scenario::{DisturbanceSpec, Example, PaperKind, RuleSpec, Scenario};
 
 /// One cell pair of the paper: samples and minimum inter-event time.
@@ -112,7 +113,15 @@ pub struct ReproduceOptions {
     pub disturbance: DisturbanceSpec,
     /// Longest horizon in s.
     pub horizon_s: f64,
+    /// The readings of the Section 4 rules to run, for all three examples
+    /// (one or both; see [`PerturbationForm`]). Rows come in this order.
+    pub forms: Vec<PerturbationForm>,
 }
+
+/// The reading of the Section 4 rules `reproduce` uses unless told: the one
+/// whose cells agree with more of the paper's (see [`Row::cells_agreeing`]
+/// and the README, "Reproducing the paper").
+pub const DEFAULT_FORM: PerturbationForm = PerturbationForm::Additive;
 
 impl Default for ReproduceOptions {
     fn default() -> Self {
@@ -122,6 +131,7 @@ impl Default for ReproduceOptions {
             rtol: 1e-8,
             disturbance: DisturbanceSpec::BoundCos { amplitude: 1.0, omega: 1.0, phase: 0.0 },
             horizon_s: 100.0,
+            forms: vec![DEFAULT_FORM],
         }
     }
 }
@@ -133,6 +143,9 @@ pub struct Row {
     pub example: u8,
     /// Which rule.
     pub rule: PaperKind,
+    /// How the Section 4 perturbation entered the rule. Static rows (no
+    /// perturbation) are the same run for both forms, labelled with each.
+    pub form: PerturbationForm,
     /// λ (Table 4 rows), or `None`.
     pub lambda: Option<f64>,
     /// Horizon in s.
@@ -165,6 +178,32 @@ impl Row {
     }
 }
 
+/// Relative tolerance of [`Row::cells_agreeing`] for the number of samples.
+pub const CELL_SAMPLES_TOLERANCE: f64 = 0.10;
+/// Relative tolerance of [`Row::cells_agreeing`] for the minimum inter-event time.
+pub const CELL_MIN_TOLERANCE: f64 = 0.15;
+
+impl Row {
+    /// Which of the row's two cells agree with the paper, as issue 17 counts
+    /// them: samples within [`CELL_SAMPLES_TOLERANCE`], the minimum
+    /// inter-event time within [`CELL_MIN_TOLERANCE`] (relative, no absolute
+    /// floor). `None` without paper numbers.
+    pub fn cells_agreeing(&self) -> Option<(bool, bool)> {
+        let ps = self.paper_samples?;
+        let pm = self.paper_min_inter_event_s?;
+        let samples = (self.samples - ps).abs() <= CELL_SAMPLES_TOLERANCE * ps.abs();
+        let min = self.min_inter_event_s.is_some_and(|m| (m - pm).abs() <= CELL_MIN_TOLERANCE * pm.abs());
+        Some((samples, min))
+    }
+}
+
+/// Agreeing cells and compared cells of `rows` (two cells per compared row).
+pub fn count_agreeing_cells<'a>(rows: impl IntoIterator<Item = &'a Row>) -> (usize, usize) {
+    rows.into_iter()
+        .filter_map(Row::cells_agreeing)
+        .fold((0, 0), |(n, of), (s, m)| (n + usize::from(s) + usize::from(m), of + 2))
+}
+
 fn close(ours: f64, paper: f64, abs: f64) -> bool {
     (ours - paper).abs() <= (0.10 * paper.abs()).max(abs)
 }
@@ -182,6 +221,7 @@ struct Batch {
     example: Example,
     rule: PaperKind,
     lambda: Option<f64>,
+    form: PerturbationForm,
     scenario: Scenario,
 }
 
@@ -189,15 +229,37 @@ fn batch_scenario(
     example: Example,
     rule: PaperKind,
     lambda: Option<f64>,
+    form: PerturbationForm,
     opts: &ReproduceOptions,
 ) -> Scenario {
     let name = format!("example{}-{}", example.number(), rule.name());
     let mut s = Scenario::builtin(&name).expect("built-in paper scenario");
     s.disturbance = opts.disturbance.clone();
-    if let (Some(l), RuleSpec::Paper { params, .. }) = (lambda, &mut s.rule) {
-        params.lambda = l;
+    if let RuleSpec::Paper { params, .. } = &mut s.rule {
+        params.form = form;
+        if let Some(l) = lambda {
+            params.lambda = l;
+        }
     }
     s
+}
+
+/// The work one (example, rule, λ, form) batch took: accepted adaptive steps
+/// and events, summed over its initial conditions.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BatchWork {
+    /// Example 1, 2 or 3.
+    pub example: u8,
+    /// Which rule.
+    pub rule: PaperKind,
+    /// λ (Table 4 batches), or `None`.
+    pub lambda: Option<f64>,
+    /// The form the batch ran with.
+    pub form: PerturbationForm,
+    /// Accepted integrator steps.
+    pub steps: u64,
+    /// Events up to the longest horizon, `t_0` included.
+    pub events: u64,
 }
 
 /// The result of [`reproduce`].
@@ -207,6 +269,8 @@ pub struct Reproduction {
     pub rows: Vec<Row>,
     /// Total accepted integrator steps (a measure of the work done).
     pub steps: u64,
+    /// Steps and events of each batch, in the order they ran.
+    pub batches: Vec<BatchWork>,
     /// Runs in total.
     pub runs: usize,
     /// Runs that did not reach the horizon normally (diverged, Zeno, step limit).
@@ -215,29 +279,40 @@ pub struct Reproduction {
 
 /// Number of simulations [`reproduce`] runs for `opts`.
 pub fn run_count(opts: &ReproduceOptions) -> usize {
-    // 9 batches for Tables 1–3, plus 3 rules × 3 new λ values for Table 4.
-    (9 + 9) * opts.initial_conditions
+    batch_keys(&opts.forms).len() * opts.initial_conditions
+}
+
+/// The batches to run: for each form, 9 for Tables 1–3 and 3 rules × 3 new λ
+/// values for Table 4 (λ = 1 is Table 3's batch); the static rule, which has
+/// no perturbation, only once, with the first form.
+fn batch_keys(forms: &[PerturbationForm]) -> Vec<(Example, PaperKind, Option<f64>, PerturbationForm)> {
+    let mut keys = Vec::new();
+    for (fi, &form) in forms.iter().enumerate() {
+        let rules = PaperKind::ALL.into_iter().filter(|r| fi == 0 || *r != PaperKind::Static);
+        for rule in rules {
+            for example in [Example::One, Example::Two, Example::Three] {
+                keys.push((example, rule, None, form));
+            }
+            for &lambda in &TABLE_4_LAMBDAS[..3] {
+                keys.push((Example::Three, rule, Some(lambda), form));
+            }
+        }
+    }
+    keys
 }
 
 /// Reproduces Tables 1–4. `progress` is called once per finished simulation.
 pub fn reproduce(opts: &ReproduceOptions, progress: &(dyn Fn() + Sync)) -> Reproduction {
-    let mut batches = Vec::new();
-    for example in [Example::One, Example::Two, Example::Three] {
-        for rule in PaperKind::ALL {
-            batches.push(Batch {
-                example,
-                rule,
-                lambda: None,
-                scenario: batch_scenario(example, rule, None, opts),
-            });
-        }
-    }
-    for &lambda in &TABLE_4_LAMBDAS[..3] {
-        for rule in PaperKind::ALL {
-            let scenario = batch_scenario(Example::Three, rule, Some(lambda), opts);
-            batches.push(Batch { example: Example::Three, rule, lambda: Some(lambda), scenario });
-        }
-    }
+    let batches: Vec<Batch> = batch_keys(&opts.forms)
+        .into_iter()
+        .map(|(example, rule, lambda, form)| Batch {
+            example,
+            rule,
+            lambda,
+            form,
+            scenario: batch_scenario(example, rule, lambda, form, opts),
+        })
+        .collect();
 
     let models: Vec<_> = batches.iter().map(|b| b.scenario.loop_model()).collect();
     let mut jobs = Vec::new();
@@ -255,6 +330,21 @@ pub fn reproduce(opts: &ReproduceOptions, progress: &(dyn Fn() + Sync)) -> Repro
     });
 
     let steps = outcomes.iter().map(|o| o.steps).sum();
+    let mut work: Vec<BatchWork> = batches
+        .iter()
+        .map(|b| BatchWork {
+            example: b.example.number(),
+            rule: b.rule,
+            lambda: b.lambda,
+            form: b.form,
+            steps: 0,
+            events: 0,
+        })
+        .collect();
+    for ((bi, _), out) in jobs.iter().zip(&outcomes) {
+        work[*bi].steps += out.steps;
+        work[*bi].events += out.event_times.len() as u64;
+    }
     let abnormal_runs = outcomes.iter().filter(|o| o.diverged || o.zeno || o.step_limit).count();
     let summarise = |bi: usize, horizon: f64| -> HorizonSummary {
         let at: Vec<_> = jobs
@@ -265,23 +355,25 @@ pub fn reproduce(opts: &ReproduceOptions, progress: &(dyn Fn() + Sync)) -> Repro
             .collect();
         horizon_summary(horizon, &at, batches[bi].scenario.plant.n())
     };
-    let find_batch = |example: u8, rule: PaperKind, lambda: Option<f64>| -> usize {
+    let find_batch = |example: u8, rule: PaperKind, lambda: Option<f64>, form: PerturbationForm| -> usize {
         batches
             .iter()
             .position(|b| {
                 b.example.number() == example
                     && b.rule == rule
+                    && (b.form == form || rule == PaperKind::Static)
                     && (b.lambda == lambda || (b.lambda.is_none() && lambda == Some(1.0)))
             })
             .expect("batch for every cell")
     };
     let row_for =
-        |paper: Option<&PaperCell>, example: u8, rule: PaperKind, lambda: Option<f64>, horizon: f64| {
-            let bi = find_batch(example, rule, lambda);
+        |paper: Option<&PaperCell>, example: u8, rule: PaperKind, lambda: Option<f64>, horizon: f64, form| {
+            let bi = find_batch(example, rule, lambda, form);
             let h = summarise(bi, horizon);
             Row {
                 example,
                 rule,
+                form,
                 lambda,
                 horizon_s: horizon,
                 samples: h.samples_mean,
@@ -295,18 +387,20 @@ pub fn reproduce(opts: &ReproduceOptions, progress: &(dyn Fn() + Sync)) -> Repro
         };
 
     let mut rows = Vec::new();
-    for c in TABLES_1_TO_3.iter().filter(|c| c.horizon_s <= opts.horizon_s) {
-        rows.push(row_for(Some(c), c.example, c.rule, None, c.horizon_s));
-    }
-    for c in TABLE_4.iter().filter(|c| c.horizon_s <= opts.horizon_s) {
-        rows.push(row_for(Some(c), 3, c.rule, c.lambda, c.horizon_s));
-    }
-    if opts.horizon_s > 10.0 {
-        for c in TABLE_4 {
-            rows.push(row_for(None, 3, c.rule, c.lambda, opts.horizon_s));
+    for &form in &opts.forms {
+        for c in TABLES_1_TO_3.iter().filter(|c| c.horizon_s <= opts.horizon_s) {
+            rows.push(row_for(Some(c), c.example, c.rule, None, c.horizon_s, form));
+        }
+        for c in TABLE_4.iter().filter(|c| c.horizon_s <= opts.horizon_s) {
+            rows.push(row_for(Some(c), 3, c.rule, c.lambda, c.horizon_s, form));
+        }
+        if opts.horizon_s > 10.0 {
+            for c in TABLE_4 {
+                rows.push(row_for(None, 3, c.rule, c.lambda, opts.horizon_s, form));
+            }
         }
     }
-    Reproduction { rows, steps, runs: jobs.len(), abnormal_runs }
+    Reproduction { rows, steps, batches: work, runs: jobs.len(), abnormal_runs }
 }
 
 /// Relative change of each row (the larger of its two cells) between two
@@ -381,6 +475,7 @@ mod tests {
         let mut r = Row {
             example: 1,
             rule: PaperKind::Static,
+            form: PerturbationForm::Additive,
             lambda: None,
             horizon_s: 10.0,
             samples: 41.0,
@@ -403,6 +498,7 @@ mod tests {
         let a = Row {
             example: 1,
             rule: PaperKind::Continuous,
+            form: PerturbationForm::Additive,
             lambda: None,
             horizon_s: 100.0,
             samples: 270.0,

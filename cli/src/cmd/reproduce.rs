@@ -4,7 +4,10 @@ use crate::output::{self, progress};
 use crate::{CmdResult, bad_input};
 use anyhow::anyhow;
 use clap::Args;
-use etcosim_core::paper::{self, ReproduceOptions, Row, change_in_std_errors, relative_changes};
+use etcosim_core::paper::{
+    self, ReproduceOptions, Row, change_in_std_errors, count_agreeing_cells, relative_changes,
+};
+use etcosim_core::rule::PerturbationForm;
 use etcosim_core::scenario::DisturbanceSpec;
 use serde_json::json;
 use std::path::PathBuf;
@@ -37,6 +40,22 @@ pub struct ReproduceArgs {
     /// Do not write plots.
     #[arg(long)]
     pub no_plots: bool,
+    /// How the Section 4 perturbation enters the rules of all three examples:
+    /// additive (ψ-form), lyapunov (rule multiplied out) or both, side by side
+    /// (default: the reading that agrees with more of the paper's cells).
+    #[arg(long)]
+    pub form: Option<String>,
+}
+
+/// The forms `--form` names, or a bad-input error naming the flag.
+fn parse_forms(form: Option<&str>) -> Result<Vec<PerturbationForm>, String> {
+    match form {
+        None => Ok(vec![paper::DEFAULT_FORM]),
+        Some("additive") => Ok(vec![PerturbationForm::Additive]),
+        Some("lyapunov") => Ok(vec![PerturbationForm::Lyapunov]),
+        Some("both") => Ok(vec![PerturbationForm::Additive, PerturbationForm::Lyapunov]),
+        Some(other) => Err(format!("--form = {other:?}: expected one of additive, lyapunov, both")),
+    }
 }
 
 /// Runs the reproduction and prints it.
@@ -54,11 +73,13 @@ pub fn run(args: ReproduceArgs) -> CmdResult {
             DisturbanceSpec::KINDS.join(", ")
         ))
     })?;
+    let forms = parse_forms(args.form.as_deref()).map_err(|e| bad_input(anyhow!(e)))?;
     let opts = ReproduceOptions {
         initial_conditions: args.initial_conditions as usize,
         seed: args.seed,
         rtol: args.tolerance,
         disturbance: disturbance.clone(),
+        forms,
         ..ReproduceOptions::default()
     };
     // The folder first: a bad --out fails before the computing, not after.
@@ -101,6 +122,16 @@ pub fn run(args: ReproduceArgs) -> CmdResult {
             "seconds": seconds,
             "integrator_steps": result.steps,
             "abnormal_runs": result.abnormal_runs,
+            "forms": opts.forms.iter().map(|f| f.name()).collect::<Vec<_>>(),
+            "agreeing_cells": agreement_json(&result.rows, &opts.forms),
+            "batches": result.batches.iter().map(|b| json!({
+                "example": b.example,
+                "rule": b.rule.name(),
+                "lambda": b.lambda,
+                "form": b.form.name(),
+                "integrator_steps": b.steps,
+                "events": b.events,
+            })).collect::<Vec<_>>(),
         });
         if let Some((max, moved)) = &convergence {
             let moved: Vec<_> = moved
@@ -123,6 +154,7 @@ pub fn run(args: ReproduceArgs) -> CmdResult {
         println!("{}", serde_json::to_string_pretty(&v)?);
     } else {
         print_tables(&result.rows, &opts, &described, seconds, result.steps);
+        print_agreement(&result.rows, &opts.forms);
         if result.abnormal_runs > 0 {
             println!(
                 "warning: {} of {} runs stopped early (diverged, Zeno or step limit); their events up to there are counted",
@@ -166,7 +198,9 @@ pub fn run(args: ReproduceArgs) -> CmdResult {
         &json!({"rows": rows, "disturbance": disturbance.kind(), "initial_conditions": opts.initial_conditions, "seconds": seconds}),
     )?;
     if !args.no_plots {
-        crate::cmd::plots::reproduce_plots(&dir, &result.rows)?;
+        // The comparison plots show one reading: the first asked for.
+        let first: Vec<Row> = result.rows.iter().filter(|r| r.form == opts.forms[0]).cloned().collect();
+        crate::cmd::plots::reproduce_plots(&dir, &first)?;
     }
     if !args.json {
         println!("wrote {}", dir.display());
@@ -195,10 +229,40 @@ fn describe_disturbance(d: &DisturbanceSpec) -> String {
     }
 }
 
+/// Agreeing cells per form, Tables 1–3 and Table 4 apart (issue 17's count).
+fn agreement_json(rows: &[Row], forms: &[PerturbationForm]) -> serde_json::Value {
+    let per_form: serde_json::Map<String, serde_json::Value> = forms
+        .iter()
+        .map(|f| {
+            let (t13, t13_of) =
+                count_agreeing_cells(rows.iter().filter(|r| r.form == *f && r.lambda.is_none()));
+            let (t4, t4_of) =
+                count_agreeing_cells(rows.iter().filter(|r| r.form == *f && r.lambda.is_some()));
+            (f.name().to_string(), json!({"tables_1_to_3": [t13, t13_of], "table_4": [t4, t4_of]}))
+        })
+        .collect();
+    serde_json::Value::Object(per_form)
+}
+
+fn print_agreement(rows: &[Row], forms: &[PerturbationForm]) {
+    for f in forms {
+        let (t13, t13_of) = count_agreeing_cells(rows.iter().filter(|r| r.form == *f && r.lambda.is_none()));
+        let (t4, t4_of) = count_agreeing_cells(rows.iter().filter(|r| r.form == *f && r.lambda.is_some()));
+        println!(
+            "form {}: {t13} of {t13_of} cells of Tables 1–3 and {t4} of {t4_of} of Table 4 agree \
+             (samples within {:.0} %, minimum within {:.0} %)",
+            f.name(),
+            paper::CELL_SAMPLES_TOLERANCE * 100.0,
+            paper::CELL_MIN_TOLERANCE * 100.0
+        );
+    }
+}
+
 fn row_json(r: &Row) -> serde_json::Value {
     json!({
         "example": r.example,
         "rule": r.rule.name(),
+        "form": r.form.name(),
         "lambda": r.lambda,
         "horizon_s": r.horizon_s,
         "samples": r.samples,
@@ -214,10 +278,35 @@ fn row_json(r: &Row) -> serde_json::Value {
 
 fn mark(r: &Row) -> &'static str {
     match r.agrees() {
-        Some(true) => "  ok",
-        Some(false) => "  differs",
+        Some(true) => "ok",
+        Some(false) => "differs",
         None => "",
     }
+}
+
+/// The rows of the first form, each with the same cell of every form beside it.
+fn side_by_side<'a>(
+    rows: &'a [Row],
+    forms: &[PerturbationForm],
+    keep: impl Fn(&Row) -> bool,
+) -> Vec<Vec<&'a Row>> {
+    rows.iter()
+        .filter(|r| r.form == forms[0] && keep(r))
+        .map(|first| {
+            forms
+                .iter()
+                .filter_map(|f| {
+                    rows.iter().find(|r| {
+                        r.form == *f
+                            && r.example == first.example
+                            && r.rule == first.rule
+                            && r.lambda == first.lambda
+                            && r.horizon_s == first.horizon_s
+                    })
+                })
+                .collect()
+        })
+        .collect()
 }
 
 fn print_tables(rows: &[Row], opts: &ReproduceOptions, disturbance: &str, seconds: f64, steps: u64) {
@@ -229,53 +318,68 @@ fn print_tables(rows: &[Row], opts: &ReproduceOptions, disturbance: &str, second
     println!(
         "(the paper does not say which disturbance its tables used; see README, \"Reproducing the paper\")"
     );
+    let forms = &opts.forms;
+    let names: Vec<&str> = forms.iter().map(|f| f.name()).collect();
+    println!("form of the Section 4 rules: {} (see README)", names.join(" | "));
     let fmt_min = |v: Option<f64>| v.map_or("–".to_string(), |x| format!("{x:.4}"));
     let fmt_opt = |v: Option<f64>| v.map_or("".to_string(), |x| format!("{x}"));
+    // One column per form for samples, minimum and agreement.
+    let header = |lead: String| {
+        let mut h = lead;
+        for n in &names {
+            h += &format!(" {:>9}", if names.len() > 1 { &n[..3] } else { "samples" });
+        }
+        h += &format!(" {:>7}  ", "paper");
+        for n in &names {
+            h += &format!(" {:>9}", if names.len() > 1 { &n[..3] } else { "min (s)" });
+        }
+        h += &format!(" {:>7}", "paper");
+        if names.len() > 1 {
+            h += "   (samples, then min (s), per form)";
+        }
+        println!("{h}");
+    };
+    let line = |lead: String, group: &[&Row]| {
+        let mut l = lead;
+        for r in group {
+            l += &format!(" {:>9.1}", r.samples);
+        }
+        l += &format!(" {:>7}  ", fmt_opt(group[0].paper_samples));
+        for r in group {
+            l += &format!(" {:>9}", fmt_min(r.min_inter_event_s));
+        }
+        l += &format!(" {:>7}", fmt_opt(group[0].paper_min_inter_event_s));
+        let marks: Vec<&str> = group.iter().map(|r| mark(r)).filter(|m| !m.is_empty()).collect();
+        if !marks.is_empty() {
+            l += &format!("  {}", marks.join(" "));
+        }
+        println!("{l}");
+    };
     for example in 1..=3u8 {
         println!();
         println!("Table {example} (Example {example})");
-        println!(
-            "  {:<11} {:>6}   {:>9} {:>7}   {:>9} {:>7}",
-            "rule", "T (s)", "samples", "paper", "min (s)", "paper"
-        );
-        for r in rows.iter().filter(|r| r.example == example && r.lambda.is_none()) {
-            println!(
-                "  {:<11} {:>6}   {:>9.1} {:>7}   {:>9} {:>7}{}",
-                r.rule.name(),
-                r.horizon_s,
-                r.samples,
-                fmt_opt(r.paper_samples),
-                fmt_min(r.min_inter_event_s),
-                fmt_opt(r.paper_min_inter_event_s),
-                mark(r)
-            );
+        header(format!("  {:<11} {:>6}  ", "rule", "T (s)"));
+        for group in side_by_side(rows, forms, |r| r.example == example && r.lambda.is_none()) {
+            line(format!("  {:<11} {:>6}  ", group[0].rule.name(), group[0].horizon_s), &group);
         }
     }
     println!();
     println!("Table 4 (Example 3, λ sweep; the paper's numbers match its 10 s horizon, see README)");
-    println!(
-        "  {:<11} {:>6} {:>6}   {:>9} {:>7}   {:>9} {:>7}",
-        "rule", "λ", "T (s)", "samples", "paper", "min (s)", "paper"
-    );
-    for r in rows.iter().filter(|r| r.lambda.is_some()) {
+    header(format!("  {:<11} {:>6} {:>6}  ", "rule", "λ", "T (s)"));
+    for group in side_by_side(rows, forms, |r| r.lambda.is_some()) {
+        let r = group[0];
+        let lambda = r.lambda.map_or(String::new(), |l| format!("{l}"));
+        line(format!("  {:<11} {:>6} {:>6}  ", r.rule.name(), lambda, r.horizon_s), &group);
+    }
+    println!();
+    for f in forms {
+        let compared: Vec<bool> = rows.iter().filter(|r| r.form == *f).filter_map(Row::agrees).collect();
+        let agree = compared.iter().filter(|a| **a).count();
         println!(
-            "  {:<11} {:>6} {:>6}   {:>9.1} {:>7}   {:>9} {:>7}{}",
-            r.rule.name(),
-            r.lambda.map_or(String::new(), |l| format!("{l}")),
-            r.horizon_s,
-            r.samples,
-            fmt_opt(r.paper_samples),
-            fmt_min(r.min_inter_event_s),
-            fmt_opt(r.paper_min_inter_event_s),
-            mark(r)
+            "form {}: {agree} of {} compared rows agree with the paper within 10 % (\"differs\" marks the others; README explains why)",
+            f.name(),
+            compared.len()
         );
     }
-    let compared: Vec<_> = rows.iter().filter_map(|r| r.agrees().map(|a| (a, r))).collect();
-    let agree = compared.iter().filter(|(a, _)| *a).count();
-    println!();
-    println!(
-        "{agree} of {} compared rows agree with the paper within 10 % (\"differs\" marks the others; README explains why)",
-        compared.len()
-    );
     println!("{seconds:.2} s wall time, {steps} integrator steps");
 }
