@@ -21,6 +21,7 @@ use crate::ode::rk4::{self, Rate};
 use crate::plant::{Plant, PlantModel};
 use crate::rule::{LastEvent, RuleModel, TriggerRule, deadline_reached};
 use crate::{Dist, Input, Output, State};
+use nalgebra::SVector;
 
 /// Everything that defines a closed loop, independent of how it is run.
 #[derive(Clone, Debug, PartialEq)]
@@ -501,11 +502,22 @@ pub struct AdaptiveOptions {
     /// Largest number of accepted steps before the run gives up (a state so
     /// large or stiff that the step collapses).
     pub max_steps: u64,
+    /// Whether to integrate `∫|z|²` and `∫|w|²`. Without them the outcome's
+    /// energies are zero; the event times are the same bits either way (the
+    /// quadratures do not enter the step control).
+    pub energies: bool,
 }
 
 impl Default for AdaptiveOptions {
     fn default() -> Self {
-        Self { horizon: 100.0, rtol: 1e-9, h_max: 0.2, time_tol: 1e-10, max_steps: 20_000_000 }
+        Self {
+            horizon: 100.0,
+            rtol: 1e-9,
+            h_max: 0.2,
+            time_tol: 1e-10,
+            max_steps: 20_000_000,
+            energies: true,
+        }
     }
 }
 
@@ -540,18 +552,66 @@ pub const MIN_EVENT_SEPARATION_S: f64 = 1e-9;
 ///
 /// Events are exact up to `time_tol` rather than rounded to a tick, so the
 /// results do not depend on a communication step.
+///
+/// The integrator works on the plant's own `n` states rather than the
+/// zero-padded [`State`] (`MAX_STATE` entries) the models take, embedding
+/// each stage into a `State` only to evaluate the plant and the rule. The
+/// padding entries would stay exactly zero, and adding zeros to a sum or a
+/// norm changes no bit, so the results are the same as on the padded
+/// vector: only the arithmetic on the zeros is gone.
 pub fn simulate_adaptive(model: &LoopModel, x0: State, opts: &AdaptiveOptions) -> AdaptiveOutcome {
+    match model.plant.dims().n {
+        1 => adaptive_in::<1>(model, x0, opts),
+        2 => adaptive_in::<2>(model, x0, opts),
+        3 => adaptive_in::<3>(model, x0, opts),
+        4 => adaptive_in::<4>(model, x0, opts),
+        _ => adaptive_in::<{ crate::MAX_STATE }>(model, x0, opts),
+    }
+}
+
+/// The first `N` entries of a padded state.
+#[inline]
+fn head<const N: usize>(x: &State) -> SVector<f64, N> {
+    SVector::<f64, N>::from_fn(|i, _| x[i])
+}
+
+/// `y` padded with zeros to a [`State`].
+#[inline]
+fn padded<const N: usize>(y: &SVector<f64, N>) -> State {
+    let mut x = State::zeros();
+    x.fixed_rows_mut::<N>(0).copy_from(y);
+    x
+}
+
+/// [`held_rate`] on the first `N` states; without `energies` the quadrature
+/// integrands are left at zero (and `z` is not evaluated).
+#[inline]
+fn held_rate_in<'a, const N: usize>(
+    plant: &'a PlantModel,
+    disturbance: &'a Disturbance,
+    u: Input,
+    energies: bool,
+) -> impl Fn(f64, &SVector<f64, N>) -> Rate<N, 2> + 'a {
+    move |t, y| {
+        let x = padded(y);
+        let w = disturbance.eval(plant, t, &x);
+        let dq = if energies { [plant.h(&x, &w).norm_squared(), w.norm_squared()] } else { [0.0; 2] };
+        Rate { dx: head(&plant.f(&x, &u, &w)), dq }
+    }
+}
+
+fn adaptive_in<const N: usize>(model: &LoopModel, x0: State, opts: &AdaptiveOptions) -> AdaptiveOutcome {
     let tol = Tolerance { rtol: opts.rtol, atol: 1e-300, h_max: opts.h_max };
     let controller = ControllerStep::new(model.controller.clone());
     let mut out = AdaptiveOutcome::default();
     let mut last = LastEvent { t: 0.0, x: x0, index: 0 };
     out.event_times.push(0.0);
     let mut u = controller.on_event(&x0);
-    let (mut t, mut x) = (0.0_f64, x0);
+    let (mut t, mut x) = (0.0_f64, head::<N>(&x0));
     let mut h = opts.h_max.min(1e-3);
 
     'events: while t < opts.horizon {
-        let f = held_rate(&model.plant, &model.disturbance, u);
+        let f = held_rate_in::<N>(&model.plant, &model.disturbance, u, opts.energies);
         let mut k = f(t, &x);
         let deadline = model.rule.deadline(&last).unwrap_or(f64::INFINITY).min(opts.horizon);
         loop {
@@ -591,9 +651,10 @@ pub fn simulate_adaptive(model: &LoopModel, x0: State, opts: &AdaptiveOptions) -
                 if t >= opts.horizon {
                     break 'events;
                 }
-                last = LastEvent { t, x, index: last.index + 1 };
+                let xp = padded(&x);
+                last = LastEvent { t, x: xp, index: last.index + 1 };
                 out.event_times.push(t);
-                u = controller.on_event(&x);
+                u = controller.on_event(&xp);
                 h = h.max(1e-6);
                 continue 'events;
             }
@@ -612,9 +673,10 @@ pub fn simulate_adaptive(model: &LoopModel, x0: State, opts: &AdaptiveOptions) -
                     break 'events;
                 }
                 if deadline_reached(t, deadline) {
-                    last = LastEvent { t, x, index: last.index + 1 };
+                    let xp = padded(&x);
+                    last = LastEvent { t, x: xp, index: last.index + 1 };
                     out.event_times.push(t);
-                    u = controller.on_event(&x);
+                    u = controller.on_event(&xp);
                     continue 'events;
                 }
             }
@@ -628,10 +690,10 @@ const SCAN_POINTS: u32 = 4;
 
 /// The first sub-interval `[lo, hi]` of the step `[t0, t1]` at whose right end
 /// the rule's state condition holds, if any.
-fn scan_for_crossing(
+fn scan_for_crossing<const N: usize>(
     model: &LoopModel,
     last: &LastEvent,
-    dense: &dopri5::Dense<{ crate::MAX_STATE }>,
+    dense: &dopri5::Dense<N>,
     t0: f64,
     t1: f64,
 ) -> Option<(f64, f64)> {
@@ -639,7 +701,7 @@ fn scan_for_crossing(
     for j in 1..=SCAN_POINTS {
         let tj = if j == SCAN_POINTS { t1 } else { t0 + (t1 - t0) * (j as f64 / SCAN_POINTS as f64) };
         if tj > last.t {
-            let m = model.rule.margin(tj, &dense.eval(tj), last)?;
+            let m = model.rule.margin(tj, &padded(&dense.eval(tj)), last)?;
             if m >= 0.0 {
                 return Some((lo, tj));
             }
@@ -653,21 +715,21 @@ fn scan_for_crossing(
 /// `(t0, x0)` where the margin reaches zero, on the dense output, then takes
 /// one fresh step from `t0` to that instant for a fifth-order state there.
 #[allow(clippy::too_many_arguments)]
-fn locate_crossing<F>(
+fn locate_crossing<const N: usize, F>(
     f: &F,
     model: &LoopModel,
     last: &LastEvent,
-    (t0, x0, k0): (f64, &State, &Rate<{ crate::MAX_STATE }, 2>),
-    step: &dopri5::Attempt<{ crate::MAX_STATE }, 2>,
+    (t0, x0, k0): (f64, &SVector<f64, N>, &Rate<N, 2>),
+    step: &dopri5::Attempt<N, 2>,
     (lo, hi): (f64, f64),
     tol: &Tolerance,
     time_tol: f64,
-) -> (f64, State, [f64; 2])
+) -> (f64, SVector<f64, N>, [f64; 2])
 where
-    F: Fn(f64, &State) -> Rate<{ crate::MAX_STATE }, 2>,
+    F: Fn(f64, &SVector<f64, N>) -> Rate<N, 2>,
 {
     let margin = |t: f64| -> f64 {
-        let x = step.dense.eval(t);
+        let x = padded(&step.dense.eval(t));
         model.rule.margin(t, &x, last).unwrap_or(-1.0)
     };
     let (mut a, mut b) = (lo, hi);

@@ -322,7 +322,13 @@ pub fn reproduce(opts: &ReproduceOptions, progress: &(dyn Fn() + Sync)) -> Repro
             jobs.push((bi, x0));
         }
     }
-    let adaptive = AdaptiveOptions { horizon: opts.horizon_s, rtol: opts.rtol, ..AdaptiveOptions::default() };
+    // The tables count events only: the L2 quadratures are not integrated.
+    let adaptive = AdaptiveOptions {
+        horizon: opts.horizon_s,
+        rtol: opts.rtol,
+        energies: false,
+        ..AdaptiveOptions::default()
+    };
     let outcomes = par_map(&jobs, |(bi, x0)| {
         let out = simulate_adaptive(&models[*bi], *x0, &adaptive);
         progress();
