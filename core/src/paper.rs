@@ -303,8 +303,25 @@ fn batch_keys(forms: &[PerturbationForm]) -> Vec<(Example, PaperKind, Option<f64
 
 /// Reproduces Tables 1–4. `progress` is called once per finished simulation.
 pub fn reproduce(opts: &ReproduceOptions, progress: &(dyn Fn() + Sync)) -> Reproduction {
+    reproduce_tables(&[1, 2, 3, 4], opts, progress)
+}
+
+/// Reproduces only the given tables (1–4; Table 4 includes its 100 s rows),
+/// running only the batches they need. Rows come in the order of
+/// [`reproduce`], restricted to those tables.
+pub fn reproduce_tables(
+    tables: &[u8],
+    opts: &ReproduceOptions,
+    progress: &(dyn Fn() + Sync),
+) -> Reproduction {
+    // Table 4's λ = 1 column is Table 3's batch, so Table 4 needs all of Example 3.
+    let wanted = |example: Example, lambda: Option<f64>| {
+        let n = example.number();
+        (lambda.is_none() && tables.contains(&n)) || (n == 3 && tables.contains(&4))
+    };
     let batches: Vec<Batch> = batch_keys(&opts.forms)
         .into_iter()
+        .filter(|(example, _, lambda, _)| wanted(*example, *lambda))
         .map(|(example, rule, lambda, form)| Batch {
             example,
             rule,
@@ -394,8 +411,12 @@ pub fn reproduce(opts: &ReproduceOptions, progress: &(dyn Fn() + Sync)) -> Repro
 
     let mut rows = Vec::new();
     for &form in &opts.forms {
-        for c in TABLES_1_TO_3.iter().filter(|c| c.horizon_s <= opts.horizon_s) {
+        let in_tables = TABLES_1_TO_3.iter().filter(|c| tables.contains(&c.example));
+        for c in in_tables.filter(|c| c.horizon_s <= opts.horizon_s) {
             rows.push(row_for(Some(c), c.example, c.rule, None, c.horizon_s, form));
+        }
+        if !tables.contains(&4) {
+            continue;
         }
         for c in TABLE_4.iter().filter(|c| c.horizon_s <= opts.horizon_s) {
             rows.push(row_for(Some(c), 3, c.rule, c.lambda, c.horizon_s, form));
@@ -545,5 +566,74 @@ mod tests {
         for r in &out.rows {
             assert!(r.samples >= 1.0, "{r:?}");
         }
+    }
+
+    #[test]
+    fn cells_count_with_ten_percent_on_samples_and_fifteen_on_the_minimum() {
+        let r = Row {
+            example: 3,
+            rule: PaperKind::Continuous,
+            form: PerturbationForm::Additive,
+            lambda: None,
+            horizon_s: 10.0,
+            samples: 8.79,
+            samples_std_error: None,
+            min_inter_event_s: Some(0.70),
+            min_inter_event_std_error_s: None,
+            paper_samples: Some(8.0),
+            paper_min_inter_event_s: Some(0.61),
+            runs_without_interval: 0,
+        };
+        // 8.79 is within 10 % of 8; 0.70 is 14.8 % above 0.61.
+        assert_eq!(r.cells_agreeing(), Some((true, true)));
+        let off = Row { samples: 8.9, min_inter_event_s: Some(0.71), ..r.clone() };
+        assert_eq!(off.cells_agreeing(), Some((false, false)));
+        let none = Row { min_inter_event_s: None, ..r.clone() };
+        assert_eq!(count_agreeing_cells([&r, &off, &none]), (3, 6));
+        let unpaired = Row { paper_samples: None, ..r };
+        assert_eq!(unpaired.cells_agreeing(), None);
+    }
+
+    #[test]
+    fn both_forms_share_the_static_runs_and_label_every_row() {
+        let both = vec![PerturbationForm::Additive, PerturbationForm::Lyapunov];
+        let opts =
+            ReproduceOptions { initial_conditions: 2, horizon_s: 10.0, forms: both, ..Default::default() };
+        // 18 batches for the first form, 12 more (no static) for the second.
+        assert_eq!(run_count(&opts), 30 * 2);
+        let out = reproduce(&opts, &|| {});
+        assert_eq!(out.runs, run_count(&opts));
+        assert_eq!(out.rows.len(), 2 * (9 + 12));
+        let (add, lya): (Vec<&Row>, Vec<&Row>) =
+            out.rows.iter().partition(|r| r.form == PerturbationForm::Additive);
+        assert_eq!(add.len(), lya.len());
+        for (a, l) in add.iter().zip(&lya) {
+            assert_eq!(
+                (a.example, a.rule, a.lambda, a.horizon_s),
+                (l.example, l.rule, l.lambda, l.horizon_s)
+            );
+            if a.rule == PaperKind::Static {
+                assert_eq!(a.samples, l.samples);
+                assert_eq!(a.min_inter_event_s, l.min_inter_event_s);
+            }
+        }
+        // Example 1's continuous rule: the Lyapunov allowance p/|x| keeps the
+        // error bound large near the origin, so it samples less.
+        let ex1c = |rows: &[&Row]| {
+            rows.iter().find(|r| r.example == 1 && r.rule == PaperKind::Continuous).unwrap().samples
+        };
+        assert!(ex1c(&lya) < ex1c(&add), "{} vs {}", ex1c(&lya), ex1c(&add));
+    }
+
+    #[test]
+    fn one_table_runs_only_its_batches() {
+        let opts = ReproduceOptions { initial_conditions: 2, horizon_s: 10.0, ..Default::default() };
+        let t2 = reproduce_tables(&[2], &opts, &|| {});
+        assert_eq!(t2.runs, 3 * 2);
+        assert_eq!(t2.rows.len(), 3);
+        assert!(t2.rows.iter().all(|r| r.example == 2 && r.lambda.is_none()));
+        let all = reproduce(&opts, &|| {});
+        let same: Vec<&Row> = all.rows.iter().filter(|r| r.example == 2).collect();
+        assert_eq!(t2.rows.iter().collect::<Vec<_>>(), same);
     }
 }

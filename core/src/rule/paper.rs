@@ -406,4 +406,77 @@ mod tests {
         assert!(!rule.fires(5.0, &State::zeros(), &l));
         assert!(rule.margin(5.0, &State::zeros(), &l).unwrap().is_finite());
     }
+
+    fn ex2(form: PerturbationForm) -> PaperDesign {
+        PaperDesign::Example2 { c: 0.7, lambda: 1e-3, l_f: 1.0, l_k: 1.0, c2: 2.0, form }
+    }
+
+    fn ex3(form: PerturbationForm) -> PaperDesign {
+        PaperDesign::Example3 { c: 0.5, lambda: 1.0, l_f: 1.0, a: 1.0, b: 10.0, form }
+    }
+
+    fn close(a: f64, b: f64) -> bool {
+        (a - b).abs() < 1e-12
+    }
+
+    // Hand values: |x| = 0.5, e = 0.1 (in x2), p = 0.2; σ3 = λ(‖P‖ + 4)·0.5,
+    // a = σ3/(2√5) = 7.399e-4, c·σ̄ = 0.7·0.25/2 = 0.0875.
+    // additive: √5·0.1 − (sqrt(0.0875 + a²) − a + 0.2) = −0.271458198119293
+    // lyapunov: √5·0.1 − (sqrt(0.0875 + 0.2 + a²) − a) = −0.311844058821574
+    #[test]
+    fn example2_margins_against_hand_values() {
+        let (x, xl) = (state_from(&[0.3, 0.4]), state_from(&[0.3, 0.5]));
+        assert!(close(ex2(PerturbationForm::Additive).margin(&x, &xl, 0.2), -0.271458198119293));
+        assert!(close(ex2(PerturbationForm::Lyapunov).margin(&x, &xl, 0.2), -0.311844058821574));
+        // Without a perturbation both are √5·0.1 − (sqrt(0.0875 + a²) − a).
+        for form in [PerturbationForm::Additive, PerturbationForm::Lyapunov] {
+            assert!(close(ex2(form).margin(&x, &xl, 0.0), -0.071458198119293));
+        }
+        // At x = 0 (a = 0, σ̄ = 0): additive √5·0.1 − 0.2, lyapunov √5·0.1 − √0.2; finite.
+        let (o, ol) = (State::zeros(), state_from(&[0.0, 0.1]));
+        assert!(close(ex2(PerturbationForm::Additive).margin(&o, &ol, 0.2), 0.023606797749979));
+        assert!(close(ex2(PerturbationForm::Lyapunov).margin(&o, &ol, 0.2), -0.223606797749979));
+    }
+
+    // Hand values: x = (0.2, −0.5), r = |x|∞ = 0.5, e = |(0.06, 0.08)| = 0.1,
+    // m = min{10 + 10·0.25, 1/4} = 1/4, D = 1 + 2·(1 + 0.25) = 3.5, σ̄ = 0.0625.
+    // additive: √2·3.5·0.1 − (0.5·0.5·0.25 + 0.2) = 0.232474746830583
+    // lyapunov: √2·0.5·3.5·0.1 − (0.5·0.0625 + 0.2) = 0.016237373415292
+    #[test]
+    fn example3_margins_against_hand_values() {
+        let (x, xl) = (state_from(&[0.2, -0.5]), state_from(&[0.26, -0.42]));
+        assert!(close(ex3(PerturbationForm::Additive).margin(&x, &xl, 0.2), 0.232474746830583));
+        assert!(close(ex3(PerturbationForm::Lyapunov).margin(&x, &xl, 0.2), 0.016237373415292));
+        // At x = 0: D = 3; additive √2·3·0.1 − 0.2, lyapunov 0 − 0.2 (never fires).
+        let (o, ol) = (State::zeros(), state_from(&[0.06, 0.08]));
+        assert!(close(ex3(PerturbationForm::Additive).margin(&o, &ol, 0.2), 0.224264068711929));
+        assert!(close(ex3(PerturbationForm::Lyapunov).margin(&o, &ol, 0.2), -0.2));
+        assert!(ex3(PerturbationForm::Lyapunov).margin(&o, &ol, 0.0).is_finite());
+    }
+
+    /// With a fixed error at x = 0 the additive rule fires when the decaying
+    /// allowance `κe^{−ζt}` has fallen to `β̄1(|e|)` and not an instant before.
+    #[test]
+    fn the_additive_reading_fires_exactly_when_the_inequality_first_holds() {
+        let perturbation = Perturbation::Continuous { kappa: 10.0, zeta: 1.0 };
+        // Example 2: √5·|e| ≥ κe^{−t} with |e| = 0.1 → t* = ln(10/(0.1√5)).
+        let r2 = PaperRule { design: ex2(PerturbationForm::Additive), perturbation: perturbation.clone() };
+        let l2 = last(0.0, &[0.0, 0.1], 0);
+        let t2 = (10.0 / (0.1 * 5f64.sqrt())).ln();
+        assert!(!r2.fires(t2 - 1e-9, &State::zeros(), &l2));
+        assert!(r2.fires(t2 + 1e-9, &State::zeros(), &l2));
+        // Example 3: √2·(1 + 2λL_f)·|e| ≥ κe^{−t} with |e| = 0.1 → t* = ln(10/(0.3√2)).
+        let r3 = PaperRule { design: ex3(PerturbationForm::Additive), perturbation };
+        let l3 = last(0.0, &[0.06, 0.08], 0);
+        let t3 = (10.0 / (0.3 * 2f64.sqrt())).ln();
+        assert!(!r3.fires(t3 - 1e-9, &State::zeros(), &l3));
+        assert!(r3.fires(t3 + 1e-9, &State::zeros(), &l3));
+        // The Lyapunov reading of Example 3 never fires there: its allowance
+        // on |e| is p/(√2·r·D), unbounded at r = 0.
+        let r3l = PaperRule {
+            design: ex3(PerturbationForm::Lyapunov),
+            perturbation: Perturbation::Continuous { kappa: 10.0, zeta: 1.0 },
+        };
+        assert!(!r3l.fires(50.0, &State::zeros(), &l3));
+    }
 }
