@@ -1,6 +1,8 @@
 //! Micro-benchmarks of the pure core: one closed-loop tick per example (plant
 //! RK4 step with 10 substeps + detector + controller), one RK4 step, one rule
-//! evaluation per rule, and postcard encode/decode of a report record.
+//! evaluation per rule, postcard encode/decode of a report record, and one
+//! of the paper's tables reproduced end to end (`reproduce/table2`: Example
+//! 2's three rules × 100 initial conditions, adaptive, on all cores).
 //!
 //! `cargo bench -p bench --bench core` prints the time per iteration; the
 //! "tick" group is the ns per closed-loop tick quoted in the README.
@@ -10,6 +12,7 @@
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use etcosim_core::closed_loop::{ControllerStep, DetectorStep, PlantStep, integrate_span};
+use etcosim_core::paper::{ReproduceOptions, reproduce_tables};
 use etcosim_core::rule::{LastEvent, TriggerRule};
 use etcosim_core::scenario::Scenario;
 use etcosim_core::{Input, state_from};
@@ -106,5 +109,20 @@ fn report_record(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, tick, rk4_step, rule_evaluation, report_record);
+fn paper_table(c: &mut Criterion) {
+    let mut g = c.benchmark_group("reproduce");
+    // One iteration is 300 adaptive runs of 100 s: ten samples are enough.
+    g.sample_size(10);
+    let opts = ReproduceOptions::default();
+    g.bench_function("table2", |b| {
+        b.iter(|| {
+            let out = reproduce_tables(black_box(&[2]), &opts, &|| {});
+            assert_eq!(out.rows.len(), 9);
+            out.steps
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, tick, rk4_step, rule_evaluation, report_record, paper_table);
 criterion_main!(benches);

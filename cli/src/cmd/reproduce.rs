@@ -383,3 +383,79 @@ fn print_tables(rows: &[Row], opts: &ReproduceOptions, disturbance: &str, second
     }
     println!("{seconds:.2} s wall time, {steps} integrator steps");
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use etcosim_core::scenario::PaperKind;
+
+    fn row(form: PerturbationForm) -> Row {
+        Row {
+            example: 2,
+            rule: PaperKind::Continuous,
+            form,
+            lambda: None,
+            horizon_s: 10.0,
+            samples: 18.0,
+            samples_std_error: Some(0.4),
+            min_inter_event_s: Some(0.146),
+            min_inter_event_std_error_s: Some(0.01),
+            paper_samples: Some(6.0),
+            paper_min_inter_event_s: Some(1.21),
+            runs_without_interval: 0,
+        }
+    }
+
+    #[test]
+    fn a_json_row_keeps_every_key_it_had_and_says_its_form() {
+        // The keys of a row before issue 17, which scripts read.
+        let before = [
+            "example",
+            "rule",
+            "lambda",
+            "horizon_s",
+            "samples",
+            "samples_std_error",
+            "min_inter_event_s",
+            "min_inter_event_std_error_s",
+            "paper_samples",
+            "paper_min_inter_event_s",
+            "agrees",
+            "runs_without_interval",
+        ];
+        for form in [PerturbationForm::Additive, PerturbationForm::Lyapunov] {
+            let v = row_json(&row(form));
+            let obj = v.as_object().unwrap();
+            for key in before {
+                assert!(obj.contains_key(key), "{key} missing");
+            }
+            assert_eq!(obj.len(), before.len() + 1, "{obj:?}");
+            assert_eq!(obj["form"], form.name());
+            assert_eq!(obj["samples"], 18.0);
+            assert_eq!(obj["agrees"], false);
+        }
+    }
+
+    #[test]
+    fn form_takes_the_two_readings_or_both_and_refuses_anything_else() {
+        assert_eq!(parse_forms(None).unwrap(), vec![paper::DEFAULT_FORM]);
+        assert_eq!(parse_forms(Some("additive")).unwrap(), vec![PerturbationForm::Additive]);
+        assert_eq!(parse_forms(Some("lyapunov")).unwrap(), vec![PerturbationForm::Lyapunov]);
+        assert_eq!(
+            parse_forms(Some("both")).unwrap(),
+            vec![PerturbationForm::Additive, PerturbationForm::Lyapunov]
+        );
+        let e = parse_forms(Some("psi")).unwrap_err();
+        assert!(e.starts_with("--form = \"psi\"") && e.contains("additive, lyapunov, both"), "{e}");
+    }
+
+    #[test]
+    fn both_forms_print_side_by_side_one_line_per_cell() {
+        let rows = [row(PerturbationForm::Additive), row(PerturbationForm::Lyapunov)];
+        let forms = [PerturbationForm::Additive, PerturbationForm::Lyapunov];
+        let groups = side_by_side(&rows, &forms, |_| true);
+        assert_eq!(groups.len(), 1);
+        assert_eq!(groups[0].len(), 2);
+        assert_eq!(groups[0][1].form, PerturbationForm::Lyapunov);
+    }
+}
