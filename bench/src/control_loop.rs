@@ -40,6 +40,7 @@ use etcosim::cmd::run::{RunArgs, launch};
 use etcosim_core::report::LatencySummary;
 use etcosim_core::wire::StateSample;
 use etcosim_ipc::clock::{now_ns, sleep_until_ns};
+use etcosim_ipc::rt::AwakeSpinner;
 use etcosim_ipc::{LocalTransport, RunId, TransportKind};
 use etcosim_runtime::config::{Role, prepare};
 use etcosim_runtime::latency::LatencyHistogram;
@@ -244,77 +245,6 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
     v
 }
 
-/// A SCHED_IDLE thread spinning on one CPU so that it never idles (the
-/// kernel runs it only when nothing else wants the CPU, and preempts it at
-/// once when something does). Bounded: it stops when told or dropped, and
-/// on its own after `max_s`.
-struct AwakeSpinner {
-    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
-    handle: Option<std::thread::JoinHandle<u64>>,
-}
-
-impl AwakeSpinner {
-    fn start(cpu: usize, max_s: f64) -> Result<Self> {
-        use std::sync::atomic::{AtomicBool, Ordering};
-        let stop = std::sync::Arc::new(AtomicBool::new(false));
-        let flag = stop.clone();
-        let (ready_tx, ready_rx) = std::sync::mpsc::channel();
-        let handle = std::thread::spawn(move || {
-            let setup =
-                etcosim_ipc::rt::pin_current_thread(&[cpu]).map_err(|e| e.to_string()).and_then(|()| {
-                    let param = libc::sched_param { sched_priority: 0 };
-                    // SAFETY: pid 0 is the calling thread; `param` is a valid sched_param.
-                    match unsafe { libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) } {
-                        0 => Ok(()),
-                        _ => Err(format!(
-                            "sched_setscheduler(SCHED_IDLE): {}",
-                            std::io::Error::last_os_error()
-                        )),
-                    }
-                });
-            let ok = setup.is_ok();
-            let _ = ready_tx.send(setup);
-            if !ok {
-                return 0;
-            }
-            let cpu0 = thread_cpu_ns();
-            let end = now_ns() + (max_s * 1e9) as u64;
-            let mut n = 0u64;
-            while !flag.load(Ordering::Relaxed) {
-                std::hint::spin_loop();
-                n += 1;
-                if n.is_multiple_of(4096) && now_ns() > end {
-                    break;
-                }
-            }
-            thread_cpu_ns().saturating_sub(cpu0)
-        });
-        match ready_rx.recv() {
-            Ok(Ok(())) => Ok(AwakeSpinner { stop, handle: Some(handle) }),
-            Ok(Err(e)) => {
-                let _ = handle.join();
-                bail!("keeping CPU {cpu} awake: {e}")
-            }
-            Err(_) => bail!("the awake spinner thread died"),
-        }
-    }
-
-    /// Stops the spinner; returns its CPU time in ns.
-    fn stop(mut self) -> u64 {
-        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
-        self.handle.take().and_then(|h| h.join().ok()).unwrap_or(0)
-    }
-}
-
-impl Drop for AwakeSpinner {
-    fn drop(&mut self) {
-        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
-        if let Some(h) = self.handle.take() {
-            let _ = h.join();
-        }
-    }
-}
-
 /// Runs every loop row and the bare-timer baselines.
 pub fn run(plan: &Plan, machine: &Machine, out: &OutputDir) -> Result<(Vec<Row>, Vec<TimerBaseline>)> {
     let specs = specs(plan);
@@ -458,7 +388,13 @@ pub fn measure(spec: &LoopSpec, scratch: &Path) -> Vec<Row> {
     ));
     let _ = std::fs::remove_dir_all(&dir);
     let (before, procs, t0) = (crate::machine::CpuTimes::now(), crate::machine::processes(), now_ns());
-    let spinner = spec.awake_cpu.map(|cpu| AwakeSpinner::start(cpu, spec.duration_s + 60.0)).transpose();
+    let spinner = spec
+        .awake_cpu
+        .map(|cpu| {
+            AwakeSpinner::start(cpu, Duration::from_secs_f64(spec.duration_s + 60.0))
+                .map_err(|e| anyhow!("keeping CPU {cpu} awake: {e}"))
+        })
+        .transpose();
     // Held by this process for the run, so it covers the crossbeam loop too.
     let idle = spec.idle_poll.then(etcosim_ipc::rt::PollIdle::hold).transpose();
     let refused = idle.as_ref().err().map(|e| format!("--idle-poll: {e}"));

@@ -194,6 +194,15 @@ pub fn pack<const N: usize>(src: &[f64], n: usize) -> [f64; N] {
     out
 }
 
+/// The inverse of [`pack`]: the first `n` entries of `src` (at most `N`) as a
+/// vector, the rest zero. `n` is the length field of the message.
+pub fn unpack<const N: usize>(src: &[f64; N], n: u32) -> nalgebra::SVector<f64, N> {
+    let n = (n as usize).min(N);
+    let mut out = nalgebra::SVector::<f64, N>::zeros();
+    out.as_mut_slice()[..n].copy_from_slice(&src[..n]);
+    out
+}
+
 fn assert_zero_copy<T: ZeroCopySend>() {}
 
 /// Compile-time proof that every message can be sent zero-copy.
@@ -233,5 +242,15 @@ mod tests {
     fn pack_pads_with_zeros() {
         let a: [f64; 4] = pack(&[1.0, 2.0, 3.0], 2);
         assert_eq!(a, [1.0, 2.0, 0.0, 0.0]);
+    }
+
+    #[test]
+    fn unpack_reads_back_what_pack_wrote_and_no_more() {
+        let a: [f64; 4] = [1.0, 2.0, 3.0, 4.0];
+        assert_eq!(unpack(&a, 2).as_slice(), &[1.0, 2.0, 0.0, 0.0]);
+        assert_eq!(unpack(&a, 9).as_slice(), &a, "a length beyond the array is clamped");
+        let x = crate::State::from_fn(|i, _| i as f64 + 0.5);
+        let packed: [f64; crate::MAX_STATE] = pack(x.as_slice(), 3);
+        assert_eq!(unpack(&packed, 3).as_slice()[..3], x.as_slice()[..3]);
     }
 }

@@ -1,4 +1,5 @@
-//! Real-time knobs: timer slack, CPU pinning, SCHED_FIFO, locked memory.
+//! Real-time knobs: timer slack, CPU pinning, SCHED_FIFO, locked memory,
+//! yielding the CPU and keeping a CPU awake (a SCHED_IDLE spinner).
 //!
 //! Each knob is one system call that may be refused: as a normal user,
 //! SCHED_FIFO and `mlockall` fail (no `CAP_SYS_NICE`, an 8 MB memlock limit),
@@ -173,6 +174,102 @@ pub fn lock_memory() -> Result<(), RtError> {
         return Err(last_os_error("mlockall(MCL_CURRENT | MCL_FUTURE)".into()));
     }
     Ok(())
+}
+
+/// Gives the CPU to another runnable thread of the same priority
+/// (`sched_yield`): what the plant does when it catches up after a stall, so
+/// the detector on the same core takes what is queued.
+#[inline]
+pub fn yield_cpu() {
+    // SAFETY: sched_yield has no preconditions.
+    unsafe {
+        libc::sched_yield();
+    }
+}
+
+/// Puts the calling thread under SCHED_IDLE: the kernel runs it only when
+/// nothing else wants its CPU and preempts it at once when something does.
+/// Always permitted.
+pub fn set_idle_scheduling() -> Result<(), RtError> {
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: pid 0 is the calling thread; `param` is a valid sched_param.
+    match unsafe { libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) } {
+        0 => Ok(()),
+        _ => Err(last_os_error("sched_setscheduler(SCHED_IDLE)".into())),
+    }
+}
+
+/// A SCHED_IDLE thread spinning on one CPU so that it never idles (a
+/// wake-from-idle is what it saves the loop). Bounded: it stops when told or
+/// dropped, and on its own after `max`.
+#[derive(Debug)]
+pub struct AwakeSpinner {
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    handle: Option<std::thread::JoinHandle<u64>>,
+}
+
+impl AwakeSpinner {
+    /// Starts the spinner pinned to `cpu`; fails if it cannot be pinned or
+    /// put under SCHED_IDLE (it then never spins).
+    pub fn start(cpu: usize, max: std::time::Duration) -> Result<Self, RtError> {
+        use std::sync::atomic::{AtomicBool, Ordering};
+        let stop = std::sync::Arc::new(AtomicBool::new(false));
+        let flag = stop.clone();
+        let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+        let handle = std::thread::spawn(move || {
+            let setup = pin_current_thread(&[cpu]).and_then(|()| set_idle_scheduling());
+            let ok = setup.is_ok();
+            let _ = ready_tx.send(setup);
+            if !ok {
+                return 0;
+            }
+            let cpu0 = thread_cpu_ns();
+            let end = crate::clock::now_ns() + max.as_nanos() as u64;
+            let mut n = 0u64;
+            while !flag.load(Ordering::Relaxed) {
+                std::hint::spin_loop();
+                n += 1;
+                if n.is_multiple_of(4096) && crate::clock::now_ns() > end {
+                    break;
+                }
+            }
+            thread_cpu_ns().saturating_sub(cpu0)
+        });
+        match ready_rx.recv() {
+            Ok(Ok(())) => Ok(AwakeSpinner { stop, handle: Some(handle) }),
+            Ok(Err(e)) => {
+                let _ = handle.join();
+                Err(e)
+            }
+            Err(_) => Err(RtError::InvalidArgument {
+                what: format!("keeping CPU {cpu} awake"),
+                reason: "the spinner thread died".into(),
+            }),
+        }
+    }
+
+    /// Stops the spinner; returns its CPU time in ns.
+    pub fn stop(mut self) -> u64 {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        self.handle.take().and_then(|h| h.join().ok()).unwrap_or(0)
+    }
+}
+
+impl Drop for AwakeSpinner {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+/// CPU time of the calling thread in ns (CLOCK_THREAD_CPUTIME_ID).
+pub fn thread_cpu_ns() -> u64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: `ts` is a valid out-pointer; the clock always exists on Linux.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec.max(0) as u64 * 1_000_000_000 + ts.tv_nsec.max(0) as u64
 }
 
 /// Where Linux takes PM QoS CPU-latency requests.

@@ -265,10 +265,7 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
                     self.overruns += 1;
                     // Catching up after a stall: let the detector (same core,
                     // possibly the same priority) take what is queued.
-                    // SAFETY: sched_yield has no preconditions.
-                    unsafe {
-                        libc::sched_yield();
-                    }
+                    etcosim_ipc::rt::yield_cpu();
                 }
             }
             if stopping() {
