@@ -5,7 +5,7 @@
 //!   answers the launcher's `__role` re-execution), with `--transport
 //!   iceoryx2|uds`;
 //! - **crossbeam**: the same three process libraries
-//!   (`plant_proc::run_with` etc.) as three threads over one
+//!   (`etcosim::cmd::role::run_role_with`) as three threads over one
 //!   [`LocalTransport`], in a child process of their own
 //!   (`bench __crossbeam-loop`), so their CPU time and memory are theirs
 //!   alone. Threads are pinned and prioritised exactly as the processes
@@ -36,6 +36,7 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, anyhow, bail};
+use etcosim::cmd::role::run_role_with;
 use etcosim::cmd::run::{RunArgs, launch};
 use etcosim_core::report::LatencySummary;
 use etcosim_core::wire::StateSample;
@@ -736,11 +737,7 @@ pub fn crossbeam_child(args: CrossbeamLoopArgs) -> std::process::ExitCode {
                 s.spawn(move || {
                     let warnings = prepare(config, role);
                     let cpu0 = thread_cpu_ns();
-                    let (part, result) = match role {
-                        Role::Plant => plant_proc::run_with(config, &local).into_text(),
-                        Role::Detector => detector_proc::run_with(config, &local).into_text(),
-                        Role::Controller => controller_proc::run_with(config, &local).into_text(),
-                    };
+                    let (part, result) = run_role_with(role, config, &local);
                     (role, part, result, thread_cpu_ns().saturating_sub(cpu0), warnings)
                 })
             })

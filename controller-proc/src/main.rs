@@ -2,6 +2,7 @@
 
 use clap::Parser;
 use etcosim_runtime::config::ProcessArgs;
+use etcosim_runtime::exit::{process_main, run};
 use std::process::ExitCode;
 
 /// The controller process of an etcosim loop. Start it with the same --scenario and
@@ -15,5 +16,5 @@ struct Args {
 }
 
 fn main() -> ExitCode {
-    etcosim_runtime::exit::process_main(Args::parse().process, |c| controller_proc::run(c).into_text())
+    process_main(Args::parse().process, run::<controller_proc::Controller>)
 }

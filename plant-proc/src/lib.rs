@@ -20,7 +20,7 @@
 //! code `sim` runs.
 
 use etcosim_core::closed_loop::PlantStep;
-use etcosim_core::plant::Plant;
+use etcosim_core::plant::Plant as _;
 use etcosim_core::report::write_trajectory_row;
 use etcosim_core::wire::{
     ControlUpdate, FLAG_EVENT, FLAG_HELLO, FLAG_LAST, Message, StateSample, Verdict, pack, run_id_hash,
@@ -28,8 +28,8 @@ use etcosim_core::wire::{
 use etcosim_core::{Input, MAX_INPUT};
 use etcosim_ipc::clock::{now_ns, sleep_until_ns};
 use etcosim_ipc::{Channel, IpcError, Receiver, Sender, Transport, WaitResult};
-use etcosim_runtime::config::{Mode, ProcessConfig, Role, prepare};
-use etcosim_runtime::exit::{OverTransport, ProcessRun, TransportError, over_transport};
+use etcosim_runtime::config::{Mode, ProcessConfig, Role};
+use etcosim_runtime::exit::{Process, ProcessRun};
 use etcosim_runtime::latency::{LatencyHistogram, SmallCounts};
 use etcosim_runtime::live::{Checkpoint, Counter, LiveCounters, PlantCheckpoint};
 use etcosim_runtime::part::ProcessPart;
@@ -82,27 +82,24 @@ pub enum PlantError {
         /// The tick.
         tick: u64,
     },
-    /// No transport could be made.
-    #[error(transparent)]
-    Transport(#[from] TransportError),
 }
 
-/// The outcome of a plant run: its part of the report (always) and whether it succeeded.
-pub type PlantRun = ProcessRun<PlantError>;
+/// The plant process.
+pub struct Plant;
 
-/// Runs the plant with the transport named in `config`.
-pub fn run(config: &ProcessConfig) -> PlantRun {
-    let warnings = prepare(config, Role::Plant);
-    struct Job<'a>(&'a ProcessConfig);
-    impl OverTransport for Job<'_> {
-        type Output = PlantRun;
-        fn run<T: Transport>(self, t: &T) -> PlantRun {
-            run_with(self.0, t)
+impl Process for Plant {
+    const ROLE: Role = Role::Plant;
+    type Error = PlantError;
+    fn run_with<T: Transport>(config: &ProcessConfig, transport: &T) -> ProcessRun<PlantError> {
+        match PlantLoop::new(config, transport) {
+            Ok(mut l) => {
+                let result = l.run();
+                let part = l.finish(&result);
+                ProcessRun { part, result }
+            }
+            Err(e) => ProcessRun::failed(Role::Plant, config.incarnation, e),
         }
     }
-    over_transport(config, Role::Plant, Job(config))
-        .unwrap_or_else(|e| PlantRun::failed(Role::Plant, config.incarnation, PlantError::Transport(e)))
-        .with_warnings(warnings)
 }
 
 /// Everything the plant's loop holds.
@@ -133,19 +130,6 @@ struct PlantLoop<'c, T: Transport> {
     live: LiveCounters,
     checkpoint: Checkpoint,
     part: ProcessPart,
-}
-
-/// Runs the plant over `transport` (used directly by the benchmarks'
-/// in-process baseline; `run` picks the transport from the config).
-pub fn run_with<T: Transport>(config: &ProcessConfig, transport: &T) -> PlantRun {
-    match PlantLoop::new(config, transport) {
-        Ok(mut l) => {
-            let result = l.run();
-            let part = l.finish(&result);
-            ProcessRun { part, result }
-        }
-        Err(e) => PlantRun::failed(Role::Plant, config.incarnation, e),
-    }
 }
 
 impl<'c, T: Transport> PlantLoop<'c, T> {

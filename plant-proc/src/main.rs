@@ -13,6 +13,7 @@
 
 use clap::Parser;
 use etcosim_runtime::config::ProcessArgs;
+use etcosim_runtime::exit::{process_main, run};
 use std::process::ExitCode;
 
 /// The plant process of an etcosim loop: integrates the plant with the held
@@ -27,5 +28,5 @@ struct Args {
 }
 
 fn main() -> ExitCode {
-    etcosim_runtime::exit::process_main(Args::parse().process, |c| plant_proc::run(c).into_text())
+    process_main(Args::parse().process, run::<plant_proc::Plant>)
 }

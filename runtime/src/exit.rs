@@ -45,18 +45,48 @@ impl<E: std::fmt::Display> ProcessRun<E> {
         ProcessRun { part, result }
     }
 
-    /// Adds set-up warnings to the part's notes.
-    pub fn with_warnings(mut self, warnings: Vec<String>) -> Self {
-        for (i, w) in warnings.into_iter().enumerate() {
-            self.part.notes.push((i as u64, format!("warning: {w}")));
-        }
-        self
-    }
-
     /// The result with the error as text.
-    pub fn into_text(self) -> (ProcessPart, Result<(), String>) {
+    pub fn into_text(self) -> Outcome {
         (self.part, self.result.map_err(|e| e.to_string()))
     }
+}
+
+/// A process's outcome with its error as text: what is written and printed.
+pub type Outcome = (ProcessPart, Result<(), String>);
+
+/// One role's loop, runnable over any transport (what each process crate provides).
+pub trait Process {
+    /// The role.
+    const ROLE: Role;
+    /// Why the loop stops early.
+    type Error: std::fmt::Display;
+    /// Runs the loop over `transport` (the benchmarks pass the in-process one).
+    fn run_with<T: Transport>(config: &ProcessConfig, transport: &T) -> ProcessRun<Self::Error>;
+}
+
+/// Runs process `P` with the transport named in `config`, after the
+/// real-time set-up the config asks for.
+pub fn run<P: Process>(config: &ProcessConfig) -> Outcome {
+    struct Job<'a, P>(&'a ProcessConfig, std::marker::PhantomData<P>);
+    impl<P: Process> OverTransport for Job<'_, P> {
+        type Output = Outcome;
+        fn run<T: Transport>(self, t: &T) -> Outcome {
+            P::run_with(self.0, t).into_text()
+        }
+    }
+    run_over(config, P::ROLE, Job::<P>(config, std::marker::PhantomData))
+}
+
+/// Runs `job` as `role` with the transport named in `config`, after the
+/// real-time set-up; set-up warnings go into the part's notes.
+pub fn run_over<J: OverTransport<Output = Outcome>>(config: &ProcessConfig, role: Role, job: J) -> Outcome {
+    let warnings = crate::config::prepare(config, role);
+    let (mut part, result) = over_transport(config, role, job)
+        .unwrap_or_else(|e| ProcessRun::failed(role, config.incarnation, e).into_text());
+    for (i, w) in warnings.into_iter().enumerate() {
+        part.notes.push((i as u64, format!("warning: {w}")));
+    }
+    (part, result)
 }
 
 /// Something that runs over any transport (a process's loop).
@@ -118,10 +148,7 @@ pub fn finish(config: &ProcessConfig, mut part: ProcessPart, result: Result<(), 
 
 /// The whole `main` of a process binary: validate the arguments (exit 2 on a
 /// mistake), run, write the part, exit 0 or 1.
-pub fn process_main(
-    args: ProcessArgs,
-    run: impl FnOnce(&ProcessConfig) -> (ProcessPart, Result<(), String>),
-) -> ExitCode {
+pub fn process_main(args: ProcessArgs, run: impl FnOnce(&ProcessConfig) -> Outcome) -> ExitCode {
     let config = match args.into_config() {
         Ok(c) => c,
         Err(e) => {

@@ -12,6 +12,9 @@
 //!   that survive a `kill -9`;
 //! - [`part`]: the per-process share of the run report, written at exit
 //!   (postcard) and merged by the launcher;
+//! - [`exit`]: how a process starts and ends (transport, part, exit code);
+//! - [`stage`]: the loop of the detector and the controller (the stage
+//!   runtime), around each role's core step;
 //! - [`usage`]: CPU time and resident memory of the current process;
 //! - [`records`]: per-event records streamed to CSV during the run, so memory
 //!   stays flat however long a soak runs.
@@ -28,4 +31,5 @@ pub mod live;
 pub mod part;
 pub mod records;
 pub mod session;
+pub mod stage;
 pub mod usage;

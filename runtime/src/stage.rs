@@ -1,0 +1,255 @@
+//! The stage runtime: the loop of a process that answers messages (the
+//! detector and the controller), owned here so that a role only says what is
+//! its own around the pure core step.
+//!
+//! The life of a stage follows copper-rs's task lifecycle:
+//!
+//! | stage        | who     | what                                                         |
+//! |--------------|---------|--------------------------------------------------------------|
+//! | `new`        | role    | opens its output [`Port`]s and files                         |
+//! | connect      | runtime | opens the input, waits until it is connected                 |
+//! | `start`      | role    | waits for its receivers and greets the plant                 |
+//! | receive      | runtime | drains the input, drops other runs' messages and greetings, stops at the end marker |
+//! | bookkeeping  | runtime | sequence numbers, live counters, the hop histogram           |
+//! | `process`    | role    | the core step on one data message; maybe publishes           |
+//! | `idle`       | role    | once a second between messages, after the usage sample      |
+//! | wait         | runtime | blocks on the input (with the configured wait strategy)      |
+//! | `stop`       | role    | end marker down the loop, flushes, fills its part            |
+//!
+//! The role never sees a socket, a histogram or a log file: it publishes
+//! through runtime-owned [`Port`]s and reads its input from `process`.
+//!
+//! Where later features plug in, each at one place:
+//! - a transport ([`crate::exit::over_transport`]) — every stage is generic over it;
+//! - recording and replay (issue 19): every data message a stage takes in
+//!   passes [`run_reactor`]'s receive step, and every one it sends passes
+//!   [`Port::publish`]; the recorder's ring is drained in the `idle` stage;
+//! - a per-stage latency breakdown (issue 15): the receive stamp is taken
+//!   once in [`run_reactor`] and handed to `process`; a stamp after
+//!   `process` returns closes the stage.
+
+use crate::config::{ProcessConfig, Role};
+use crate::exit::ProcessRun;
+use crate::latency::LatencyHistogram;
+use crate::live::{Counter, LiveCounters};
+use crate::part::{ChannelCounts, ProcessPart};
+use crate::session::{Inbox, Outbox, RssSampler, counts, greet, record_since, send_end, stopping};
+use etcosim_core::wire::{FLAG_HELLO, FLAG_LAST, Message, run_id_hash};
+use etcosim_ipc::clock::now_ns;
+use etcosim_ipc::{Channel, IpcError, Payload, Receiver, Sender, Transport, WaitResult};
+use std::time::Duration;
+
+/// How long without input before a stage checks whether it should stop.
+const SILENCE_SLICE_NS: u64 = 200_000_000;
+
+/// Why a stage stopped early.
+#[derive(Debug, thiserror::Error)]
+pub enum StageError {
+    /// The transport failed.
+    #[error(transparent)]
+    Ipc(#[from] IpcError),
+    /// A file of the run folder could not be written.
+    #[error("writing the run folder: {0}")]
+    Io(#[from] std::io::Error),
+    /// SIGINT/SIGTERM before the end marker.
+    #[error("stopped by a signal")]
+    Interrupted,
+}
+
+/// What every stage of one process shares: its configuration, the run's
+/// hash and its live counters.
+pub struct StageContext<'c> {
+    /// The process's configuration.
+    pub config: &'c ProcessConfig,
+    /// [`run_id_hash`] of the run id.
+    pub run_hash: u64,
+    /// This process's live counters.
+    pub live: LiveCounters,
+}
+
+/// A sender owned by the runtime: numbers the data messages, counts those
+/// that reached no receiver and keeps the live `sent` counter.
+pub struct Port<T: Transport, M: Payload + Message> {
+    tx: T::Sender<M>,
+    out: Outbox,
+    counter: Counter,
+}
+
+impl<T: Transport, M: Payload + Message> Port<T, M> {
+    /// Opens a sender on `channel`; `counter` is its live `sent` counter.
+    pub fn open(transport: &T, channel: Channel, counter: Counter) -> Result<Self, IpcError> {
+        Ok(Port { tx: transport.sender(channel.name())?, out: Outbox::default(), counter })
+    }
+
+    /// Waits until `n` receivers are connected.
+    pub fn wait_connected(&mut self, n: usize, timeout: Duration) -> Result<(), IpcError> {
+        self.tx.wait_connected(n, timeout).map(|_| ())
+    }
+
+    /// Sends the start-up greeting once a receiver is connected.
+    pub fn greet(&mut self, run_hash: u64, timeout: Duration) -> Result<(), IpcError> {
+        greet(&mut self.tx, run_hash, timeout)
+    }
+
+    /// Publishes one data message; `fill` gets the message and its sequence
+    /// number. Returns how many receivers it reached.
+    #[inline]
+    pub fn publish(
+        &mut self,
+        live: &LiveCounters,
+        fill: impl FnOnce(&mut M, u64),
+    ) -> Result<usize, IpcError> {
+        let seq = self.out.next_seq();
+        let reached = self.tx.send_with(|m| fill(m, seq))?;
+        if reached == 0 {
+            self.out.missed();
+        }
+        live.set(self.counter, self.out.sent());
+        Ok(reached)
+    }
+
+    /// Lets the sender drop the connections of receivers that died (a
+    /// publisher updates them only when asked or when it sends).
+    pub fn refresh_connections(&mut self) {
+        let _ = self.tx.receiver_count();
+    }
+
+    /// Sends the end-of-run marker (best effort: the peer may be gone).
+    pub fn send_end(&mut self, run_hash: u64) {
+        let _ = send_end(&mut self.tx, run_hash, 0);
+    }
+
+    /// Data messages sent.
+    pub fn sent(&self) -> u64 {
+        self.out.sent()
+    }
+
+    /// Data messages that found no receiver.
+    pub fn unreceived(&self) -> u64 {
+        self.out.unreceived()
+    }
+
+    /// The channel counts of the sending end.
+    pub fn counts(&self) -> ChannelCounts {
+        counts(Some(&self.out), None)
+    }
+}
+
+/// The input of a stage, as `process` may look at it.
+pub struct Input<'a, T: Transport, M: Payload> {
+    rx: &'a mut T::Receiver<M>,
+}
+
+impl<T: Transport, M: Payload> Input<'_, T, M> {
+    /// Whether more messages are already waiting behind the current one.
+    pub fn more_waiting(&mut self) -> Result<bool, IpcError> {
+        self.rx.poll_ready()
+    }
+}
+
+/// A stage that answers messages of one input channel: the role's part of
+/// the loop [`run_reactor`] runs.
+pub trait Reactor<T: Transport>: Sized {
+    /// The role.
+    const ROLE: Role;
+    /// The input channel.
+    const INPUT: Channel;
+    /// The live counter of messages received on it.
+    const RECEIVED: Counter;
+    /// The report's name of the hop that ends at this stage.
+    const HOP: &'static str;
+    /// The input message.
+    type In: Payload + Message;
+
+    /// The stamp the sender set when it published `m` (the start of the hop).
+    fn sent_ns(m: &Self::In) -> u64;
+
+    /// Opens the role's output ports and files (the input is not connected yet).
+    fn new(config: &ProcessConfig, transport: &T) -> Result<Self, StageError>;
+
+    /// Called once the input is connected: waits for the receivers of the
+    /// outputs and greets the plant.
+    fn start(&mut self, config: &ProcessConfig, run_hash: u64) -> Result<(), StageError>;
+
+    /// The core step on one data message received at `recv` (already counted
+    /// and measured by the runtime); `input` tells whether more are queued.
+    fn process(
+        &mut self,
+        m: &Self::In,
+        recv: u64,
+        input: &mut Input<'_, T, Self::In>,
+        ctx: &StageContext<'_>,
+    ) -> Result<(), StageError>;
+
+    /// Once a second, between messages, after the runtime's usage sample.
+    fn idle(&mut self) {}
+
+    /// After the loop (end marker or stop): passes the end marker on,
+    /// flushes, and fills in the role's part of the report.
+    fn stop(&mut self, ctx: &StageContext<'_>, part: &mut ProcessPart) -> Result<(), StageError>;
+}
+
+/// Runs the stage `R` over `transport` until the plant's end marker (or a
+/// stop request) and returns its part of the report.
+pub fn run_reactor<T: Transport, R: Reactor<T>>(
+    config: &ProcessConfig,
+    transport: &T,
+) -> ProcessRun<StageError> {
+    ProcessRun::complete(R::ROLE, config.incarnation, |part| react::<T, R>(config, transport, part))
+}
+
+fn react<T: Transport, R: Reactor<T>>(
+    config: &ProcessConfig,
+    transport: &T,
+    part: &mut ProcessPart,
+) -> Result<(), StageError> {
+    let run_hash = run_id_hash(config.run_id.as_str());
+    let mut rx = transport.receiver::<R::In>(R::INPUT.name())?;
+    let mut stage = R::new(config, transport)?;
+    rx.wait_connected(1, config.connect_timeout)?;
+    stage.start(config, run_hash)?;
+    tracing::info!(incarnation = config.incarnation, "connected; greeted the plant");
+    part.started_ns = now_ns();
+    std::fs::create_dir_all(&config.out_dir)?;
+    let live = LiveCounters::create(&config.out_dir, R::ROLE.name(), config.incarnation)?;
+    let ctx = StageContext { config, run_hash, live };
+    ctx.live.set(Counter::StartedNs, part.started_ns);
+
+    let mut inbox = Inbox::default();
+    let mut hop = LatencyHistogram::new();
+    let mut rss = RssSampler::new(part.started_ns);
+    let mut ended = false;
+    'run: loop {
+        while let Some(m) = rx.try_receive()? {
+            let recv = now_ns();
+            let h = m.header();
+            if h.run_id != run_hash || h.flags & FLAG_HELLO != 0 {
+                continue;
+            }
+            if h.flags & FLAG_LAST != 0 {
+                ended = true;
+                break 'run;
+            }
+            inbox.accept_from(h.incarnation, h.seq);
+            ctx.live.set(R::RECEIVED, inbox.received());
+            ctx.live.set(Counter::SequenceGaps, inbox.gaps());
+            record_since(&mut hop, R::sent_ns(&m), recv);
+            stage.process(&m, recv, &mut Input { rx: &mut rx }, &ctx)?;
+        }
+        if let Some(rss) = rss.maybe_sample(now_ns(), &mut part.rss_samples) {
+            ctx.live.record_usage(now_ns(), rss);
+            stage.idle();
+        }
+        if stopping() {
+            break;
+        }
+        match rx.wait(Some(now_ns() + SILENCE_SLICE_NS), config.wait)? {
+            WaitResult::Ready | WaitResult::DeadlinePassed => {}
+            WaitResult::Shutdown => break,
+        }
+    }
+    stage.stop(&ctx, part)?;
+    part.channels.insert(R::INPUT.name().into(), counts(None, Some(&inbox)));
+    part.put_histogram(R::HOP, &hop);
+    if ended { Ok(()) } else { Err(StageError::Interrupted) }
+}
