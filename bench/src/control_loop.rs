@@ -773,19 +773,13 @@ pub fn crossbeam_child(args: CrossbeamLoopArgs) -> std::process::ExitCode {
             }),
         );
     }
-    let summary = json!({ "wall_s": wall_s, "vm_hwm_kib": vm_hwm_kib(), "threads": threads });
+    let summary =
+        json!({ "wall_s": wall_s, "vm_hwm_kib": etcosim_runtime::usage::peak_rss_kib(), "threads": threads });
     if let Err(e) = std::fs::write(config.out_dir.join(THREADS_FILE), summary.to_string()) {
         eprintln!("error: writing {THREADS_FILE}: {e}");
         ok = false;
     }
     if ok { ExitCode::SUCCESS } else { ExitCode::from(1) }
-}
-
-/// This process's peak resident set (`VmHWM` of `/proc/self/status`), KiB.
-fn vm_hwm_kib() -> Option<u64> {
-    let text = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = text.lines().find(|l| l.starts_with("VmHWM:"))?;
-    line.split_whitespace().nth(1)?.parse().ok()
 }
 
 /// What one bare-timer run measured.

@@ -26,12 +26,13 @@ use etcosim_core::wire::{
     ControlUpdate, FLAG_EVENT, FLAG_HELLO, FLAG_LAST, Message, StateSample, Verdict, pack, run_id_hash,
 };
 use etcosim_core::{Input, MAX_INPUT};
-use etcosim_ipc::clock::{now_ns, sleep_until_ns};
+use etcosim_ipc::clock::now_ns;
 use etcosim_ipc::{Channel, IpcError, Receiver, Sender, Transport, WaitResult};
 use etcosim_runtime::config::{Mode, ProcessConfig, Role};
 use etcosim_runtime::exit::{Process, ProcessRun};
 use etcosim_runtime::latency::{LatencyHistogram, SmallCounts};
 use etcosim_runtime::live::{Checkpoint, Counter, LiveCounters, PlantCheckpoint};
+use etcosim_runtime::pacing::Pacer;
 use etcosim_runtime::part::ProcessPart;
 use etcosim_runtime::records::{PLANT_CONTROLS_HEADER, RecordWriter, write_vector};
 use etcosim_runtime::session::{Inbox, Outbox, await_greeting, counts, record_since, send_end, stopping};
@@ -116,14 +117,14 @@ struct PlantLoop<'c, T: Transport> {
     verdict_in: Inbox,
     loop_latency: LatencyHistogram,
     controller_to_plant: LatencyHistogram,
-    timer_lateness: LatencyHistogram,
+    /// The realtime deadline grid (unused in lockstep, which has no clock).
+    pacer: Pacer,
     actuation_delay: SmallCounts,
     controls: RecordWriter,
     trajectory: RecordWriter,
     hlog: Option<IntervalLog>,
     /// Input switches of the current tick: (fraction of the tick, u).
     switches: Vec<(f64, Input)>,
-    overruns: u64,
     stale_ticks: u64,
     /// Event index of the update being held (`u64::MAX`: none yet).
     held_event: u64,
@@ -167,7 +168,7 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
             verdict_in: Inbox::default(),
             loop_latency: LatencyHistogram::new(),
             controller_to_plant: LatencyHistogram::new(),
-            timer_lateness: LatencyHistogram::new(),
+            pacer: Pacer::new(0, s.timing.h() * 1e9 / s.timing.realtime_factor),
             actuation_delay: SmallCounts::new(),
             controls: RecordWriter::open(&config.out_dir.join("plant-controls.csv"), PLANT_CONTROLS_HEADER)?,
             trajectory: RecordWriter::open(
@@ -176,7 +177,6 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
             )?,
             hlog,
             switches: Vec::with_capacity(16),
-            overruns: 0,
             stale_ticks: 0,
             held_event: u64::MAX,
             live: LiveCounters::create(&config.out_dir, Role::Plant.name(), config.incarnation)?,
@@ -212,7 +212,7 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
     fn run(&mut self) -> Result<(), PlantError> {
         let timing = self.config.scenario.timing.clone();
         let ticks = timing.ticks();
-        let period = timing.h() * 1e9 / timing.realtime_factor;
+        let period = self.pacer.grid().period_ns;
         let traj_every = (ticks / 20_000).max(1);
         let realtime = self.config.mode == Mode::Realtime;
         // A restarted plant resumes where its predecessor's checkpoint left off,
@@ -228,29 +228,19 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
                 (now_ns() + 2_000_000, 0)
             }
         };
-        let deadline = |k: u64| start + (k as f64 * period).round() as u64;
+        self.pacer.start_at(start);
         let per_second = ((1.0e9 / period).round() as u64).max(1);
         let rss_every = (ticks / 600).max(per_second);
         self.part.started_ns = now_ns().max(start);
         self.live.set(Counter::StartedNs, self.part.started_ns);
 
         for k in first_tick..ticks {
-            let dk = deadline(k);
             if realtime {
                 // Usually the wait for updates already ran up to this deadline;
-                // only sleep (absolute, TIMER_ABSTIME) for what is left.
-                let mut woke = now_ns();
-                if woke < dk {
-                    let _ = sleep_until_ns(dk);
-                    woke = now_ns();
-                }
-                self.timer_lateness.record(woke.saturating_sub(dk).max(1));
-                if woke > deadline(k + 1) {
-                    self.overruns += 1;
-                    // Catching up after a stall: let the detector (same core,
-                    // possibly the same priority) take what is queued.
-                    etcosim_ipc::rt::yield_cpu();
-                }
+                // only sleep for what is left. Catching up after a stall, the
+                // pacer lets the detector (same core, possibly the same
+                // priority) take what is queued.
+                self.pacer.wait_for_tick(k);
             }
             if stopping() {
                 return Err(PlantError::Interrupted { tick: k });
@@ -295,7 +285,7 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
                 self.stale_ticks += 1;
             }
             if realtime {
-                self.collect_updates(k, dk, period, deadline(k + 1))?;
+                self.collect_updates(k)?;
                 self.note_greetings()?;
             } else {
                 self.lockstep_reply(k)?;
@@ -374,7 +364,7 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
         l.set(Counter::ControlReceived, self.control_in.received());
         l.set(Counter::VerdictReceived, self.verdict_in.received());
         l.set(Counter::StaleTicks, self.stale_ticks);
-        l.set(Counter::Overruns, self.overruns);
+        l.set(Counter::Overruns, self.pacer.overruns());
         l.set(Counter::SequenceGaps, self.control_in.gaps());
     }
 
@@ -422,10 +412,12 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
     }
 
     /// Realtime: takes control updates until `until`, each acting from the
-    /// instant it arrived inside tick `k` (which started at `dk`).
-    fn collect_updates(&mut self, k: u64, dk: u64, period: f64, until: u64) -> Result<(), PlantError> {
+    /// instant it arrived inside tick `k`, until tick `k + 1` is due.
+    fn collect_updates(&mut self, k: u64) -> Result<(), PlantError> {
+        let grid = self.pacer.grid();
+        let until = grid.deadline(k + 1);
         loop {
-            self.drain_controls(k, |recv| ((recv.saturating_sub(dk)) as f64 / period).clamp(0.0, 1.0))?;
+            self.drain_controls(k, |recv| grid.fraction_of_tick(k, recv))?;
             match self.control_rx.wait(Some(until), self.config.wait)? {
                 WaitResult::Ready => continue,
                 WaitResult::DeadlinePassed | WaitResult::Shutdown => return Ok(()),
@@ -604,7 +596,7 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
             }
         }
         p.counters.insert("ticks".into(), self.plant.tick());
-        p.counters.insert("overruns".into(), self.overruns);
+        p.counters.insert("overruns".into(), self.pacer.overruns());
         p.counters.insert("stale_ticks".into(), self.stale_ticks);
         p.counters.insert("state_unreceived".into(), self.state_out.unreceived());
         p.channels.insert(Channel::State.name().into(), counts(Some(&self.state_out), None));
@@ -612,7 +604,7 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
         p.channels.insert(Channel::Verdict.name().into(), counts(None, Some(&self.verdict_in)));
         p.put_histogram("loop", &loop_total);
         p.put_histogram("controller_to_plant", &self.controller_to_plant);
-        p.put_histogram("timer_lateness", &self.timer_lateness);
+        p.put_histogram("timer_lateness", self.pacer.lateness());
         p.vectors.insert(
             "actuation_delay_ticks".into(),
             self.actuation_delay.buckets().into_iter().map(|v| v as f64).collect(),

@@ -10,6 +10,7 @@
 //! - [`latency`]: HdrHistogram wrappers, percentile summaries and `.hgrm` files;
 //! - [`live`]: counters and the plant's checkpoint in memory-mapped files
 //!   that survive a `kill -9`;
+//! - [`pacing`]: the absolute deadline grid a realtime loop keeps to;
 //! - [`part`]: the per-process share of the run report, written at exit
 //!   (postcard) and merged by the launcher;
 //! - [`exit`]: how a process starts and ends (transport, part, exit code);
@@ -28,6 +29,7 @@ pub mod duration;
 pub mod exit;
 pub mod latency;
 pub mod live;
+pub mod pacing;
 pub mod part;
 pub mod records;
 pub mod session;
