@@ -17,55 +17,32 @@
 use etcosim_core::{Input, MAX_INPUT, MAX_STATE, State};
 use std::cell::Cell;
 use std::fs::OpenOptions;
-use std::os::fd::AsRawFd;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering, fence};
 
 /// A file of `u64` slots mapped into memory.
 struct MappedSlots {
-    ptr: *mut AtomicU64,
+    map: memmap2::MmapMut,
     len: usize,
 }
-
-// SAFETY: the mapping is owned by this value and accessed through atomics only.
-unsafe impl Send for MappedSlots {}
 
 impl MappedSlots {
     fn open(path: &Path, len: usize, truncate: bool) -> std::io::Result<Self> {
         let file = OpenOptions::new().read(true).write(true).create(true).truncate(truncate).open(path)?;
-        let bytes = len * 8;
-        file.set_len(bytes as u64)?;
-        // SAFETY: mapping a regular file we just sized; checked for MAP_FAILED below.
-        let ptr = unsafe {
-            libc::mmap(
-                std::ptr::null_mut(),
-                bytes,
-                libc::PROT_READ | libc::PROT_WRITE,
-                libc::MAP_SHARED,
-                file.as_raw_fd(),
-                0,
-            )
-        };
-        if ptr == libc::MAP_FAILED {
-            return Err(std::io::Error::last_os_error());
-        }
-        Ok(Self { ptr: ptr.cast(), len })
+        file.set_len((len * 8) as u64)?;
+        // SAFETY: a regular file we just sized; other processes change it only
+        // through the same atomic slots (a reader of a killed process's file
+        // reads it once it is no longer written).
+        let map = unsafe { memmap2::MmapOptions::new().len(len * 8).map_mut(&file)? };
+        Ok(Self { map, len })
     }
 
     #[inline]
     fn slot(&self, i: usize) -> &AtomicU64 {
         assert!(i < self.len, "slot {i} beyond {}", self.len);
-        // SAFETY: in bounds of a live mapping of `len` u64s, aligned to the page.
-        unsafe { &*self.ptr.add(i) }
-    }
-}
-
-impl Drop for MappedSlots {
-    fn drop(&mut self) {
-        // SAFETY: unmapping exactly what `open` mapped.
-        unsafe {
-            libc::munmap(self.ptr.cast(), self.len * 8);
-        }
+        // SAFETY: in bounds of a live mapping of `len` u64s, aligned to the
+        // page; the slots are accessed through atomics only.
+        unsafe { &*self.map.as_ptr().cast::<AtomicU64>().add(i) }
     }
 }
 
