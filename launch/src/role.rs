@@ -2,9 +2,18 @@
 //! current executable as `<exe> __role <plant|detector|controller> …`, so
 //! every binary that calls [`crate::run::launch`] answers that with
 //! [`main_if_role`] before parsing its own command line.
+//!
+//! [`run_role_with`] is the one place a role name becomes a process's loop:
+//! `__role` runs it over the transport the flags name ([`run_role`]), the
+//! benchmarks over the in-process one.
 
 use clap::Parser;
-use etcosim_runtime::config::{ProcessArgs, Role};
+use controller_proc::Controller;
+use detector_proc::Detector;
+use etcosim_ipc::Transport;
+use etcosim_runtime::config::{ProcessArgs, ProcessConfig, Role};
+use etcosim_runtime::exit::{Outcome, OverTransport, Process, run_over};
+use plant_proc::Plant;
 use std::process::ExitCode;
 
 /// `__role <role>` and the process flags.
@@ -37,9 +46,27 @@ pub fn main_if_role() -> Option<ExitCode> {
         eprintln!("error: unknown role {:?} (plant, detector or controller)", cmd.role);
         return Some(ExitCode::from(2));
     };
-    Some(etcosim_runtime::exit::process_main(cmd.process, |c| match role {
-        Role::Plant => plant_proc::run(c).into_text(),
-        Role::Detector => detector_proc::run(c).into_text(),
-        Role::Controller => controller_proc::run(c).into_text(),
-    }))
+    Some(etcosim_runtime::exit::process_main(cmd.process, |c| run_role(role, c)))
+}
+
+/// Runs `role`'s loop over the transport `config` names, with the real-time
+/// set-up its flags ask for.
+pub fn run_role(role: Role, config: &ProcessConfig) -> Outcome {
+    struct Job<'a>(Role, &'a ProcessConfig);
+    impl OverTransport for Job<'_> {
+        type Output = Outcome;
+        fn run<T: Transport>(self, t: &T) -> Outcome {
+            run_role_with(self.0, self.1, t)
+        }
+    }
+    run_over(config, role, Job(role, config))
+}
+
+/// Runs `role`'s loop over `transport` (no real-time set-up: the caller's).
+pub fn run_role_with<T: Transport>(role: Role, config: &ProcessConfig, transport: &T) -> Outcome {
+    match role {
+        Role::Plant => Plant::run_with(config, transport).into_text(),
+        Role::Detector => Detector::run_with(config, transport).into_text(),
+        Role::Controller => Controller::run_with(config, transport).into_text(),
+    }
 }

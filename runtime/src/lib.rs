@@ -10,8 +10,12 @@
 //! - [`latency`]: HdrHistogram wrappers, percentile summaries and `.hgrm` files;
 //! - [`live`]: counters and the plant's checkpoint in memory-mapped files
 //!   that survive a `kill -9`;
+//! - [`pacing`]: the absolute deadline grid a realtime loop keeps to;
 //! - [`part`]: the per-process share of the run report, written at exit
 //!   (postcard) and merged by the launcher;
+//! - [`exit`]: how a process starts and ends (transport, part, exit code);
+//! - [`stage`]: the loop of the detector and the controller (the stage
+//!   runtime), around each role's core step;
 //! - [`usage`]: CPU time and resident memory of the current process;
 //! - [`records`]: per-event records streamed to CSV during the run, so memory
 //!   stays flat however long a soak runs.
@@ -25,7 +29,9 @@ pub mod duration;
 pub mod exit;
 pub mod latency;
 pub mod live;
+pub mod pacing;
 pub mod part;
 pub mod records;
 pub mod session;
+pub mod stage;
 pub mod usage;

@@ -1,9 +1,11 @@
 //! `etcosim __role <plant|detector|controller> …`: the launcher re-executes
 //! itself as each of the three processes, so `cargo run -p etcosim` always
 //! builds everything a run needs. The same as running `plant-proc` etc.
+//! The dispatch itself is [`etcosim_launch::role::run_role`].
 
 use clap::Args;
 use etcosim_runtime::config::{ProcessArgs, Role};
+use etcosim_runtime::exit::process_main;
 use std::process::ExitCode;
 
 /// Arguments of the hidden `__role` sub-command.
@@ -21,9 +23,5 @@ pub fn run(args: RoleArgs) -> ExitCode {
         eprintln!("error: unknown role {:?} (plant, detector or controller)", args.role);
         return ExitCode::from(2);
     };
-    etcosim_runtime::exit::process_main(args.process, |c| match role {
-        Role::Plant => plant_proc::run(c).into_text(),
-        Role::Detector => detector_proc::run(c).into_text(),
-        Role::Controller => controller_proc::run(c).into_text(),
-    })
+    process_main(args.process, |c| etcosim_launch::role::run_role(role, c))
 }
