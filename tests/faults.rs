@@ -189,6 +189,43 @@ fn restart_on_failure_recovers_every_process_and_accounts_exactly() {
 }
 
 #[test]
+fn a_killed_detector_keeps_its_histograms_up_to_its_last_store() {
+    use etcosim_runtime::live::{Counter, LiveCounters};
+    let run = Run::new("kh");
+    let mut launcher = spawn_run(&run, &["--duration", "6s", "--restart", "on-failure"]);
+    let pid = child_pid(launcher.id(), "detector", &run);
+    // Kill it once it has stored its histograms at least twice.
+    let live0 = run.dir().join("detector-0.live");
+    let stored = Instant::now() + Duration::from_secs(10);
+    while LiveCounters::read(&live0).map_or(0, |s| s.histograms_cover()) == 0 {
+        assert!(Instant::now() < stored, "the detector never stored its histograms");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(1500));
+    kill(pid, libc::SIGKILL);
+    let status = wait_with_timeout(&mut launcher, Duration::from_secs(30));
+    let r = run.report();
+    assert!(status.success(), "recovered run: {status:?} {r:#}");
+    assert_eq!(r["processes"]["detector"]["incarnations"], 2, "{r}");
+    // What the dead detector received after its last store is all that is
+    // missing from the hop it measured; every other hop holds every message.
+    let dead = LiveCounters::read(&live0).unwrap();
+    let (received, covered) = (dead.get(Counter::StateReceived), dead.histograms_cover());
+    assert!(covered > 0 && covered <= received, "covered {covered} of {received}");
+    let stored_hop = dead.histograms().iter().find(|(n, _)| n == "plant_to_detector").map(|(_, h)| h.len());
+    assert_eq!(stored_hop, Some(covered), "the stored hop holds exactly what it says it covers");
+    // The last unflushed second: at most a second of states (1000 ticks/s) and a margin.
+    assert!(received - covered <= 1200, "{} states after the last store", received - covered);
+    let count = |hop: &str| r["latency_ns"][hop]["count"].as_u64().unwrap();
+    let got = |channel: &str| r["messages"][channel]["received"].as_u64().unwrap();
+    assert_eq!(count("plant_to_detector"), got("state") - (received - covered), "{r:#}");
+    assert_eq!(count("detector_to_controller"), got("event"), "{r:#}");
+    assert_eq!(count("controller_to_plant"), got("control"), "{r:#}");
+    assert_eq!(count("loop"), got("control"), "{r:#}");
+    assert!(run.leftovers().is_empty(), "leftovers {:?}", run.leftovers());
+}
+
+#[test]
 fn sigint_to_the_launcher_stops_all_three_within_a_second() {
     let run = Run::new("si");
     let mut launcher = spawn_run(&run, &["--duration", "60s"]);

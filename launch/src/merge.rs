@@ -96,9 +96,11 @@ impl Parts {
     }
 }
 
-/// A part rebuilt from the live counters of an incarnation that died before
-/// it could write its own (its histograms are lost; its counts are not, and
-/// its CPU time and memory are known as of its last once-a-second sample).
+/// A part rebuilt from the live file of an incarnation that died before it
+/// could write its own: its counts are exact; its histograms, CPU time and
+/// memory are known as of its last once-a-second store, and the counter
+/// `histograms_cover_received` says how many received messages those
+/// histograms hold (the rest arrived in its last second).
 fn part_from_live(role: &str, incarnation: u32, snap: &LiveSnapshot) -> ProcessPart {
     let mut p = ProcessPart::new(role, incarnation);
     p.pid = 0;
@@ -111,6 +113,16 @@ fn part_from_live(role: &str, incarnation: u32, snap: &LiveSnapshot) -> ProcessP
     p.usage.system_s = snap.get(Counter::CpuSystemUs) as f64 * 1e-6;
     p.usage.rss_kib = snap.get(Counter::RssKib);
     p.usage.max_rss_kib = snap.get(Counter::RssKib);
+    for (name, h) in snap.histograms() {
+        p.put_histogram(name, h);
+    }
+    p.counters.insert("histograms_cover_received".into(), snap.histograms_cover());
+    if snap.get(Counter::HistogramsTooBig) > 0 {
+        p.notes.push((
+            0,
+            "warning: its histograms outgrew the live file; the last store that fit is used".into(),
+        ));
+    }
     let ch = |sent: u64, received: u64, gaps: u64| ChannelCounts { sent, received, gaps };
     let gaps = snap.get(Counter::SequenceGaps);
     match role {
@@ -450,6 +462,10 @@ mod tests {
         live.set(Counter::CpuSystemUs, 50_000);
         live.set(Counter::RssKib, 11_500);
         live.set(Counter::UpdatedNs, 5_000_000_000);
+        let mut h = LatencyHistogram::new();
+        h.record(20_000);
+        h.record(30_000);
+        live.store_histograms(2, &[("loop", &h), ("controller_to_plant", &h)]);
         drop(live);
         let snap = LiveCounters::read(&dir.path().join("plant-3.live")).unwrap();
         let p = part_from_live("plant", 3, &snap);
@@ -458,5 +474,8 @@ mod tests {
         assert!((p.usage.cpu_s() - 0.2).abs() < 1e-12, "{:?}", p.usage);
         assert_eq!((p.usage.rss_kib, p.usage.max_rss_kib), (11_500, 11_500));
         assert_eq!(p.stopped_ns - p.started_ns, 4_000_000_000, "alive from start to its last sample");
+        assert_eq!(p.histogram("loop").map(|h| h.len()), Some(2), "its histograms as of the last store");
+        assert_eq!(p.histogram("controller_to_plant").map(|h| h.summary()), Some(h.summary()));
+        assert_eq!(p.counter("histograms_cover_received"), 2);
     }
 }

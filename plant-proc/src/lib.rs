@@ -277,6 +277,9 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
             if let Some(log) = &mut self.hlog {
                 log.maybe_flush(now_ns(), &mut self.loop_latency)?;
             }
+            if k % per_second == 0 {
+                self.store_live_histograms();
+            }
             self.publish_counters(k);
             let reached = self.publish_state(k)?;
             // The loop is broken while the detector or the controller is down:
@@ -618,6 +621,20 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
         p.values.insert("inputs".into(), self.m as f64);
         p.usage = usage::current();
         std::mem::take(&mut self.part)
+    }
+
+    /// Stores the histograms in the live file, where a kill cannot take
+    /// them, with the control updates they cover (once a second).
+    fn store_live_histograms(&self) {
+        let loop_total = self.loop_latency_total();
+        self.live.store_histograms(
+            self.control_in.received(),
+            &[
+                ("loop", &loop_total),
+                ("controller_to_plant", &self.controller_to_plant),
+                ("timer_lateness", self.pacer.lateness()),
+            ],
+        );
     }
 
     /// The loop histogram of the whole run (the interval log resets its own copy).

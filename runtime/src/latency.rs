@@ -58,6 +58,11 @@ impl LatencyHistogram {
         self.saturated
     }
 
+    /// Sets the count of values beyond the range (not part of the V2 bytes).
+    pub fn set_saturated(&mut self, n: u64) {
+        self.saturated = n;
+    }
+
     /// Adds another histogram's counts.
     pub fn add(&mut self, other: &LatencyHistogram) {
         let _ = self.hist.add(&other.hist);

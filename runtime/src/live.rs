@@ -8,12 +8,14 @@
 //! dies, however it dies.
 //!
 //! - [`LiveCounters`] (`<role>-<incarnation>.live`): message and tick counters,
-//!   updated as they change; the launcher reads them for incarnations that
-//!   left no part behind.
+//!   updated as they change, and the process's latency histograms, stored
+//!   once a second; the launcher reads them for incarnations that left no
+//!   part behind.
 //! - [`Checkpoint`] (`plant.checkpoint`): the plant's tick, state, held input and
 //!   integrals, written every tick under a sequence lock, so a restarted plant
 //!   resumes from the last complete tick.
 
+use crate::latency::LatencyHistogram;
 use etcosim_core::{Input, MAX_INPUT, MAX_STATE, State};
 use std::cell::Cell;
 use std::fs::OpenOptions;
@@ -84,14 +86,32 @@ pub enum Counter {
     CpuUserUs,
     /// System CPU time in µs at the last sample.
     CpuSystemUs,
+    /// Histogram stores skipped because the histograms did not fit
+    /// [`HISTOGRAM_BYTES`] (the previous store stays, with its own count).
+    HistogramsTooBig,
 }
 
 const COUNTER_SLOTS: usize = 32;
 const MAGIC: u64 = 0x6574_636f_7369_6d31; // "etcosim1"
 
+/// Room for the serialised histograms of one store (both copies have it).
+/// A store that does not fit is skipped and counted
+/// ([`Counter::HistogramsTooBig`]); the previous one stays readable, so what
+/// is lost is still known exactly from its covered count.
+pub const HISTOGRAM_BYTES: usize = 128 * 1024;
+/// Slots of one histogram copy: sequence, covered count, byte length, bytes.
+const H_SEQ: usize = 0;
+const H_COVERED: usize = 1;
+const H_LEN: usize = 2;
+const H_BYTES: usize = 3;
+const H_BLOCK: usize = H_BYTES + HISTOGRAM_BYTES / 8;
+const LIVE_SLOTS: usize = COUNTER_SLOTS + 2 * H_BLOCK;
+
 /// Counters in a memory-mapped file that outlives the process.
 pub struct LiveCounters {
     map: MappedSlots,
+    /// Histogram stores written (which copy is next).
+    stored: Cell<u64>,
 }
 
 impl LiveCounters {
@@ -102,9 +122,52 @@ impl LiveCounters {
 
     /// Creates (zeroes) the counters file in `dir`.
     pub fn create(dir: &Path, role: &str, incarnation: u32) -> std::io::Result<Self> {
-        let map = MappedSlots::open(&dir.join(Self::file_name(role, incarnation)), COUNTER_SLOTS, true)?;
+        let map = MappedSlots::open(&dir.join(Self::file_name(role, incarnation)), LIVE_SLOTS, true)?;
         map.slot(0).store(MAGIC, Ordering::Release);
-        Ok(Self { map })
+        Ok(Self { map, stored: Cell::new(0) })
+    }
+
+    /// Stores `hists` (name, histogram) with `covered`, the count of received
+    /// messages they hold, in the copy not holding the last store. Called
+    /// once a second, off the per-message path (it serialises, so it
+    /// allocates). Returns `false`, keeping the previous store, if they do
+    /// not fit [`HISTOGRAM_BYTES`].
+    ///
+    /// Each copy is written under its own sequence lock (odd while written):
+    /// a kill in the middle tears only that copy, and the other still holds
+    /// the store before, with its own covered count.
+    pub fn store_histograms(&self, covered: u64, hists: &[(&str, &LatencyHistogram)]) -> bool {
+        let mut blob = Vec::with_capacity(4096);
+        for (name, h) in hists {
+            let bytes = h.to_bytes();
+            blob.push(name.len().min(255) as u8);
+            blob.extend_from_slice(&name.as_bytes()[..name.len().min(255)]);
+            blob.extend_from_slice(&(bytes.len() as u32).to_le_bytes());
+            blob.extend_from_slice(&bytes);
+            blob.extend_from_slice(&h.saturated().to_le_bytes());
+        }
+        if blob.len() > HISTOGRAM_BYTES {
+            let skipped = self.map.slot(Counter::HistogramsTooBig as usize).load(Ordering::Relaxed);
+            self.set(Counter::HistogramsTooBig, skipped + 1);
+            return false;
+        }
+        let n = self.stored.get();
+        self.stored.set(n + 1);
+        let base = COUNTER_SLOTS + (n % 2) as usize * H_BLOCK;
+        let seq = self.map.slot(base + H_SEQ);
+        let s = seq.load(Ordering::Relaxed);
+        seq.store(s | 1, Ordering::Relaxed);
+        fence(Ordering::Release);
+        self.map.slot(base + H_COVERED).store(covered, Ordering::Relaxed);
+        self.map.slot(base + H_LEN).store(blob.len() as u64, Ordering::Relaxed);
+        for (i, chunk) in blob.chunks(8).enumerate() {
+            let mut word = [0u8; 8];
+            word[..chunk.len()].copy_from_slice(chunk);
+            self.map.slot(base + H_BYTES + i).store(u64::from_ne_bytes(word), Ordering::Relaxed);
+        }
+        fence(Ordering::Release);
+        seq.store((s | 1) + 1, Ordering::Release);
+        true
     }
 
     /// Sets a counter.
@@ -129,27 +192,78 @@ impl LiveCounters {
         self.set(Counter::UpdatedNs, now_ns);
     }
 
-    /// Reads a counters file left by a (possibly killed) process.
+    /// Reads a counters file left by a (possibly killed) process. Its
+    /// histograms are read as of its last complete store; read it once the
+    /// writer is gone (a store in progress is told apart only then).
     pub fn read(path: &Path) -> Option<LiveSnapshot> {
         let bytes = std::fs::read(path).ok()?;
         if bytes.len() < COUNTER_SLOTS * 8 {
             return None;
         }
         let slot = |i: usize| u64::from_ne_bytes(bytes[i * 8..i * 8 + 8].try_into().unwrap_or([0; 8]));
-        (slot(0) == MAGIC).then(|| LiveSnapshot { slots: (0..COUNTER_SLOTS).map(slot).collect() })
+        if slot(0) != MAGIC {
+            return None;
+        }
+        let stored = if bytes.len() >= LIVE_SLOTS * 8 {
+            [COUNTER_SLOTS, COUNTER_SLOTS + H_BLOCK]
+                .into_iter()
+                .map(|base| (slot(base + H_SEQ), base))
+                .filter(|(seq, _)| *seq != 0 && seq % 2 == 0)
+                .max()
+                .and_then(|(_, base)| {
+                    let len = (slot(base + H_LEN) as usize).min(HISTOGRAM_BYTES);
+                    let start = (base + H_BYTES) * 8;
+                    parse_histograms(&bytes[start..start + len]).map(|h| (slot(base + H_COVERED), h))
+                })
+        } else {
+            None
+        };
+        Some(LiveSnapshot { slots: (0..COUNTER_SLOTS).map(slot).collect(), stored })
     }
 }
 
+/// Reads back the entries [`LiveCounters::store_histograms`] wrote.
+fn parse_histograms(mut b: &[u8]) -> Option<Vec<(String, LatencyHistogram)>> {
+    fn take<'b>(b: &mut &'b [u8], n: usize) -> Option<&'b [u8]> {
+        let (head, tail) = b.split_at_checked(n)?;
+        *b = tail;
+        Some(head)
+    }
+    let mut out = Vec::new();
+    while !b.is_empty() {
+        let name_len = take(&mut b, 1)?[0] as usize;
+        let name = String::from_utf8(take(&mut b, name_len)?.to_vec()).ok()?;
+        let len = u32::from_le_bytes(take(&mut b, 4)?.try_into().ok()?) as usize;
+        let mut h = LatencyHistogram::from_bytes(take(&mut b, len)?).ok()?;
+        h.set_saturated(u64::from_le_bytes(take(&mut b, 8)?.try_into().ok()?));
+        out.push((name, h));
+    }
+    Some(out)
+}
+
 /// The counters read back from a live file.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug)]
 pub struct LiveSnapshot {
     slots: Vec<u64>,
+    /// The last complete histogram store: its covered count and histograms.
+    stored: Option<(u64, Vec<(String, LatencyHistogram)>)>,
 }
 
 impl LiveSnapshot {
     /// One counter.
     pub fn get(&self, c: Counter) -> u64 {
         self.slots.get(c as usize).copied().unwrap_or(0)
+    }
+
+    /// The received messages the last complete histogram store covers
+    /// (0 if the process never stored its histograms).
+    pub fn histograms_cover(&self) -> u64 {
+        self.stored.as_ref().map_or(0, |s| s.0)
+    }
+
+    /// The histograms of the last complete store, by name.
+    pub fn histograms(&self) -> &[(String, LatencyHistogram)] {
+        self.stored.as_ref().map_or(&[], |s| &s.1)
     }
 }
 
@@ -312,6 +426,56 @@ mod tests {
         assert_eq!(s.get(Counter::ControlSent), 0);
         std::fs::write(dir.path().join("junk.live"), b"short").unwrap();
         assert!(LiveCounters::read(&dir.path().join("junk.live")).is_none());
+    }
+
+    #[test]
+    fn stored_histograms_survive_the_writer_and_a_torn_store() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("controller-1.live");
+        let c = LiveCounters::create(dir.path(), "controller", 1).unwrap();
+        assert!(LiveCounters::read(&path).unwrap().histograms().is_empty(), "nothing stored yet");
+        let mut h = LatencyHistogram::new();
+        for ns in [5_000, 7_000, 90_000, 70_000_000_000] {
+            h.record(ns);
+        }
+        assert!(c.store_histograms(4, &[("detector_to_controller", &h)]));
+        h.record(11_000);
+        assert!(c.store_histograms(5, &[("detector_to_controller", &h)]));
+        let s = LiveCounters::read(&path).unwrap();
+        assert_eq!(s.histograms_cover(), 5);
+        let (name, back) = &s.histograms()[0];
+        assert_eq!((name.as_str(), back.len(), back.saturated()), ("detector_to_controller", 5, 1));
+        assert_eq!(back.summary(), h.summary());
+        // The third store goes to the first copy; the writer dies half way.
+        let seq = c.map.slot(COUNTER_SLOTS + H_SEQ);
+        seq.store(seq.load(Ordering::Relaxed) | 1, Ordering::Relaxed);
+        c.map.slot(COUNTER_SLOTS + H_COVERED).store(6, Ordering::Relaxed);
+        drop(c);
+        let s = LiveCounters::read(&path).unwrap();
+        assert_eq!((s.histograms_cover(), s.histograms()[0].1.len()), (5, 5), "the store before");
+    }
+
+    #[test]
+    fn histograms_that_do_not_fit_keep_the_previous_store() {
+        let dir = tempfile::tempdir().unwrap();
+        let c = LiveCounters::create(dir.path(), "plant", 0).unwrap();
+        let mut h = LatencyHistogram::new();
+        h.record(1_000);
+        assert!(c.store_histograms(1, &[("loop", &h)]));
+        // Every bucket from 1 ns to 60 s holds a value (about a byte each in
+        // the V2 encoding); six of them are beyond the room.
+        let mut wide = LatencyHistogram::new();
+        let mut v = 1u64;
+        while v < crate::latency::MAX_NS {
+            wide.record(v);
+            v += v / 4000 + 1;
+        }
+        assert!(wide.to_bytes().len() * 6 > HISTOGRAM_BYTES, "{}", wide.to_bytes().len());
+        let six: Vec<(&str, &LatencyHistogram)> = (0..6).map(|_| ("loop", &wide)).collect();
+        assert!(!c.store_histograms(2, &six));
+        let s = LiveCounters::read(&dir.path().join("plant-0.live")).unwrap();
+        assert_eq!((s.histograms_cover(), s.get(Counter::HistogramsTooBig)), (1, 1));
+        assert_eq!(s.histograms()[0].1.len(), 1);
     }
 
     #[test]

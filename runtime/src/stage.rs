@@ -12,7 +12,7 @@
 //! | receive      | runtime | drains the input, drops other runs' messages and greetings, stops at the end marker |
 //! | bookkeeping  | runtime | sequence numbers, live counters, the hop histogram           |
 //! | `process`    | role    | the core step on one data message; maybe publishes           |
-//! | `idle`       | role    | once a second between messages, after the usage sample      |
+//! | `idle`       | role    | once a second between messages, after the usage sample and the hop's store in the live file |
 //! | wait         | runtime | blocks on the input (with the configured wait strategy)      |
 //! | `stop`       | role    | end marker down the loop, flushes, fills its part            |
 //!
@@ -238,6 +238,8 @@ fn react<T: Transport, R: Reactor<T>>(
         }
         if let Some(rss) = rss.maybe_sample(now_ns(), &mut part.rss_samples) {
             ctx.live.record_usage(now_ns(), rss);
+            // What a kill cannot take: the hop as of now, with the count it covers.
+            ctx.live.store_histograms(inbox.received(), &[(R::HOP, &hop)]);
             stage.idle();
         }
         if stopping() {
