@@ -167,6 +167,21 @@ fn restart_on_failure_recovers_every_process_and_accounts_exactly() {
     assert!(lost < 1000, "{state}");
     assert!(r["stale_ticks"].as_u64().unwrap() >= 8000 - sent, "{r}");
     assert!(r["states_skipped_on_restart"].as_u64().is_some(), "{r}");
+    // Every hop's count is what its channel received, less only what each
+    // killed incarnation received after its last once-a-second histogram store.
+    let uncovered = |role: &str, received: etcosim_runtime::live::Counter| {
+        let s = etcosim_runtime::live::LiveCounters::read(&run.dir().join(format!("{role}-0.live"))).unwrap();
+        let (received, covered) = (s.get(received), s.histograms_cover());
+        assert!(covered <= received && received - covered <= 1200, "{role}: {covered} of {received}");
+        received - covered
+    };
+    use etcosim_runtime::live::Counter::{ControlReceived, EventReceived, StateReceived};
+    let count = |hop: &str| r["latency_ns"][hop]["count"].as_u64().unwrap();
+    let got = |channel: &str| r["messages"][channel]["received"].as_u64().unwrap();
+    assert_eq!(count("plant_to_detector"), got("state") - uncovered("detector", StateReceived));
+    assert_eq!(count("detector_to_controller"), got("event") - uncovered("controller", EventReceived));
+    let control = got("control") - uncovered("plant", ControlReceived);
+    assert_eq!((count("controller_to_plant"), count("loop")), (control, control), "{r:#}");
     // The replacement detector numbers its events on from the update the
     // plant held (one fewer if the dead one's last event was lost in flight).
     let text = std::fs::read_to_string(run.dir().join("events.csv")).unwrap();
