@@ -167,6 +167,21 @@ fn restart_on_failure_recovers_every_process_and_accounts_exactly() {
     assert!(lost < 1000, "{state}");
     assert!(r["stale_ticks"].as_u64().unwrap() >= 8000 - sent, "{r}");
     assert!(r["states_skipped_on_restart"].as_u64().is_some(), "{r}");
+    // Every hop's count is what its channel received, less only what each
+    // killed incarnation received after its last once-a-second histogram store.
+    let uncovered = |role: &str, received: etcosim_runtime::live::Counter| {
+        let s = etcosim_runtime::live::LiveCounters::read(&run.dir().join(format!("{role}-0.live"))).unwrap();
+        let (received, covered) = (s.get(received), s.histograms_cover());
+        assert!(covered <= received && received - covered <= 1200, "{role}: {covered} of {received}");
+        received - covered
+    };
+    use etcosim_runtime::live::Counter::{ControlReceived, EventReceived, StateReceived};
+    let count = |hop: &str| r["latency_ns"][hop]["count"].as_u64().unwrap();
+    let got = |channel: &str| r["messages"][channel]["received"].as_u64().unwrap();
+    assert_eq!(count("plant_to_detector"), got("state") - uncovered("detector", StateReceived));
+    assert_eq!(count("detector_to_controller"), got("event") - uncovered("controller", EventReceived));
+    let control = got("control") - uncovered("plant", ControlReceived);
+    assert_eq!((count("controller_to_plant"), count("loop")), (control, control), "{r:#}");
     // The replacement detector numbers its events on from the update the
     // plant held (one fewer if the dead one's last event was lost in flight).
     let text = std::fs::read_to_string(run.dir().join("events.csv")).unwrap();
@@ -185,6 +200,43 @@ fn restart_on_failure_recovers_every_process_and_accounts_exactly() {
         first1 == last0 + 1 || first1 == last0,
         "detector 0 ended at event {last0}, detector 1 began at {first1}"
     );
+    assert!(run.leftovers().is_empty(), "leftovers {:?}", run.leftovers());
+}
+
+#[test]
+fn a_killed_detector_keeps_its_histograms_up_to_its_last_store() {
+    use etcosim_runtime::live::{Counter, LiveCounters};
+    let run = Run::new("kh");
+    let mut launcher = spawn_run(&run, &["--duration", "6s", "--restart", "on-failure"]);
+    let pid = child_pid(launcher.id(), "detector", &run);
+    // Kill it once it has stored its histograms at least twice.
+    let live0 = run.dir().join("detector-0.live");
+    let stored = Instant::now() + Duration::from_secs(10);
+    while LiveCounters::read(&live0).map_or(0, |s| s.histograms_cover()) == 0 {
+        assert!(Instant::now() < stored, "the detector never stored its histograms");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    std::thread::sleep(Duration::from_millis(1500));
+    kill(pid, libc::SIGKILL);
+    let status = wait_with_timeout(&mut launcher, Duration::from_secs(30));
+    let r = run.report();
+    assert!(status.success(), "recovered run: {status:?} {r:#}");
+    assert_eq!(r["processes"]["detector"]["incarnations"], 2, "{r}");
+    // What the dead detector received after its last store is all that is
+    // missing from the hop it measured; every other hop holds every message.
+    let dead = LiveCounters::read(&live0).unwrap();
+    let (received, covered) = (dead.get(Counter::StateReceived), dead.histograms_cover());
+    assert!(covered > 0 && covered <= received, "covered {covered} of {received}");
+    let stored_hop = dead.histograms().iter().find(|(n, _)| n == "plant_to_detector").map(|(_, h)| h.len());
+    assert_eq!(stored_hop, Some(covered), "the stored hop holds exactly what it says it covers");
+    // The last unflushed second: at most a second of states (1000 ticks/s) and a margin.
+    assert!(received - covered <= 1200, "{} states after the last store", received - covered);
+    let count = |hop: &str| r["latency_ns"][hop]["count"].as_u64().unwrap();
+    let got = |channel: &str| r["messages"][channel]["received"].as_u64().unwrap();
+    assert_eq!(count("plant_to_detector"), got("state") - (received - covered), "{r:#}");
+    assert_eq!(count("detector_to_controller"), got("event"), "{r:#}");
+    assert_eq!(count("controller_to_plant"), got("control"), "{r:#}");
+    assert_eq!(count("loop"), got("control"), "{r:#}");
     assert!(run.leftovers().is_empty(), "leftovers {:?}", run.leftovers());
 }
 
