@@ -107,13 +107,23 @@ pub fn greet<T: Payload + Message, S: Sender<T>>(
     timeout: Duration,
 ) -> Result<(), IpcError> {
     tx.wait_connected(1, timeout)?;
-    tx.send_with(|m| {
-        let h = m.header_mut();
-        h.run_id = run_hash;
-        h.seq = u64::MAX;
-        h.flags = FLAG_HELLO;
-    })?;
-    Ok(())
+    // A receiver counted as connected may not take samples yet (iceoryx2
+    // connects a fresh subscriber lazily, and history is 0): a greeting that
+    // reached nobody is lost and the plant would wait out its timeout, so
+    // send it again until one receiver has it (bounded by `timeout`).
+    let deadline = now_ns() + timeout.as_nanos() as u64;
+    loop {
+        let reached = tx.send_with(|m| {
+            let h = m.header_mut();
+            h.run_id = run_hash;
+            h.seq = u64::MAX;
+            h.flags = FLAG_HELLO;
+        })?;
+        if reached > 0 || now_ns() >= deadline {
+            return Ok(());
+        }
+        std::thread::sleep(Duration::from_millis(1));
+    }
 }
 
 /// Sends the end-of-run marker.
