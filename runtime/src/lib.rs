@@ -16,6 +16,8 @@
 //! - [`exit`]: how a process starts and ends (transport, part, exit code);
 //! - [`stage`]: the loop of the detector and the controller (the stage
 //!   runtime), around each role's core step;
+//! - [`clocked`]: the loop of the plant, the stage that keeps the clock,
+//!   around its model's tick;
 //! - [`usage`]: CPU time and resident memory of the current process;
 //! - [`records`]: per-event records streamed to CSV during the run, so memory
 //!   stays flat however long a soak runs.
@@ -24,6 +26,7 @@
 // and `[:ns]` are placeholders, not HTML or links.
 #![allow(rustdoc::invalid_html_tags, rustdoc::broken_intra_doc_links)]
 
+pub mod clocked;
 pub mod config;
 pub mod duration;
 pub mod exit;

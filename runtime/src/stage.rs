@@ -54,6 +54,33 @@ pub enum StageError {
     /// SIGINT/SIGTERM before the end marker.
     #[error("stopped by a signal")]
     Interrupted,
+    /// SIGINT/SIGTERM during a tick of a clocked stage.
+    #[error("stopped by a signal at tick {tick}")]
+    InterruptedAt {
+        /// The tick.
+        tick: u64,
+    },
+    /// The peers did not show up.
+    #[error("start-up: {0}")]
+    Startup(String),
+    /// The state stopped being finite.
+    #[error("the plant state stopped being finite at tick {tick} (t = {t} s)")]
+    Diverged {
+        /// The tick.
+        tick: u64,
+        /// Its time.
+        t: f64,
+    },
+    /// A peer went silent in lockstep.
+    #[error("lockstep: no {what} for tick {tick} within {secs} s")]
+    PeerSilent {
+        /// What was awaited.
+        what: &'static str,
+        /// The tick.
+        tick: u64,
+        /// The timeout.
+        secs: u64,
+    },
 }
 
 /// What every stage of one process shares: its configuration, the run's
@@ -116,7 +143,12 @@ impl<T: Transport, M: Payload + Message> Port<T, M> {
 
     /// Sends the end-of-run marker (best effort: the peer may be gone).
     pub fn send_end(&mut self, run_hash: u64) {
-        let _ = send_end(&mut self.tx, run_hash, 0);
+        self.send_end_at(run_hash, 0);
+    }
+
+    /// Sends the end-of-run marker stamped with the last tick (best effort).
+    pub fn send_end_at(&mut self, run_hash: u64, tick: u64) {
+        let _ = send_end(&mut self.tx, run_hash, tick);
     }
 
     /// Data messages sent.
