@@ -29,7 +29,7 @@ pub const FLAG_HELLO: u32 = 4;
 
 /// Fields every message starts with.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize)]
 pub struct Header {
     /// Hash of the run id ([`run_id_hash`]).
     pub run_id: u64,
@@ -48,7 +48,7 @@ pub struct Header {
 
 /// CLOCK_MONOTONIC nanosecond stamps of each hop (0 = not passed yet).
 #[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize)]
 pub struct HopStamps {
     /// Plant published the state sample.
     pub state_sent_ns: u64,
@@ -66,7 +66,7 @@ pub struct HopStamps {
 
 /// Plant → detector, every tick: the state and what the plant knows of the tick.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize)]
 #[type_name("etcosim::StateSample/1")]
 pub struct StateSample {
     /// Header (`seq` counts state samples).
@@ -96,7 +96,7 @@ pub struct StateSample {
 
 /// Detector → controller, at each event `i`: the sampled state `x(t_i)`.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize)]
 #[type_name("etcosim::EventSample/1")]
 pub struct EventSample {
     /// Header (`seq` counts events; `tick`, `t` are the triggering sample's).
@@ -117,7 +117,7 @@ pub struct EventSample {
 
 /// Controller → plant: `u = k(x(t_i))` for event `i`.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize)]
 #[type_name("etcosim::ControlUpdate/1")]
 pub struct ControlUpdate {
     /// Header (`seq` counts control updates; `tick`, `t` of the triggering sample).
@@ -139,7 +139,7 @@ pub struct ControlUpdate {
 
 /// Detector → plant, lockstep only: the verdict on one state sample.
 #[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize)]
 #[type_name("etcosim::Verdict/1")]
 pub struct Verdict {
     /// Header (`seq` counts verdicts; `flags` has [`FLAG_EVENT`] on an event).

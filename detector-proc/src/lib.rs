@@ -212,6 +212,7 @@ mod tests {
             transport: TransportKind::InProcess,
             connect_timeout: Duration::from_secs(10),
             hlog_interval: None,
+            record: false,
             incarnation,
             parent_pid: None,
         }

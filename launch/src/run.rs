@@ -69,6 +69,10 @@ pub struct RunArgs {
     /// Write a loop-latency interval log (loop.hlog), one interval per this long.
     #[arg(long, value_parser = parse_duration)]
     pub hlog_interval: Option<Seconds>,
+    /// Record every message each process receives and sends (record/ in the
+    /// run folder; read it with `etcosim log`, check it with `etcosim replay`).
+    #[arg(long)]
+    pub record: bool,
     /// Do not write plots.
     #[arg(long)]
     pub no_plots: bool,
@@ -202,6 +206,9 @@ fn child_args(args: &RunArgs, scenario_file: &Path, run_id: &RunId, dir: &Path) 
     }
     if let Some(h) = args.hlog_interval {
         v.extend(["--hlog-interval".into(), format!("{}s", h.0)]);
+    }
+    if args.record {
+        v.push("--record".into());
     }
     v
 }

@@ -35,6 +35,7 @@ use crate::latency::{LatencyHistogram, SmallCounts};
 use crate::live::{Checkpoint, Counter, LiveCounters, PlantCheckpoint};
 use crate::pacing::Pacer;
 use crate::part::ProcessPart;
+use crate::recorder::{self, Direction};
 use crate::records::{PLANT_CONTROLS_HEADER, RecordWriter, write_vector};
 use crate::session::{Inbox, await_greeting, counts, record_since, stopping};
 use crate::stage::{Port, StageError};
@@ -92,8 +93,18 @@ pub fn run_clocked<T: Transport, C: Clocked>(
         part.run_id = config.run_id.as_str().to_string();
         part.mode = config.mode.name().to_string();
         let mut clock = Clock::<T, C>::new(config, transport, part)?;
+        if config.record {
+            let r = recorder::Recorder::create(
+                &config.out_dir,
+                Role::Plant.name(),
+                config.incarnation,
+                config.run_id.as_str(),
+            )?;
+            recorder::install(r);
+        }
         let result = clock.run();
         clock.finish(&result);
+        recorder::finish_into(clock.part);
         result
     })
 }
@@ -250,6 +261,7 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
             }
             if k % per_second == 0 {
                 self.store_live_histograms();
+                recorder::hand_off();
                 self.model.idle();
             }
             self.publish_counters(k);
@@ -381,6 +393,7 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
         let event = loop {
             match self.verdict_rx.try_receive()? {
                 Some(v) if v.header.run_id == self.run_hash && v.is_data() => {
+                    recorder::record(Direction::Received, now_ns(), &v);
                     self.verdict_in.accept_from(v.header.incarnation, v.header.seq);
                     if v.header.tick == k {
                         break v.header.flags & FLAG_EVENT != 0;
@@ -429,6 +442,7 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
                 continue;
             }
             self.control_in.accept_from(c.header.incarnation, c.header.seq);
+            recorder::record(Direction::Received, recv, &c);
             self.held_event = c.event_index;
             let f = fraction(recv);
             let mut u = Input::zeros();
@@ -483,6 +497,7 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
                 if c.header.run_id == self.run_hash && c.is_data() {
                     let recv = now_ns();
                     self.control_in.accept_from(c.header.incarnation, c.header.seq);
+                    recorder::record(Direction::Received, recv, &c);
                     record_since(&mut self.loop_latency, c.stamps.state_sent_ns, recv);
                     record_since(&mut self.controller_to_plant, c.stamps.control_sent_ns, recv);
                     let _ = self.write_control_row(&c, k, 1.0, recv);

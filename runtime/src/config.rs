@@ -79,6 +79,10 @@ pub struct ProcessArgs {
     /// Write a loop-latency interval log (`loop.hlog`) with one interval per this long (plant).
     #[arg(long, value_parser = parse_duration)]
     pub hlog_interval: Option<Seconds>,
+    /// Record every message this process receives and sends into
+    /// `record/<role>-<incarnation>.rec` in the run folder (see `etcosim log`, `etcosim replay`).
+    #[arg(long)]
+    pub record: bool,
     /// Restart count of this process (set by the launcher).
     #[arg(long, default_value_t = 0, hide = true)]
     pub incarnation: u32,
@@ -112,6 +116,8 @@ pub struct ProcessConfig {
     pub connect_timeout: Duration,
     /// Interval of the loop-latency log, if any.
     pub hlog_interval: Option<Duration>,
+    /// Record every message received and sent.
+    pub record: bool,
     /// Restart count.
     pub incarnation: u32,
     /// The launcher's pid.
@@ -165,6 +171,7 @@ impl ProcessArgs {
             transport,
             connect_timeout: Duration::from_secs_f64(self.connect_timeout.0),
             hlog_interval: self.hlog_interval.map(|s| Duration::from_secs_f64(s.0)),
+            record: self.record,
             incarnation: self.incarnation,
             parent_pid: self.parent_pid,
         })

@@ -19,6 +19,7 @@
 //! - [`clocked`]: the loop of the plant, the stage that keeps the clock,
 //!   around its model's tick;
 //! - [`usage`]: CPU time and resident memory of the current process;
+//! - [`recorder`]: the recording of every message (`--record`) and its reader;
 //! - [`records`]: per-event records streamed to CSV during the run, so memory
 //!   stays flat however long a soak runs.
 
@@ -34,6 +35,7 @@ pub mod latency;
 pub mod live;
 pub mod pacing;
 pub mod part;
+pub mod recorder;
 pub mod records;
 pub mod session;
 pub mod stage;

@@ -33,6 +33,7 @@ use crate::exit::ProcessRun;
 use crate::latency::LatencyHistogram;
 use crate::live::{Counter, LiveCounters};
 use crate::part::{ChannelCounts, ProcessPart};
+use crate::recorder::{self, Direction, Recordable};
 use crate::session::{Inbox, Outbox, RssSampler, counts, greet, record_since, send_end, stopping};
 use etcosim_core::wire::{FLAG_HELLO, FLAG_LAST, Message, run_id_hash};
 use etcosim_ipc::clock::now_ns;
@@ -96,13 +97,13 @@ pub struct StageContext<'c> {
 
 /// A sender owned by the runtime: numbers the data messages, counts those
 /// that reached no receiver and keeps the live `sent` counter.
-pub struct Port<T: Transport, M: Payload + Message> {
+pub struct Port<T: Transport, M: Payload + Message + Recordable> {
     tx: T::Sender<M>,
     out: Outbox,
     counter: Counter,
 }
 
-impl<T: Transport, M: Payload + Message> Port<T, M> {
+impl<T: Transport, M: Payload + Message + Recordable> Port<T, M> {
     /// Opens a sender on `channel`; `counter` is its live `sent` counter.
     pub fn open(transport: &T, channel: Channel, counter: Counter) -> Result<Self, IpcError> {
         Ok(Port { tx: transport.sender(channel.name())?, out: Outbox::default(), counter })
@@ -127,7 +128,10 @@ impl<T: Transport, M: Payload + Message> Port<T, M> {
         fill: impl FnOnce(&mut M, u64),
     ) -> Result<usize, IpcError> {
         let seq = self.out.next_seq();
-        let reached = self.tx.send_with(|m| fill(m, seq))?;
+        let reached = self.tx.send_with(|m| {
+            fill(m, seq);
+            recorder::record_sent(m);
+        })?;
         if reached == 0 {
             self.out.missed();
         }
@@ -191,7 +195,7 @@ pub trait Reactor<T: Transport>: Sized {
     /// The report's name of the hop that ends at this stage.
     const HOP: &'static str;
     /// The input message.
-    type In: Payload + Message;
+    type In: Payload + Message + Recordable;
 
     /// The stamp the sender set when it published `m` (the start of the hop).
     fn sent_ns(m: &Self::In) -> u64;
@@ -247,6 +251,14 @@ fn react<T: Transport, R: Reactor<T>>(
     let ctx = StageContext { config, run_hash, live };
     ctx.live.set(Counter::StartedNs, part.started_ns);
 
+    if config.record {
+        recorder::install(recorder::Recorder::create(
+            &config.out_dir,
+            R::ROLE.name(),
+            config.incarnation,
+            config.run_id.as_str(),
+        )?);
+    }
     let mut inbox = Inbox::default();
     let mut hop = LatencyHistogram::new();
     let mut rss = RssSampler::new(part.started_ns);
@@ -266,12 +278,14 @@ fn react<T: Transport, R: Reactor<T>>(
             ctx.live.set(R::RECEIVED, inbox.received());
             ctx.live.set(Counter::SequenceGaps, inbox.gaps());
             record_since(&mut hop, R::sent_ns(&m), recv);
+            recorder::record(Direction::Received, recv, &m);
             stage.process(&m, recv, &mut Input { rx: &mut rx }, &ctx)?;
         }
         if let Some(rss) = rss.maybe_sample(now_ns(), &mut part.rss_samples) {
             ctx.live.record_usage(now_ns(), rss);
             // What a kill cannot take: the hop as of now, with the count it covers.
             ctx.live.store_histograms(inbox.received(), &[(R::HOP, &hop)]);
+            recorder::hand_off();
             stage.idle();
         }
         if stopping() {
@@ -283,6 +297,7 @@ fn react<T: Transport, R: Reactor<T>>(
         }
     }
     stage.stop(&ctx, part)?;
+    recorder::finish_into(part);
     part.channels.insert(R::INPUT.name().into(), counts(None, Some(&inbox)));
     part.put_histogram(R::HOP, &hop);
     if ended { Ok(()) } else { Err(StageError::Interrupted) }
