@@ -17,7 +17,7 @@ use etcosim_core::rule::{LastEvent, TriggerRule};
 use etcosim_core::scenario::Scenario;
 use etcosim_core::{Input, state_from};
 use etcosim_runtime::latency::LatencyHistogram;
-use etcosim_runtime::part::ProcessPart;
+use etcosim_runtime::part::{PlantFigures, ProcessPart, RoleFigures, StoredHistogram};
 use std::hint::black_box;
 
 const EXAMPLES: [&str; 4] = ["example1-static", "example2-static", "example3-static", "linear-relative"];
@@ -93,15 +93,18 @@ fn rule_evaluation(c: &mut Criterion) {
 }
 
 fn report_record(c: &mut Criterion) {
-    let mut part = ProcessPart::new("plant", 0);
-    for (k, v) in [("ticks", 60_000u64), ("overruns", 12), ("stale_ticks", 0)] {
-        part.counters.insert(k.into(), v);
-    }
     let mut h = LatencyHistogram::new();
     for i in 0..10_000u64 {
         h.record(5_000 + (i * 7919) % 50_000);
     }
-    part.put_histogram("loop", &h);
+    let mut part = ProcessPart::new(etcosim_runtime::config::Role::Plant, 0);
+    part.figures = RoleFigures::Plant(PlantFigures {
+        ticks: 60_000,
+        overruns: 12,
+        stale_ticks: 0,
+        loop_latency: StoredHistogram::of(&h),
+        ..PlantFigures::default()
+    });
     let bytes = part.to_bytes();
     let mut g = c.benchmark_group("postcard");
     g.bench_function("encode_part", |b| b.iter(|| black_box(&part).to_bytes()));

@@ -45,7 +45,7 @@ use etcosim_launch::role::run_role_with;
 use etcosim_launch::run::{RunArgs, launch};
 use etcosim_runtime::config::{Role, prepare};
 use etcosim_runtime::latency::LatencyHistogram;
-use etcosim_runtime::part::{ProcessPart, read_parts};
+use etcosim_runtime::part::{Histogram, ProcessPart, read_parts};
 use serde::Serialize;
 use serde_json::{Map, Value, json};
 
@@ -55,13 +55,13 @@ use crate::output::{OutputDir, progress};
 use crate::results::{BenchTransport, Part, Placement, Row};
 use crate::tables::{self, us};
 
-/// The metrics of a loop run, in table order, with the role whose part holds each histogram.
-pub const METRICS: [(&str, &str); 5] = [
-    ("loop", "plant"),
-    ("plant_to_detector", "detector"),
-    ("detector_to_controller", "controller"),
-    ("controller_to_plant", "plant"),
-    ("timer_lateness", "plant"),
+/// The metrics of a loop run, in table order (each named by [`Histogram::name`]).
+pub const METRICS: [Histogram; 5] = [
+    Histogram::Loop,
+    Histogram::PlantToDetector,
+    Histogram::DetectorToController,
+    Histogram::ControllerToPlant,
+    Histogram::TimerLateness,
 ];
 
 /// Which triggering rule the loop runs.
@@ -344,7 +344,7 @@ fn every_tick_scenario(dir: &Path, rate: u32, duration_s: f64) -> Result<PathBuf
 /// What one loop run produced, whichever transport.
 #[derive(Debug, Default)]
 struct LoopOutcome {
-    hists: BTreeMap<String, LatencyHistogram>,
+    hists: BTreeMap<Histogram, LatencyHistogram>,
     hlog: Option<String>,
     ticks: u64,
     overruns: u64,
@@ -359,17 +359,15 @@ struct LoopOutcome {
     warnings: Vec<String>,
 }
 
-/// The histograms of the parts in `dir`.
-fn histograms(parts: &[ProcessPart]) -> BTreeMap<String, LatencyHistogram> {
+/// The histograms of the parts in `dir`, each merged over its role's incarnations.
+fn histograms(parts: &[ProcessPart]) -> BTreeMap<Histogram, LatencyHistogram> {
     let mut out = BTreeMap::new();
-    for (metric, role) in METRICS {
+    for metric in METRICS {
         let mut h = LatencyHistogram::new();
-        for p in parts.iter().filter(|p| p.role == role) {
-            if let Some(x) = p.histogram(metric) {
-                h.add(&x);
-            }
+        for x in parts.iter().filter_map(|p| p.histogram(metric)) {
+            h.add(&x);
         }
-        out.insert(metric.to_string(), h);
+        out.insert(metric, h);
     }
     out
 }
@@ -421,10 +419,10 @@ pub fn measure(spec: &LoopSpec, scratch: &Path) -> Vec<Row> {
     let leftovers = etcosim_ipc::cleanup::leftover_files(Some(&run_id)).len();
     let mut rows: Vec<Row> = METRICS
         .iter()
-        .map(|(metric, _)| {
+        .map(|metric| {
             let mut r = Row::new(
                 Part::Loop,
-                metric,
+                metric.name(),
                 spec.transport,
                 "block",
                 spec.placement,
@@ -454,8 +452,8 @@ pub fn measure(spec: &LoopSpec, scratch: &Path) -> Vec<Row> {
         }
         Ok(mut o) => {
             let overrun_pct = if o.ticks > 0 { 100.0 * o.overruns as f64 / o.ticks as f64 } else { 0.0 };
-            for r in &mut rows {
-                r.hist = o.hists.remove(&r.metric).unwrap_or_default();
+            for (r, metric) in rows.iter_mut().zip(METRICS) {
+                r.hist = o.hists.remove(&metric).unwrap_or_default();
                 r.cpu_percent = Some(o.cpu_percent);
                 r.extra.insert("ticks".into(), json!(o.ticks));
                 r.extra.insert("overruns".into(), json!(o.overruns));
@@ -655,23 +653,23 @@ fn run_crossbeam(spec: &LoopSpec, run_id: &RunId, scratch: &Path, dir: &Path) ->
             anyhow!("the crossbeam loop ({status}) wrote no {THREADS_FILE}: {}", log_text.trim())
         })?;
     let (parts, _) = read_parts(dir);
-    let plant = parts.iter().find(|p| p.role == "plant");
+    // One incarnation of each role (nothing restarts a thread).
+    let plant = parts.iter().find_map(|p| p.figures.plant()).cloned().unwrap_or_default();
+    let detector = parts.iter().find_map(|p| p.figures.detector()).cloned().unwrap_or_default();
+    let controller = parts.iter().find_map(|p| p.figures.controller()).cloned().unwrap_or_default();
     let wall_s = threads["wall_s"].as_f64().unwrap_or(0.0);
     let mut o = LoopOutcome {
         hists: histograms(&parts),
         hlog: std::fs::read_to_string(dir.join("loop.hlog")).ok(),
-        ticks: plant.map_or(0, |p| p.counter("ticks")),
-        overruns: plant.map_or(0, |p| p.counter("overruns")),
-        events: parts.iter().find(|p| p.role == "detector").map_or(0, |p| p.channel("event").sent),
+        ticks: plant.ticks,
+        overruns: plant.overruns,
+        events: detector.event.sent,
         wall_s,
         ..LoopOutcome::default()
     };
-    let sent = |role: &str, ch: &str| parts.iter().find(|p| p.role == role).map_or(0, |p| p.channel(ch).sent);
-    let got =
-        |role: &str, ch: &str| parts.iter().find(|p| p.role == role).map_or(0, |p| p.channel(ch).received);
-    o.lost = sent("plant", "state").saturating_sub(got("detector", "state"))
-        + sent("detector", "event").saturating_sub(got("controller", "event"))
-        + sent("controller", "control").saturating_sub(got("plant", "control"));
+    o.lost = plant.state.sent.saturating_sub(detector.state.received)
+        + detector.event.sent.saturating_sub(controller.event.received)
+        + controller.control.sent.saturating_sub(plant.control.received);
     for role in Role::ALL {
         let t = &threads["threads"][role.name()];
         let cpu_s = t["cpu_s"].as_f64().unwrap_or(0.0);
@@ -738,7 +736,7 @@ pub fn crossbeam_child(args: CrossbeamLoopArgs) -> std::process::ExitCode {
             .zip(Role::ALL)
             .map(|(h, role)| {
                 h.join().unwrap_or_else(|_| {
-                    (role, ProcessPart::new(role.name(), 0), Err("the thread panicked".into()), 0, Vec::new())
+                    (role, ProcessPart::new(role, 0), Err("the thread panicked".into()), 0, Vec::new())
                 })
             })
             .collect()

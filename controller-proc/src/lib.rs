@@ -12,8 +12,8 @@ use etcosim_ipc::{Channel, Transport};
 use etcosim_runtime::config::{ProcessConfig, Role};
 use etcosim_runtime::exit::{Process, ProcessRun};
 use etcosim_runtime::live::Counter;
-use etcosim_runtime::part::ProcessPart;
-use etcosim_runtime::stage::{Input, Port, Reactor, StageContext, StageError, run_reactor};
+use etcosim_runtime::part::{ControllerFigures, Histogram, RoleFigures};
+use etcosim_runtime::stage::{Input, InputFigures, Port, Reactor, StageContext, StageError, run_reactor};
 
 /// The controller process.
 pub struct Controller;
@@ -38,7 +38,7 @@ impl<T: Transport> Reactor<T> for ControllerStage<T> {
     const ROLE: Role = Role::Controller;
     const INPUT: Channel = Channel::Event;
     const RECEIVED: Counter = Counter::EventReceived;
-    const HOP: &'static str = "detector_to_controller";
+    const HOP: Histogram = Histogram::DetectorToController;
     type In = EventSample;
 
     fn sent_ns(e: &EventSample) -> u64 {
@@ -90,11 +90,18 @@ impl<T: Transport> Reactor<T> for ControllerStage<T> {
         self.control.refresh_connections();
     }
 
-    fn stop(&mut self, ctx: &StageContext<'_>, part: &mut ProcessPart) -> Result<(), StageError> {
+    fn stop(&mut self, ctx: &StageContext<'_>) -> Result<(), StageError> {
         // The end marker goes back to the plant: everything before it has been answered.
         self.control.send_end(ctx.run_hash);
-        part.channels.insert(Channel::Control.name().into(), self.control.counts());
-        part.counters.insert("control_unreceived".into(), self.control.unreceived());
         Ok(())
+    }
+
+    fn figures(&self, input: InputFigures) -> RoleFigures {
+        RoleFigures::Controller(ControllerFigures {
+            event: input.counts,
+            control: self.control.counts(),
+            control_unreceived: self.control.unreceived(),
+            detector_to_controller: input.hop,
+        })
     }
 }

@@ -14,9 +14,9 @@ use etcosim_ipc::{Channel, Transport};
 use etcosim_runtime::config::{Mode, ProcessConfig, Role};
 use etcosim_runtime::exit::{Process, ProcessRun};
 use etcosim_runtime::live::Counter;
-use etcosim_runtime::part::ProcessPart;
+use etcosim_runtime::part::{DetectorFigures, Histogram, RoleFigures};
 use etcosim_runtime::records::{DETECTOR_EVENTS_HEADER, RecordWriter, write_vector};
-use etcosim_runtime::stage::{Input, Port, Reactor, StageContext, StageError, run_reactor};
+use etcosim_runtime::stage::{Input, InputFigures, Port, Reactor, StageContext, StageError, run_reactor};
 use std::io::Write;
 
 /// The detector process.
@@ -49,7 +49,7 @@ impl<T: Transport> Reactor<T> for DetectorStage<T> {
     const ROLE: Role = Role::Detector;
     const INPUT: Channel = Channel::State;
     const RECEIVED: Counter = Counter::StateReceived;
-    const HOP: &'static str = "plant_to_detector";
+    const HOP: Histogram = Histogram::PlantToDetector;
     type In = StateSample;
 
     fn sent_ns(s: &StateSample) -> u64 {
@@ -155,19 +155,24 @@ impl<T: Transport> Reactor<T> for DetectorStage<T> {
         self.event.refresh_connections();
     }
 
-    fn stop(&mut self, ctx: &StageContext<'_>, part: &mut ProcessPart) -> Result<(), StageError> {
+    fn stop(&mut self, ctx: &StageContext<'_>) -> Result<(), StageError> {
         if let Some((e, seq, st, n)) = self.pending.take() {
             write_event_record(&mut self.records, &e, seq, &st, n)?;
         }
         // Pass the end marker on so the controller drains and stops too.
         self.event.send_end(ctx.run_hash);
-        self.records.flush()?;
-        part.channels.insert(Channel::Event.name().into(), self.event.counts());
-        part.channels.insert(Channel::Verdict.name().into(), self.verdict.counts());
-        part.counters.insert("events".into(), self.event.sent());
-        part.counters.insert("event_unreceived".into(), self.event.unreceived());
-        part.counters.insert("states_skipped_on_restart".into(), self.skipped_on_restart);
-        Ok(())
+        Ok(self.records.flush()?)
+    }
+
+    fn figures(&self, input: InputFigures) -> RoleFigures {
+        RoleFigures::Detector(DetectorFigures {
+            state: input.counts,
+            event: self.event.counts(),
+            verdict: self.verdict.counts(),
+            event_unreceived: self.event.unreceived(),
+            states_skipped_on_restart: self.skipped_on_restart,
+            plant_to_detector: input.hop,
+        })
     }
 }
 
@@ -269,7 +274,8 @@ mod tests {
         state_tx.send_with(state(run_hash, 5, 105, FLAG_LAST)).unwrap();
         let run = detector.join().unwrap();
         assert!(run.result.is_ok(), "{:?}", run.result);
-        assert_eq!(run.part.counter("states_skipped_on_restart"), 4);
-        assert_eq!(run.part.channel("state").received, 5, "skipped states are received, not lost");
+        let figures = run.part.figures.detector().expect("a detector's figures");
+        assert_eq!(figures.states_skipped_on_restart, 4);
+        assert_eq!(figures.state.received, 5, "skipped states are received, not lost");
     }
 }

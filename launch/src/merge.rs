@@ -14,21 +14,16 @@ use etcosim_core::report::{
     ActuationDelay, GapRecord, LatencySummary, MessageCounts, PerChannel, PerHop, ProcessSummary, Processes,
     Report,
 };
+use etcosim_runtime::config::Role;
 use etcosim_runtime::latency::{LatencyHistogram, SmallCounts};
 use etcosim_runtime::live::{Counter, LiveCounters, LiveSnapshot};
-use etcosim_runtime::part::{ChannelCounts, ProcessPart, read_parts};
+use etcosim_runtime::part::{
+    ChannelCounts, ControllerFigures, DetectorFigures, Histogram, PlantFigures, ProcessPart, RoleFigures,
+    StoredHistogram, read_parts, sort_parts,
+};
 use etcosim_runtime::records::parse_vector;
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
-
-/// Hops whose latency is reported (as named in [`etcosim_core::report::HOPS`]),
-/// with the role that measures each.
-pub const HOPS: [(&str, &str); 4] = [
-    ("plant_to_detector", "detector"),
-    ("detector_to_controller", "controller"),
-    ("controller_to_plant", "plant"),
-    ("loop", "plant"),
-];
 
 /// The parts of a run, by role.
 #[derive(Debug, Default)]
@@ -49,8 +44,8 @@ impl Parts {
             let name = entry.file_name().to_string_lossy().into_owned();
             let Some(stem) = name.strip_suffix(".live") else { continue };
             let Some((role, inc)) = stem.rsplit_once('-') else { continue };
-            let Ok(inc) = inc.parse::<u32>() else { continue };
-            if all.iter().any(|p| p.role == role && p.incarnation == inc) {
+            let (Some(role), Ok(inc)) = (Role::parse(role), inc.parse::<u32>()) else { continue };
+            if all.iter().any(|p| p.role() == role && p.incarnation == inc) {
                 continue;
             }
             if let Some(snap) = LiveCounters::read(&entry.path()) {
@@ -58,50 +53,56 @@ impl Parts {
             }
         }
         all.extend(recovered);
-        all.sort_by(|a, b| (a.role.as_str(), a.incarnation).cmp(&(b.role.as_str(), b.incarnation)));
+        sort_parts(&mut all);
         Parts { all, unreadable }
     }
 
     /// The parts of one role, in incarnation order.
-    pub fn of<'a>(&'a self, role: &'a str) -> impl Iterator<Item = &'a ProcessPart> + 'a {
-        self.all.iter().filter(move |p| p.role == role)
+    pub fn of(&self, role: Role) -> impl Iterator<Item = &ProcessPart> + '_ {
+        self.all.iter().filter(move |p| p.role() == role)
     }
 
-    /// Sum of a counter over a role's incarnations.
-    pub fn counter(&self, role: &str, name: &str) -> u64 {
-        self.of(role).map(|p| p.counter(name)).sum()
+    /// The plant's figures, one per incarnation.
+    pub fn plants(&self) -> impl Iterator<Item = &PlantFigures> + '_ {
+        self.all.iter().filter_map(|p| p.figures.plant())
     }
 
-    /// A role's histogram merged over its incarnations.
-    pub fn histogram(&self, role: &str, name: &str) -> LatencyHistogram {
+    /// The detector's figures, one per incarnation.
+    pub fn detectors(&self) -> impl Iterator<Item = &DetectorFigures> + '_ {
+        self.all.iter().filter_map(|p| p.figures.detector())
+    }
+
+    /// The controller's figures, one per incarnation.
+    pub fn controllers(&self) -> impl Iterator<Item = &ControllerFigures> + '_ {
+        self.all.iter().filter_map(|p| p.figures.controller())
+    }
+
+    /// A histogram merged over the incarnations of the role that measures it.
+    pub fn histogram(&self, which: Histogram) -> LatencyHistogram {
         let mut h = LatencyHistogram::new();
-        for p in self.of(role) {
-            if let Some(x) = p.histogram(name) {
-                h.add(&x);
-            }
+        for x in self.of(which.role()).filter_map(|p| p.histogram(which)) {
+            h.add(&x);
         }
         h
     }
 
-    /// Messages sent on `channel` by `sender` and received by `receiver`.
-    pub fn channel(&self, channel: &str, sender: &str, receiver: &str) -> MessageCounts {
-        let sent: u64 = self.of(sender).map(|p| p.channel(channel).sent).sum();
-        let received: u64 = self.of(receiver).map(|p| p.channel(channel).received).sum();
-        MessageCounts { sent, received, lost: sent.saturating_sub(received) }
-    }
-
     /// The latest plant part (the one that finished the run).
     pub fn plant(&self) -> Option<&ProcessPart> {
-        self.of("plant").last()
+        self.of(Role::Plant).last()
     }
+}
+
+/// Messages `sent` by one end of a channel and `received` by the other.
+fn message_counts(sent: u64, received: u64) -> MessageCounts {
+    MessageCounts { sent, received, lost: sent.saturating_sub(received) }
 }
 
 /// A part rebuilt from the live file of an incarnation that died before it
 /// could write its own: its counts are exact; its histograms, CPU time and
-/// memory are known as of its last once-a-second store, and the counter
+/// memory are known as of its last once-a-second store, and
 /// `histograms_cover_received` says how many received messages those
 /// histograms hold (the rest arrived in its last second).
-fn part_from_live(role: &str, incarnation: u32, snap: &LiveSnapshot) -> ProcessPart {
+fn part_from_live(role: Role, incarnation: u32, snap: &LiveSnapshot) -> ProcessPart {
     let mut p = ProcessPart::new(role, incarnation);
     p.pid = 0;
     p.status = "killed".into();
@@ -113,37 +114,54 @@ fn part_from_live(role: &str, incarnation: u32, snap: &LiveSnapshot) -> ProcessP
     p.usage.system_s = snap.get(Counter::CpuSystemUs) as f64 * 1e-6;
     p.usage.rss_kib = snap.get(Counter::RssKib);
     p.usage.max_rss_kib = snap.get(Counter::RssKib);
-    for (name, h) in snap.histograms() {
-        p.put_histogram(name, h);
-    }
-    p.counters.insert("histograms_cover_received".into(), snap.histograms_cover());
+    p.histograms_cover_received = Some(snap.histograms_cover());
     if snap.get(Counter::HistogramsTooBig) > 0 {
         p.notes.push((
             0,
             "warning: its histograms outgrew the live file; the last store that fit is used".into(),
         ));
     }
-    let ch = |sent: u64, received: u64, gaps: u64| ChannelCounts { sent, received, gaps };
-    let gaps = snap.get(Counter::SequenceGaps);
-    match role {
-        "plant" => {
-            p.channels.insert("state".into(), ch(snap.get(Counter::StateSent), 0, 0));
-            p.channels.insert("control".into(), ch(0, snap.get(Counter::ControlReceived), gaps));
-            p.channels.insert("verdict".into(), ch(0, snap.get(Counter::VerdictReceived), 0));
-            p.counters.insert("ticks".into(), snap.get(Counter::Ticks));
-            p.counters.insert("stale_ticks".into(), snap.get(Counter::StaleTicks));
-            p.counters.insert("overruns".into(), snap.get(Counter::Overruns));
-        }
-        "detector" => {
-            p.channels.insert("state".into(), ch(0, snap.get(Counter::StateReceived), gaps));
-            p.channels.insert("event".into(), ch(snap.get(Counter::EventSent), 0, 0));
-            p.channels.insert("verdict".into(), ch(snap.get(Counter::VerdictSent), 0, 0));
-        }
-        _ => {
-            p.channels.insert("event".into(), ch(0, snap.get(Counter::EventReceived), gaps));
-            p.channels.insert("control".into(), ch(snap.get(Counter::ControlSent), 0, 0));
-        }
-    }
+    let stored = |which: Histogram| {
+        snap.histograms()
+            .iter()
+            .find(|(name, _)| Histogram::parse(name) == Some(which))
+            .map(|(_, h)| StoredHistogram::of(h))
+            .unwrap_or_default()
+    };
+    let sent = |c: Counter| ChannelCounts { sent: snap.get(c), ..ChannelCounts::default() };
+    let received =
+        |c: Counter| ChannelCounts { received: snap.get(c), gaps: snap.get(Counter::SequenceGaps), sent: 0 };
+    p.figures = match role {
+        Role::Plant => RoleFigures::Plant(PlantFigures {
+            ticks: snap.get(Counter::Ticks),
+            overruns: snap.get(Counter::Overruns),
+            stale_ticks: snap.get(Counter::StaleTicks),
+            state: sent(Counter::StateSent),
+            control: received(Counter::ControlReceived),
+            // The plant's sequence-gap counter is the control channel's.
+            verdict: ChannelCounts {
+                received: snap.get(Counter::VerdictReceived),
+                ..ChannelCounts::default()
+            },
+            loop_latency: stored(Histogram::Loop),
+            controller_to_plant: stored(Histogram::ControllerToPlant),
+            timer_lateness: stored(Histogram::TimerLateness),
+            ..PlantFigures::default()
+        }),
+        Role::Detector => RoleFigures::Detector(DetectorFigures {
+            state: received(Counter::StateReceived),
+            event: sent(Counter::EventSent),
+            verdict: sent(Counter::VerdictSent),
+            plant_to_detector: stored(Histogram::PlantToDetector),
+            ..DetectorFigures::default()
+        }),
+        Role::Controller => RoleFigures::Controller(ControllerFigures {
+            event: received(Counter::EventReceived),
+            control: sent(Counter::ControlSent),
+            detector_to_controller: stored(Histogram::DetectorToController),
+            ..ControllerFigures::default()
+        }),
+    };
     p
 }
 
@@ -296,24 +314,21 @@ pub fn write_events_csv(dir: &Path, rows: &[EventRow], n: usize, m: usize) -> Re
     output::write_atomic(&dir.join("events.csv"), &out)
 }
 
-/// Writes `latency_<hop>.hgrm` (µs) for each hop and `timer_lateness.hgrm`.
-pub fn write_hgrms(dir: &Path, parts: &Parts) -> Result<BTreeMap<String, LatencyHistogram>> {
+/// Writes `latency_<hop>.hgrm` (µs) for each hop and `timer_lateness.hgrm`;
+/// returns the histograms, merged over incarnations.
+pub fn write_hgrms(dir: &Path, parts: &Parts) -> Result<BTreeMap<Histogram, LatencyHistogram>> {
     let mut hists = BTreeMap::new();
-    for (hop, role) in HOPS {
-        hists.insert(hop.to_string(), parts.histogram(role, hop));
-    }
-    let lateness = parts.histogram("plant", "timer_lateness");
-    for (name, h) in hists.iter().chain(std::iter::once((&"timer_lateness".to_string(), &lateness))) {
+    for which in Histogram::ALL {
+        let h = parts.histogram(which);
         let mut text = Vec::new();
         h.write_hgrm(&mut text, 1000.0)?;
-        let file = if name == "timer_lateness" {
-            "timer_lateness.hgrm".to_string()
-        } else {
-            format!("latency_{name}.hgrm")
+        let file = match which {
+            Histogram::TimerLateness => format!("{}.hgrm", which.name()),
+            hop => format!("latency_{}.hgrm", hop.name()),
         };
         output::write_atomic(&dir.join(file), &text)?;
+        hists.insert(which, h);
     }
-    hists.insert("timer_lateness".into(), lateness);
     Ok(hists)
 }
 
@@ -322,24 +337,25 @@ pub fn fill_report(
     report: &mut Report,
     parts: &Parts,
     rows: &[EventRow],
-    hists: &BTreeMap<String, LatencyHistogram>,
+    hists: &BTreeMap<Histogram, LatencyHistogram>,
     gaps: &[Gap],
     wall_s: f64,
 ) {
-    let plant = parts.plant();
+    let summary = |which: Histogram| hists.get(&which).map(LatencyHistogram::summary).unwrap_or_default();
     // A restarted plant resumes the tick count, so the run's ticks are the largest any incarnation reached.
-    report.ticks = parts.of("plant").map(|p| p.counter("ticks")).max().unwrap_or(0);
-    report.overruns = parts.counter("plant", "overruns");
+    report.ticks = parts.plants().map(|f| f.ticks).max().unwrap_or(0);
+    report.overruns = parts.plants().map(|f| f.overruns).sum();
     let times: Vec<f64> = rows.iter().map(|r| r.t).collect();
     report.events = interval_stats(&times, f64::MAX).into();
-    report.latency_ns =
-        Some(PerHop::from_fn(|hop| hists.get(hop).map(LatencyHistogram::summary).unwrap_or_default()));
+    report.latency_ns = Some(PerHop {
+        plant_to_detector: summary(Histogram::PlantToDetector),
+        detector_to_controller: summary(Histogram::DetectorToController),
+        controller_to_plant: summary(Histogram::ControllerToPlant),
+        loop_: summary(Histogram::Loop),
+    });
     let mut delays = SmallCounts::new();
-    for p in parts.of("plant") {
-        if let Some(b) = p.vectors.get("actuation_delay_ticks") {
-            let b: Vec<u64> = b.iter().map(|v| *v as u64).collect();
-            delays.add(&SmallCounts::from_buckets(&b));
-        }
+    for f in parts.plants() {
+        delays.add(&SmallCounts::from_buckets(&f.actuation_delay_ticks));
     }
     report.actuation_delay_ticks = Some(ActuationDelay {
         count: delays.len() as f64,
@@ -348,30 +364,36 @@ pub fn fill_report(
         max: delays.max() as f64,
     });
     report.messages = Some(PerChannel {
-        state: parts.channel("state", "plant", "detector"),
-        event: parts.channel("event", "detector", "controller"),
-        control: parts.channel("control", "controller", "plant"),
+        state: message_counts(
+            parts.plants().map(|f| f.state.sent).sum(),
+            parts.detectors().map(|f| f.state.received).sum(),
+        ),
+        event: message_counts(
+            parts.detectors().map(|f| f.event.sent).sum(),
+            parts.controllers().map(|f| f.event.received).sum(),
+        ),
+        control: message_counts(
+            parts.controllers().map(|f| f.control.sent).sum(),
+            parts.plants().map(|f| f.control.received).sum(),
+        ),
     });
-    if let Some(x) = plant.and_then(|p| p.vectors.get("x_end")) {
-        report.x_end = x.clone();
+    if let Some(end) = parts.plant().and_then(|p| p.figures.plant()).and_then(|f| f.end.as_ref()) {
+        report.x_end = end.x.clone();
     }
     // Gaps in sequence numbers within one sender's stream: losses that no
     // process death explains (what a dead process missed is not a gap here).
-    let seq_gaps =
-        |role: &str, channel: &str| -> u64 { parts.of(role).map(|p| p.channel(channel).gaps).sum() };
     report.sequence_gaps = Some(PerChannel {
-        state: seq_gaps("detector", "state"),
-        event: seq_gaps("controller", "event"),
-        control: seq_gaps("plant", "control"),
+        state: parts.detectors().map(|f| f.state.gaps).sum(),
+        event: parts.controllers().map(|f| f.event.gaps).sum(),
+        control: parts.plants().map(|f| f.control.gaps).sum(),
     });
-    report.timer_lateness_ns =
-        Some(hists.get("timer_lateness").map(LatencyHistogram::summary).unwrap_or_default());
-    report.stale_ticks = Some(parts.counter("plant", "stale_ticks"));
+    report.timer_lateness_ns = Some(summary(Histogram::TimerLateness));
+    report.stale_ticks = Some(parts.plants().map(|f| f.stale_ticks).sum());
     // Received by a replacement detector while it started, but not evaluated.
-    report.states_skipped_on_restart = Some(parts.counter("detector", "states_skipped_on_restart"));
+    report.states_skipped_on_restart = Some(parts.detectors().map(|f| f.states_skipped_on_restart).sum());
     report.wall_s = Some(wall_s);
     let mut procs = Processes::default();
-    for role in ["plant", "detector", "controller"] {
+    for role in Role::ALL {
         let ps: Vec<&ProcessPart> = parts.of(role).collect();
         if ps.is_empty() {
             continue;
@@ -396,20 +418,22 @@ pub fn fill_report(
                 .cloned()
                 .collect(),
         };
-        if let Some(slot) = procs.slot(role) {
-            *slot = Some(summary);
-        }
+        *match role {
+            Role::Plant => &mut procs.plant,
+            Role::Detector => &mut procs.detector,
+            Role::Controller => &mut procs.controller,
+        } = Some(summary);
     }
     report.processes = Some(procs);
     if !gaps.is_empty() {
-        let start = parts.of("plant").map(|p| p.started_ns).filter(|t| *t > 0).min().unwrap_or(0);
+        let start = parts.of(Role::Plant).map(|p| p.started_ns).filter(|t| *t > 0).min().unwrap_or(0);
         let list = gaps
             .iter()
             .map(|g| {
                 // The gap closes when the replacement's loop started (it had
                 // reconnected and, for the detector and controller, greeted).
                 let back = parts
-                    .of(g.role.name())
+                    .of(g.role)
                     .find(|p| p.incarnation == g.incarnation + 1)
                     .map(|p| p.started_ns)
                     .filter(|t| *t > g.noticed_ns);
@@ -468,14 +492,18 @@ mod tests {
         live.store_histograms(2, &[("loop", &h), ("controller_to_plant", &h)]);
         drop(live);
         let snap = LiveCounters::read(&dir.path().join("plant-3.live")).unwrap();
-        let p = part_from_live("plant", 3, &snap);
+        let p = part_from_live(Role::Plant, 3, &snap);
         assert_eq!(p.status, "killed");
-        assert_eq!(p.counter("ticks"), 4_000);
+        assert_eq!(p.figures.plant().map(|f| f.ticks), Some(4_000));
         assert!((p.usage.cpu_s() - 0.2).abs() < 1e-12, "{:?}", p.usage);
         assert_eq!((p.usage.rss_kib, p.usage.max_rss_kib), (11_500, 11_500));
         assert_eq!(p.stopped_ns - p.started_ns, 4_000_000_000, "alive from start to its last sample");
-        assert_eq!(p.histogram("loop").map(|h| h.len()), Some(2), "its histograms as of the last store");
-        assert_eq!(p.histogram("controller_to_plant").map(|h| h.summary()), Some(h.summary()));
-        assert_eq!(p.counter("histograms_cover_received"), 2);
+        assert_eq!(
+            p.histogram(Histogram::Loop).map(|h| h.len()),
+            Some(2),
+            "its histograms as of the last store"
+        );
+        assert_eq!(p.histogram(Histogram::ControllerToPlant).map(|h| h.summary()), Some(h.summary()));
+        assert_eq!(p.histograms_cover_received, Some(2));
     }
 }

@@ -16,6 +16,7 @@ use etcosim_core::scenario::Scenario;
 use etcosim_ipc::RunId;
 use etcosim_runtime::config::{Mode, ProcessArgs};
 use etcosim_runtime::duration::{Seconds, parse_duration};
+use etcosim_runtime::part::Histogram;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -255,13 +256,12 @@ pub fn assemble(
     report.run_id = Some(run_id.as_str().to_string());
     report.realtime_factor = Some(scenario.timing.realtime_factor);
     merge::fill_report(&mut report, &parts, &rows, &hists, gaps, how.wall_s);
-    if let Some(p) = parts.plant() {
-        let (z, w) = (p.values.get("z_energy").copied(), p.values.get("w_energy").copied());
-        if let (Some(z), Some(w)) = (z, w) {
-            add_l2(&mut report, scenario, z, w);
+    if let Some(plant) = parts.plant().and_then(|p| p.figures.plant()) {
+        if let Some(end) = &plant.end {
+            add_l2(&mut report, scenario, end.z_energy, end.w_energy);
         }
-        if let (Some(tick), Some(t)) = (p.counters.get("diverged_tick"), p.values.get("diverged_t")) {
-            report.diverged = Some(etcosim_core::report::Divergence { tick: *tick, t: *t });
+        if let Some(d) = &plant.diverged {
+            report.diverged = Some(d.clone());
         }
     }
     let ideal = simulate(scenario, false, false);
@@ -273,8 +273,7 @@ pub fn assemble(
         Ending::Completed => parts.plant().filter(|p| p.status != "ok").and_then(|p| p.error.clone()),
         Ending::ChildFailed { role, pid, cause } => {
             // The plant's own error (divergence…) if it wrote one before exiting.
-            let own =
-                parts.of(role.name()).last().filter(|p| p.status != "killed").and_then(|p| p.error.clone());
+            let own = parts.of(*role).last().filter(|p| p.status != "killed").and_then(|p| p.error.clone());
             Some(match own {
                 Some(e) if *role == etcosim_runtime::config::Role::Plant => e,
                 _ => format!("the {} process (pid {pid}) {cause}", role.name()),
@@ -299,10 +298,10 @@ pub fn assemble(
     output::write_json(&dir.join("report.json"), &report)?;
     if how.plots {
         let series = plots::read_series(dir, n, m)?;
-        let latency: Vec<LatencySeries> = merge::HOPS
+        let latency: Vec<LatencySeries> = Histogram::HOPS
             .iter()
-            .filter_map(|(hop, _)| hists.get(*hop).filter(|h| !h.is_empty()).map(|h| (hop, h)))
-            .map(|(hop, h)| (hop.to_string(), h.percentile_curve(), h.log_buckets()))
+            .filter_map(|hop| hists.get(hop).filter(|h| !h.is_empty()).map(|h| (hop, h)))
+            .map(|(hop, h)| (hop.name().to_string(), h.percentile_curve(), h.log_buckets()))
             .collect();
         plots::run_plots(dir, scenario, &series, &latency)?;
     }

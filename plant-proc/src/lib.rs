@@ -184,7 +184,7 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
             part: ProcessPart {
                 run_id: config.run_id.as_str().to_string(),
                 mode: config.mode.name().to_string(),
-                ..ProcessPart::new(Role::Plant.name(), config.incarnation)
+                ..ProcessPart::new(Role::Plant, config.incarnation)
             },
         })
     }
@@ -588,51 +588,55 @@ impl<'c, T: Transport> PlantLoop<'c, T> {
             let _ = log.flush_now(now_ns(), &mut self.loop_latency);
         }
         let loop_total = self.loop_latency_total();
+        use etcosim_runtime::part::{PlantEnd, PlantFigures, RoleFigures, StoredHistogram};
         let p = &mut self.part;
         p.stopped_ns = now_ns();
+        let mut diverged = None;
         if let Err(e) = result {
             p.status = "failed".into();
             p.error = Some(e.to_string());
             if let PlantError::Diverged { tick, t } = e {
-                p.counters.insert("diverged_tick".into(), *tick);
-                p.values.insert("diverged_t".into(), *t);
+                diverged = Some(etcosim_core::report::Divergence { tick: *tick, t: *t });
             }
         }
-        p.counters.insert("ticks".into(), self.plant.tick());
-        p.counters.insert("overruns".into(), self.pacer.overruns());
-        p.counters.insert("stale_ticks".into(), self.stale_ticks);
-        p.counters.insert("state_unreceived".into(), self.state_out.unreceived());
-        p.channels.insert(Channel::State.name().into(), counts(Some(&self.state_out), None));
-        p.channels.insert(Channel::Control.name().into(), counts(None, Some(&self.control_in)));
-        p.channels.insert(Channel::Verdict.name().into(), counts(None, Some(&self.verdict_in)));
-        p.put_histogram("loop", &loop_total);
-        p.put_histogram("controller_to_plant", &self.controller_to_plant);
-        p.put_histogram("timer_lateness", self.pacer.lateness());
-        p.vectors.insert(
-            "actuation_delay_ticks".into(),
-            self.actuation_delay.buckets().into_iter().map(|v| v as f64).collect(),
-        );
         let n = self.plant.plant().dims().n;
-        p.vectors.insert("x_end".into(), self.plant.state().as_slice()[..n].to_vec());
-        let (z, w) = self.plant.energies();
-        p.values.insert("z_energy".into(), z);
-        p.values.insert("w_energy".into(), w);
-        p.values.insert("t_end".into(), self.plant.time());
-        p.values.insert("inputs".into(), self.m as f64);
+        let (z_energy, w_energy) = self.plant.energies();
+        p.figures = RoleFigures::Plant(PlantFigures {
+            ticks: self.plant.tick(),
+            overruns: self.pacer.overruns(),
+            stale_ticks: self.stale_ticks,
+            state: counts(Some(&self.state_out), None),
+            control: counts(None, Some(&self.control_in)),
+            verdict: counts(None, Some(&self.verdict_in)),
+            state_unreceived: self.state_out.unreceived(),
+            loop_latency: StoredHistogram::of(&loop_total),
+            controller_to_plant: StoredHistogram::of(&self.controller_to_plant),
+            timer_lateness: StoredHistogram::of(self.pacer.lateness()),
+            actuation_delay_ticks: self.actuation_delay.buckets(),
+            diverged,
+            end: Some(PlantEnd {
+                t: self.plant.time(),
+                x: self.plant.state().as_slice()[..n].to_vec(),
+                z_energy,
+                w_energy,
+            }),
+            inputs: self.m as u32,
+        });
         p.usage = usage::current();
-        std::mem::take(&mut self.part)
+        std::mem::replace(&mut self.part, ProcessPart::new(Role::Plant, self.config.incarnation))
     }
 
     /// Stores the histograms in the live file, where a kill cannot take
     /// them, with the control updates they cover (once a second).
     fn store_live_histograms(&self) {
+        use etcosim_runtime::part::Histogram;
         let loop_total = self.loop_latency_total();
         self.live.store_histograms(
             self.control_in.received(),
             &[
-                ("loop", &loop_total),
-                ("controller_to_plant", &self.controller_to_plant),
-                ("timer_lateness", self.pacer.lateness()),
+                (Histogram::Loop.name(), &loop_total),
+                (Histogram::ControllerToPlant.name(), &self.controller_to_plant),
+                (Histogram::TimerLateness.name(), self.pacer.lateness()),
             ],
         );
     }

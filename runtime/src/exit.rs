@@ -20,7 +20,7 @@ pub struct ProcessRun<E> {
 impl<E: std::fmt::Display> ProcessRun<E> {
     /// A run that failed before it began.
     pub fn failed(role: Role, incarnation: u32, e: E) -> Self {
-        let mut part = ProcessPart::new(role.name(), incarnation);
+        let mut part = ProcessPart::new(role, incarnation);
         part.status = "failed".into();
         part.error = Some(e.to_string());
         ProcessRun { part, result: Err(e) }
@@ -34,7 +34,7 @@ impl<E: std::fmt::Display> ProcessRun<E> {
         incarnation: u32,
         body: impl FnOnce(&mut ProcessPart) -> Result<(), E>,
     ) -> Self {
-        let mut part = ProcessPart::new(role.name(), incarnation);
+        let mut part = ProcessPart::new(role, incarnation);
         let result = body(&mut part);
         if let Err(e) = &result {
             part.status = "failed".into();
@@ -127,7 +127,7 @@ pub fn finish(config: &ProcessConfig, mut part: ProcessPart, result: Result<(), 
     if part.run_id.is_empty() {
         part.run_id = config.run_id.as_str().to_string();
     }
-    let role = part.role.clone();
+    let role = part.role().name();
     let write = std::fs::create_dir_all(&config.out_dir).and_then(|_| part.write(&config.out_dir));
     tracing::info!(role = %role, incarnation = part.incarnation, status = %part.status, "wrote its part of the report");
     if let Err(e) = &write {

@@ -14,7 +14,8 @@
 //! | `process`    | role    | the core step on one data message; maybe publishes           |
 //! | `idle`       | role    | once a second between messages, after the usage sample and the hop's store in the live file |
 //! | wait         | runtime | blocks on the input (with the configured wait strategy)      |
-//! | `stop`       | role    | end marker down the loop, flushes, fills its part            |
+//! | `stop`       | role    | end marker down the loop, flushes                            |
+//! | `figures`    | role    | its figures for the part, around the runtime's input counts and hop |
 //!
 //! The role never sees a socket, a histogram or a log file: it publishes
 //! through runtime-owned [`Port`]s and reads its input from `process`.
@@ -32,7 +33,7 @@ use crate::config::{ProcessConfig, Role};
 use crate::exit::ProcessRun;
 use crate::latency::LatencyHistogram;
 use crate::live::{Counter, LiveCounters};
-use crate::part::{ChannelCounts, ProcessPart};
+use crate::part::{ChannelCounts, Histogram, ProcessPart, RoleFigures, StoredHistogram};
 use crate::session::{Inbox, Outbox, RssSampler, counts, greet, record_since, send_end, stopping};
 use etcosim_core::wire::{FLAG_HELLO, FLAG_LAST, Message, run_id_hash};
 use etcosim_ipc::clock::now_ns;
@@ -156,8 +157,8 @@ pub trait Reactor<T: Transport>: Sized {
     const INPUT: Channel;
     /// The live counter of messages received on it.
     const RECEIVED: Counter;
-    /// The report's name of the hop that ends at this stage.
-    const HOP: &'static str;
+    /// The hop that ends at this stage (the runtime measures it).
+    const HOP: Histogram;
     /// The input message.
     type In: Payload + Message;
 
@@ -184,9 +185,22 @@ pub trait Reactor<T: Transport>: Sized {
     /// Once a second, between messages, after the runtime's usage sample.
     fn idle(&mut self) {}
 
-    /// After the loop (end marker or stop): passes the end marker on,
-    /// flushes, and fills in the role's part of the report.
-    fn stop(&mut self, ctx: &StageContext<'_>, part: &mut ProcessPart) -> Result<(), StageError>;
+    /// After the loop (end marker or stop): passes the end marker on and flushes.
+    fn stop(&mut self, ctx: &StageContext<'_>) -> Result<(), StageError>;
+
+    /// The role's figures for its part of the report: its own counts, and
+    /// what the runtime measured at its input (`input`). Called after
+    /// `stop`, whether or not it succeeded.
+    fn figures(&self, input: InputFigures) -> RoleFigures;
+}
+
+/// What the runtime measured at a stage's input, for the role's figures.
+#[derive(Clone, Debug, Default)]
+pub struct InputFigures {
+    /// The input channel's counts (received, gaps).
+    pub counts: ChannelCounts,
+    /// The histogram of [`Reactor::HOP`].
+    pub hop: StoredHistogram,
 }
 
 /// Runs the stage `R` over `transport` until the plant's end marker (or a
@@ -239,7 +253,7 @@ fn react<T: Transport, R: Reactor<T>>(
         if let Some(rss) = rss.maybe_sample(now_ns(), &mut part.rss_samples) {
             ctx.live.record_usage(now_ns(), rss);
             // What a kill cannot take: the hop as of now, with the count it covers.
-            ctx.live.store_histograms(inbox.received(), &[(R::HOP, &hop)]);
+            ctx.live.store_histograms(inbox.received(), &[(R::HOP.name(), &hop)]);
             stage.idle();
         }
         if stopping() {
@@ -250,8 +264,10 @@ fn react<T: Transport, R: Reactor<T>>(
             WaitResult::Shutdown => break,
         }
     }
-    stage.stop(&ctx, part)?;
-    part.channels.insert(R::INPUT.name().into(), counts(None, Some(&inbox)));
-    part.put_histogram(R::HOP, &hop);
+    let stopped = stage.stop(&ctx);
+    // Recorded even if `stop` failed: what was measured is not lost with it.
+    part.figures =
+        stage.figures(InputFigures { counts: counts(None, Some(&inbox)), hop: StoredHistogram::of(&hop) });
+    stopped?;
     if ended { Ok(()) } else { Err(StageError::Interrupted) }
 }

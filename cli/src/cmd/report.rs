@@ -44,7 +44,7 @@ pub fn run(args: ReportArgs) -> CmdResult {
         return Err(bad_input(anyhow!(
             "{}: {}-{}.part is from run {:?}, the plant's from run {:?}: start each by-hand run with its own --out folder",
             args.dir.display(),
-            other.role,
+            other.role().name(),
             other.incarnation,
             other.run_id,
             plant.run_id
@@ -56,7 +56,7 @@ pub fn run(args: ReportArgs) -> CmdResult {
     let ending = Role::ALL
         .iter()
         .find_map(|role| {
-            let p = parts.of(role.name()).last()?;
+            let p = parts.of(*role).last()?;
             (p.status != "ok").then(|| Ending::ChildFailed {
                 role: *role,
                 pid: p.pid,
