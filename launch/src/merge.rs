@@ -138,7 +138,7 @@ fn part_from_live(role: Role, incarnation: u32, snap: &LiveSnapshot) -> ProcessP
             stale_ticks: snap.get(Counter::StaleTicks),
             state: sent(Counter::StateSent),
             control: received(Counter::ControlReceived),
-            // The plant's sequence-gap counter is the control channel's.
+            // Its one sequence-gap counter is the control channel's, not the verdicts'.
             verdict: ChannelCounts {
                 received: snap.get(Counter::VerdictReceived),
                 ..ChannelCounts::default()
