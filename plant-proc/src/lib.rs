@@ -19,7 +19,7 @@ use etcosim_runtime::clocked::{Clocked, run_clocked};
 use etcosim_runtime::config::{ProcessConfig, Role};
 use etcosim_runtime::exit::{Process, ProcessRun};
 use etcosim_runtime::live::PlantCheckpoint;
-use etcosim_runtime::part::ProcessPart;
+use etcosim_runtime::part::{PlantEnd, PlantFigures};
 use etcosim_runtime::records::RecordWriter;
 use etcosim_runtime::stage::StageError;
 
@@ -156,14 +156,15 @@ impl Clocked for PlantModel {
         let _ = self.trajectory.flush();
     }
 
-    fn stop(&mut self, part: &mut ProcessPart) {
+    fn stop(&mut self, figures: &mut PlantFigures) {
         let _ = self.trajectory.flush();
-        let n = self.dims.n;
-        part.vectors.insert("x_end".into(), self.plant.state().as_slice()[..n].to_vec());
-        let (z, w) = self.plant.energies();
-        part.values.insert("z_energy".into(), z);
-        part.values.insert("w_energy".into(), w);
-        part.values.insert("t_end".into(), self.plant.time());
-        part.values.insert("inputs".into(), self.dims.m as f64);
+        let (z_energy, w_energy) = self.plant.energies();
+        figures.end = Some(PlantEnd {
+            t: self.plant.time(),
+            x: self.plant.state().as_slice()[..self.dims.n].to_vec(),
+            z_energy,
+            w_energy,
+        });
+        figures.inputs = self.dims.m as u32;
     }
 }

@@ -34,12 +34,13 @@ use crate::exit::ProcessRun;
 use crate::latency::{LatencyHistogram, SmallCounts};
 use crate::live::{Checkpoint, Counter, LiveCounters, PlantCheckpoint};
 use crate::pacing::Pacer;
-use crate::part::ProcessPart;
+use crate::part::{Histogram, PlantFigures, ProcessPart, RoleFigures, StoredHistogram};
 use crate::recorder::{self, Direction};
 use crate::records::{PLANT_CONTROLS_HEADER, RecordWriter, write_vector};
 use crate::session::{Inbox, await_greeting, counts, record_since, stopping};
 use crate::stage::{Port, StageError};
 use crate::usage;
+use etcosim_core::report::Divergence;
 use etcosim_core::wire::{ControlUpdate, FLAG_EVENT, FLAG_HELLO, FLAG_LAST, Message, StateSample, Verdict};
 use etcosim_core::{Input, MAX_INPUT};
 use etcosim_ipc::clock::now_ns;
@@ -79,8 +80,9 @@ pub trait Clocked: Sized {
     fn record_end(&mut self) -> std::io::Result<()>;
     /// Once a second, before the state goes out.
     fn idle(&mut self) {}
-    /// After the loop: flushes the records and fills the role's figures.
-    fn stop(&mut self, part: &mut ProcessPart);
+    /// After the loop: flushes the records and fills in where the model
+    /// ended (`end`, `inputs`) in the figures the runtime measured.
+    fn stop(&mut self, figures: &mut PlantFigures);
 }
 
 /// Runs the clocked stage `C` over `transport` for the scenario's duration
@@ -518,27 +520,28 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
         if let Some(log) = &mut self.hlog {
             let _ = log.flush_now(now_ns(), &mut self.loop_latency);
         }
-        let loop_total = self.loop_latency_total();
-        let p = &mut *self.part;
-        if let Err(StageError::Diverged { tick, t }) = result {
-            p.counters.insert("diverged_tick".into(), *tick);
-            p.values.insert("diverged_t".into(), *t);
-        }
-        p.counters.insert("ticks".into(), k);
-        p.counters.insert("overruns".into(), self.pacer.overruns());
-        p.counters.insert("stale_ticks".into(), self.stale_ticks);
-        p.counters.insert("state_unreceived".into(), self.state.unreceived());
-        p.channels.insert(Channel::State.name().into(), self.state.counts());
-        p.channels.insert(Channel::Control.name().into(), counts(None, Some(&self.control_in)));
-        p.channels.insert(Channel::Verdict.name().into(), counts(None, Some(&self.verdict_in)));
-        p.put_histogram("loop", &loop_total);
-        p.put_histogram("controller_to_plant", &self.controller_to_plant);
-        p.put_histogram("timer_lateness", self.pacer.lateness());
-        p.vectors.insert(
-            "actuation_delay_ticks".into(),
-            self.actuation_delay.buckets().into_iter().map(|v| v as f64).collect(),
-        );
-        self.model.stop(p);
+        let diverged = match result {
+            Err(StageError::Diverged { tick, t }) => Some(Divergence { tick: *tick, t: *t }),
+            _ => None,
+        };
+        let mut figures = PlantFigures {
+            ticks: k,
+            overruns: self.pacer.overruns(),
+            stale_ticks: self.stale_ticks,
+            state: self.state.counts(),
+            control: counts(None, Some(&self.control_in)),
+            verdict: counts(None, Some(&self.verdict_in)),
+            state_unreceived: self.state.unreceived(),
+            loop_latency: StoredHistogram::of(&self.loop_latency_total()),
+            controller_to_plant: StoredHistogram::of(&self.controller_to_plant),
+            timer_lateness: StoredHistogram::of(self.pacer.lateness()),
+            actuation_delay_ticks: self.actuation_delay.buckets(),
+            diverged,
+            end: None,
+            inputs: 0,
+        };
+        self.model.stop(&mut figures);
+        self.part.figures = RoleFigures::Plant(figures);
     }
 
     /// Stores the histograms in the live file, where a kill cannot take
@@ -548,9 +551,9 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
         self.live.store_histograms(
             self.control_in.received(),
             &[
-                ("loop", &loop_total),
-                ("controller_to_plant", &self.controller_to_plant),
-                ("timer_lateness", self.pacer.lateness()),
+                (Histogram::Loop.name(), &loop_total),
+                (Histogram::ControllerToPlant.name(), &self.controller_to_plant),
+                (Histogram::TimerLateness.name(), self.pacer.lateness()),
             ],
         );
     }

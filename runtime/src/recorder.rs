@@ -293,8 +293,7 @@ pub fn finish_into(part: &mut crate::part::ProcessPart) {
     match finish() {
         None => {}
         Some(Ok(s)) => {
-            part.counters.insert("records".into(), s.recorded);
-            part.counters.insert("records_dropped".into(), s.dropped);
+            part.recording = Some(crate::part::RecordingFigures { recorded: s.recorded, dropped: s.dropped });
             if s.dropped > 0 {
                 part.notes.push((now, format!("the recorder fell behind and dropped {} records", s.dropped)));
             }
