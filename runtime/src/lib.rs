@@ -8,6 +8,8 @@
 //!   real-time set-up they ask for (pinning, SCHED_FIFO, timer slack);
 //! - [`duration`]: durations as users type them (`10s`, `500ms`);
 //! - [`latency`]: HdrHistogram wrappers, percentile summaries and `.hgrm` files;
+//! - [`interval_log`]: HdrHistogram interval logs (`.hlog`), written per
+//!   interval and appended to across restarts, and read back;
 //! - [`live`]: counters and the plant's checkpoint in memory-mapped files
 //!   that survive a `kill -9`;
 //! - [`pacing`]: the absolute deadline grid a realtime loop keeps to;
@@ -27,6 +29,7 @@
 pub mod config;
 pub mod duration;
 pub mod exit;
+pub mod interval_log;
 pub mod latency;
 pub mod live;
 pub mod pacing;
