@@ -39,7 +39,7 @@ use anyhow::{Context, Result, anyhow, bail};
 use etcosim_core::report::{LatencySummary, Processes};
 use etcosim_core::wire::StateSample;
 use etcosim_ipc::clock::{now_ns, sleep_until_ns};
-use etcosim_ipc::rt::AwakeSpinner;
+use etcosim_ipc::rt::{AwakeSpinner, thread_cpu_ns};
 use etcosim_ipc::{LocalTransport, RunId, TransportKind};
 use etcosim_launch::role::run_role_with;
 use etcosim_launch::run::{RunArgs, launch};
@@ -50,7 +50,7 @@ use serde::Serialize;
 use serde_json::{Map, Value, json};
 
 use crate::cli::{CrossbeamLoopArgs, Plan};
-use crate::machine::{Machine, thread_cpu_ns};
+use crate::machine::Machine;
 use crate::output::{OutputDir, progress};
 use crate::results::{BenchTransport, Part, Placement, Row};
 use crate::tables::{self, us};

@@ -247,14 +247,6 @@ pub fn competition(before: &[ProcStat], after: &[ProcStat], elapsed_s: f64) -> C
     Competition { top, realtime }
 }
 
-/// CPU time of the calling thread in ns (`CLOCK_THREAD_CPUTIME_ID`).
-pub fn thread_cpu_ns() -> u64 {
-    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
-    // SAFETY: `ts` is a valid out-pointer; the clock always exists on Linux.
-    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -292,12 +284,5 @@ mod tests {
         assert!(m.kernel.starts_with("Linux"), "{}", m.kernel);
         let line = m.describe();
         assert!(line.contains(&m.cpu_model) && line.contains("CPUs"), "{line}");
-        let before = thread_cpu_ns();
-        let mut x = 0u64;
-        for i in 0..1_000_000u64 {
-            x = x.wrapping_add(i * i);
-        }
-        std::hint::black_box(x);
-        assert!(thread_cpu_ns() > before);
     }
 }

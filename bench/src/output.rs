@@ -18,9 +18,10 @@
 //! earlier invocation left, so the folder always describes one run.
 
 use std::path::{Path, PathBuf};
-use std::time::{SystemTime, UNIX_EPOCH};
+use std::time::Duration;
 
 use anyhow::{Context, Result};
+use etcosim_runtime::interval_log;
 use etcosim_runtime::latency::LatencyHistogram;
 use indicatif::ProgressBar;
 use serde_json::{Value, json};
@@ -35,31 +36,23 @@ p50_ratio_uds,p50_ratio_crossbeam,p99_ratio_uds,p99_ratio_crossbeam,error";
 /// One interval per this long in the `.hlog` files.
 pub const HLOG_INTERVAL_NS: u64 = 1_000_000_000;
 
-/// An HdrHistogram interval log being built in memory, one interval per
-/// [`HLOG_INTERVAL_NS`]: lines `StartTimestamp,Interval_Length,Interval_Max,
-/// Interval_Compressed_Histogram` (seconds since the log's start, seconds,
-/// ms, base64 of the compressed V2 histogram in ns), as HdrHistogram's
-/// `HistogramLogWriter` writes them.
+/// The `.hlog` interval log of one measurement, built in memory, one
+/// interval per [`HLOG_INTERVAL_NS`] (the format is
+/// [`etcosim_runtime::interval_log`]'s; times in seconds since the start).
 #[derive(Debug)]
 pub struct IntervalLog {
-    started_ns: u64,
-    last_ns: u64,
+    log: interval_log::IntervalLog<Vec<u8>>,
     current: LatencyHistogram,
-    text: String,
 }
 
 impl IntervalLog {
     /// A log whose time 0 is CLOCK_MONOTONIC `start_ns`, describing `what`.
     pub fn new(start_ns: u64, what: &str) -> Self {
-        let now_mono = etcosim_ipc::clock::now_ns();
-        let epoch = SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0)
-            - now_mono.saturating_sub(start_ns) as f64 * 1e-9;
-        let text = format!(
-            "#[Histogram log: {what}, values in ns]\n#[StartTime: {epoch:.3} (seconds since epoch)]\n\
-             #[MaxValueDivisor: 1000000.0 (Interval_Max is in ms)]\n\
-             \"StartTimestamp\",\"Interval_Length\",\"Interval_Max\",\"Interval_Compressed_Histogram\"\n"
-        );
-        IntervalLog { started_ns: start_ns, last_ns: start_ns, current: LatencyHistogram::new(), text }
+        let every = Duration::from_nanos(HLOG_INTERVAL_NS);
+        IntervalLog {
+            log: interval_log::IntervalLog::in_memory(what, every, start_ns),
+            current: LatencyHistogram::new(),
+        }
     }
 
     /// Records one value (ns) into the current interval.
@@ -71,27 +64,16 @@ impl IntervalLog {
     /// Closes the current interval if it is a second old at `now` (CLOCK_MONOTONIC ns).
     #[inline]
     pub fn maybe_flush(&mut self, now: u64) {
-        if now.saturating_sub(self.last_ns) >= HLOG_INTERVAL_NS {
-            self.flush(now);
-        }
-    }
-
-    fn flush(&mut self, now: u64) {
-        use std::fmt::Write;
-        let start = self.last_ns.saturating_sub(self.started_ns) as f64 * 1e-9;
-        let length = now.saturating_sub(self.last_ns) as f64 * 1e-9;
-        let max = if self.current.is_empty() { 0.0 } else { self.current.inner().max() as f64 / 1e6 };
-        let _ = writeln!(self.text, "{start:.3},{length:.3},{max:.3},{}", self.current.to_hlog_base64());
-        self.current.reset();
-        self.last_ns = now;
+        // Writing into memory cannot fail.
+        let _ = self.log.maybe_flush(now, &mut self.current);
     }
 
     /// Closes the last interval (if it holds anything) and returns the log's text.
     pub fn finish(mut self, now: u64) -> String {
         if !self.current.is_empty() {
-            self.flush(now);
+            let _ = self.log.flush_now(now, &mut self.current);
         }
-        self.text
+        self.log.text().to_string()
     }
 }
 
@@ -263,8 +245,9 @@ mod tests {
         assert!(text.contains(
             "\"StartTimestamp\",\"Interval_Length\",\"Interval_Max\",\"Interval_Compressed_Histogram\""
         ));
-        let last = data[3].split(',').nth(3).unwrap();
-        assert!(!LatencyHistogram::from_hlog_base64(last).unwrap().is_empty());
+        // Each value is recorded before the flush at its time, so the value at 1 s is the first interval's.
+        let counts: Vec<u64> = interval_log::parse(text.as_bytes()).iter().map(|i| i.hist.len()).collect();
+        assert_eq!(counts, [11, 10, 10, 4], "{text}");
     }
 
     #[test]

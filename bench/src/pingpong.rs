@@ -32,13 +32,13 @@ use std::time::Duration;
 
 use anyhow::{Context, Result, anyhow, bail};
 use etcosim_ipc::clock::now_ns;
+use etcosim_ipc::rt::thread_cpu_ns;
 use etcosim_ipc::{
     Iox2Transport, LocalTransport, Receiver, RunId, Sender, Transport, TransportKind, UdsTransport,
     WaitResult, WaitStrategy,
 };
 use etcosim_runtime::latency::LatencyHistogram;
 
-use crate::machine::thread_cpu_ns;
 use crate::output::IntervalLog;
 use crate::probe::{FLAG_LAST, FLAG_MEASURE, PayloadKind, Probe, Stamps};
 use crate::results::{BenchTransport, Part, Placement, Row};

@@ -50,6 +50,17 @@ pub struct IntervalLog<W: Write> {
     total: LatencyHistogram,
 }
 
+impl<W: Write> std::fmt::Debug for IntervalLog<W> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("IntervalLog")
+            .field("every_ns", &self.every_ns)
+            .field("base_ns", &self.base_ns)
+            .field("last_ns", &self.last_ns)
+            .field("total", &self.total.len())
+            .finish_non_exhaustive()
+    }
+}
+
 impl IntervalLog<BufWriter<File>> {
     /// Opens the log at `path` for appending (a restarted incarnation
     /// continues its predecessor's log), writing the header only if the
