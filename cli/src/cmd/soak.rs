@@ -31,6 +31,7 @@ use etcosim_ipc::names::RunId;
 use etcosim_launch::run::{RunArgs, launch};
 use etcosim_launch::supervisor::Supervisor;
 use etcosim_runtime::duration::{Seconds, parse_duration};
+use etcosim_runtime::interval_log::{self, Interval};
 use etcosim_runtime::latency::LatencyHistogram;
 use serde_json::{Value, json};
 use std::collections::HashMap;
@@ -292,7 +293,7 @@ pub fn run(args: SoakArgs) -> CmdResult {
         eprintln!("warning: {} is incomplete (a write failed)", rss_path.display());
     }
     drop(rss_csv);
-    let hlog = read_hlog(&outcome.dir.join("loop.hlog"));
+    let hlog = interval_log::read(&outcome.dir.join("loop.hlog"));
     let verdict = judge(&outcome.report, &kills, warmup, args.rss_limit_kib, &memory, &shm_files, &hlog);
     output::write_json(&outcome.dir.join("soak.json"), &verdict)?;
     if args.json {
@@ -365,36 +366,10 @@ fn judge_shm_files(samples: &[(f64, usize)], warmup_s: f64, reasons: &mut Vec<St
 /// Length of one `loop.hlog` interval, s.
 const HLOG_INTERVAL_S: f64 = 10.0;
 
-/// One interval of `loop.hlog`.
-struct HlogInterval {
-    /// Start, CLOCK_MONOTONIC s.
-    start_s: f64,
-    /// Length, s (the last one of a run is usually short).
-    length_s: f64,
-    /// Loop latencies recorded in it.
-    hist: LatencyHistogram,
-}
-
-/// The intervals of `loop.hlog`. A missing file or a line that does not
-/// parse counts as no interval.
-fn read_hlog(path: &std::path::Path) -> Vec<HlogInterval> {
-    let Ok(text) = std::fs::read_to_string(path) else { return Vec::new() };
-    text.lines()
-        .filter(|l| !l.starts_with('#') && !l.starts_with('"'))
-        .filter_map(|l| {
-            let mut f = l.splitn(4, ',');
-            let start_s: f64 = f.next()?.parse().ok()?;
-            let length_s: f64 = f.next()?.parse().ok()?;
-            let hist = LatencyHistogram::from_hlog_base64(f.nth(1)?).ok()?;
-            Some(HlogInterval { start_s, length_s, hist })
-        })
-        .collect()
-}
-
 /// The loop over the whole soak, every plant incarnation, from loop.hlog: all
 /// latencies, the updates after the warm-up, and the full intervals after the
 /// warm-up that carried none.
-fn loop_over_soak(hlog: &[HlogInterval], warmup_s: f64) -> (LatencyHistogram, u64, usize) {
+fn loop_over_soak(hlog: &[Interval], warmup_s: f64) -> (LatencyHistogram, u64, usize) {
     let mut whole = LatencyHistogram::new();
     let (mut after_warmup, mut silent) = (0, 0);
     let t0 = hlog.first().map_or(0.0, |i| i.start_s);
@@ -417,7 +392,7 @@ fn judge(
     rss_limit_kib: u64,
     memory: &[MemoryTrack; 4],
     shm_files: &[(f64, usize)],
-    hlog: &[HlogInterval],
+    hlog: &[Interval],
 ) -> Value {
     let mut reasons: Vec<String> = Vec::new();
     let gaps = r.gaps.as_deref().unwrap_or_default();
@@ -606,28 +581,6 @@ mod tests {
     }
 
     #[test]
-    fn hlog_lines_are_read_back_and_junk_is_skipped() {
-        let mut h = LatencyHistogram::new();
-        h.record(20_000);
-        h.record(30_000);
-        let dir = std::env::temp_dir().join(format!("etcosim-soak-hlog-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let path = dir.join("loop.hlog");
-        let text = format!(
-            "#[comment]\n\"StartTimestamp\",\"Interval_Length\"\n100.0,10.0,0.03,{}\n110.0,10.0,0.0,not-base64\n120.0,x,0.0,{}\n",
-            h.to_hlog_base64(),
-            h.to_hlog_base64()
-        );
-        std::fs::write(&path, text).unwrap();
-        let read = read_hlog(&path);
-        std::fs::remove_dir_all(&dir).unwrap();
-        assert_eq!(read.len(), 1);
-        assert_eq!((read[0].start_s, read[0].length_s), (100.0, 10.0));
-        assert_eq!(read[0].hist.len(), 2);
-        assert!(read_hlog(&dir.join("missing")).is_empty());
-    }
-
-    #[test]
     fn only_full_empty_intervals_after_the_warm_up_count_as_silent() {
         let with = |n: u64| {
             let mut h = LatencyHistogram::new();
@@ -636,7 +589,7 @@ mod tests {
             }
             h
         };
-        let at = |start_s: f64, length_s: f64, n: u64| HlogInterval { start_s, length_s, hist: with(n) };
+        let at = |start_s: f64, length_s: f64, n: u64| Interval { start_s, length_s, hist: with(n) };
         let hlog =
             [at(0.0, 10.0, 0), at(10.0, 10.0, 3), at(20.0, 10.0, 0), at(30.0, 10.0, 2), at(40.0, 0.01, 0)];
         let (whole, after, silent) = loop_over_soak(&hlog, 10.0);
