@@ -14,8 +14,8 @@ use etcosim_core::metrics::interval_stats;
 use etcosim_core::report::{Ideal, LauncherSetup, Report, Setup};
 use etcosim_core::scenario::Scenario;
 use etcosim_ipc::RunId;
-use etcosim_runtime::config::{Mode, ProcessArgs};
-use etcosim_runtime::duration::{Seconds, parse_duration};
+use etcosim_runtime::config::ProcessArgs;
+use etcosim_runtime::flags::{LoopFlags, ScenarioOverrides};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -24,51 +24,21 @@ use std::time::Instant;
 pub struct RunArgs {
     /// Built-in scenario name or TOML file (default: example1-static).
     pub scenario: Option<String>,
-    /// Duration, e.g. 10s, 2m (default: the scenario's).
-    #[arg(long, value_parser = parse_duration)]
-    pub duration: Option<Seconds>,
-    /// Tick rate in Hz (default: the scenario's, usually 1000).
-    #[arg(long)]
-    pub rate: Option<f64>,
-    /// Real-time factor: simulated seconds per wall-clock second (default: the scenario's, 1).
-    #[arg(long)]
-    pub realtime_factor: Option<f64>,
-    /// realtime (paced by CLOCK_MONOTONIC) or lockstep (as fast as possible, equal to `sim` bit for bit).
-    #[arg(long, value_enum, default_value = "realtime")]
-    pub mode: Mode,
+    /// What to override of the scenario.
+    #[command(flatten)]
+    pub overrides: ScenarioOverrides,
+    /// How the three processes run the loop (passed on to them).
+    #[command(flatten)]
+    pub flags: LoopFlags,
     /// Run folder (default runs/<scenario>-<mode>-<timestamp>).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Pin the processes: "same" (all three on one core: fastest here), "0", "0,1", "0-1".
-    #[arg(long)]
-    pub pin: Option<String>,
-    /// SCHED_FIFO priority base N (plant N, detector N+1, controller N+2); falls back with a warning.
-    #[arg(long)]
-    pub rt_priority: Option<i32>,
-    /// How the processes wait: block, spin-then-block[:ns] or busy-poll.
-    #[arg(long, default_value = "block")]
-    pub wait: String,
-    /// Keep idle CPUs polling instead of halting for the run (a 0 µs PM QoS
-    /// request on /dev/cpu_dma_latency, as cyclictest does): wake-ups get
-    /// cheaper and steadier, idle CPUs spin (a hypervisor sees busy vCPUs);
-    /// root only, falls back with a warning.
-    #[arg(long)]
-    pub idle_poll: bool,
-    /// Transport between the processes: iceoryx2 or uds.
-    #[arg(long, default_value = "iceoryx2")]
-    pub transport: String,
     /// Run id (default: a fresh unique one); names the services etcosim/<run-id>/<channel>.
     #[arg(long)]
     pub run_id: Option<String>,
     /// What to do when a process dies: never (stop and report) or on-failure (restart it).
     #[arg(long, value_enum, default_value = "never")]
     pub restart: RestartPolicy,
-    /// How long the processes wait for each other at start-up.
-    #[arg(long, value_parser = parse_duration, default_value = "10s")]
-    pub connect_timeout: Seconds,
-    /// Write a loop-latency interval log (loop.hlog), one interval per this long.
-    #[arg(long, value_parser = parse_duration)]
-    pub hlog_interval: Option<Seconds>,
     /// Do not write plots.
     #[arg(long)]
     pub no_plots: bool,
@@ -108,8 +78,9 @@ pub struct RunOutcome {
 /// supervisor at every poll while the run goes on (the soak test kills
 /// processes from there).
 pub fn launch(args: &RunArgs, on_poll: &mut dyn FnMut(&mut Supervisor)) -> Result<RunOutcome, Failure> {
-    let mut scenario = load_scenario(args.scenario.as_deref(), args.duration, args.rate)?;
-    if let Some(f) = args.realtime_factor {
+    let flags = &args.flags;
+    let mut scenario = load_scenario(args.scenario.as_deref(), args.overrides.duration, args.overrides.rate)?;
+    if let Some(f) = flags.realtime_factor {
         scenario.set_realtime_factor(f).map_err(bad_input)?;
     }
     let run_id = match &args.run_id {
@@ -117,7 +88,7 @@ pub fn launch(args: &RunArgs, on_poll: &mut dyn FnMut(&mut Supervisor)) -> Resul
         None => RunId::unique("run").map_err(|e| anyhow!("making a run id: {e}"))?,
     };
     let existed = args.out.as_deref().is_some_and(|d| d.exists());
-    let dir = output::run_dir(args.out.as_deref(), &scenario.name, args.mode.name())?;
+    let dir = output::run_dir(args.out.as_deref(), &scenario.name, flags.mode.name())?;
     // Check every argument the children will get before starting any of them,
     // and before touching what an earlier run left in the folder.
     let pending = dir.join(".scenario.toml.pending");
@@ -143,7 +114,7 @@ pub fn launch(args: &RunArgs, on_poll: &mut dyn FnMut(&mut Supervisor)) -> Resul
 
     let exe = std::env::current_exe().context("locating the etcosim executable")?;
     // Held until the run is over; the kernel drops it if the launcher dies.
-    let (poll_idle, idle_warning) = if args.idle_poll {
+    let (poll_idle, idle_warning) = if flags.idle_poll {
         match etcosim_ipc::rt::PollIdle::hold() {
             Ok(h) => (Some(h), None),
             Err(e) => {
@@ -163,46 +134,34 @@ pub fn launch(args: &RunArgs, on_poll: &mut dyn FnMut(&mut Supervisor)) -> Resul
     drop(poll_idle);
 
     let setup = Setup::Launcher(LauncherSetup {
-        transport: args.transport.clone(),
-        wait: args.wait.clone(),
+        transport: flags.transport.to_string(),
+        wait: flags.wait.to_string(),
         idle_poll,
         idle_poll_warning: idle_warning,
-        pin: args.pin.clone(),
-        rt_priority: args.rt_priority,
+        pin: flags.pin.clone(),
+        rt_priority: flags.rt_priority,
         restart: format!("{:?}", args.restart).to_lowercase(),
         cpus: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
     });
-    let how = Assembly { mode: args.mode.name(), plots: !args.no_plots, setup, wall_s };
+    let how = Assembly { mode: flags.mode.name(), plots: !args.no_plots, setup, wall_s };
     let report = assemble(&scenario, &how, &run_id, &dir, &ending, &sup.gaps)?;
     Ok(RunOutcome { report, dir })
 }
 
+/// The argv every child gets: the scenario file (which carries the
+/// overrides and the real-time factor), the run, and the loop flags rendered
+/// back from their typed values. `--idle-poll` stays with the launcher, which
+/// holds the request for the whole run itself.
 fn child_args(args: &RunArgs, scenario_file: &Path, run_id: &RunId, dir: &Path) -> Vec<String> {
     let mut v = vec![
         "--scenario".to_string(),
         scenario_file.display().to_string(),
         "--run-id".into(),
         run_id.as_str().to_string(),
-        "--mode".into(),
-        args.mode.name().into(),
         "--out".into(),
         dir.display().to_string(),
-        "--wait".into(),
-        args.wait.clone(),
-        "--transport".into(),
-        args.transport.clone(),
-        "--connect-timeout".into(),
-        format!("{}s", args.connect_timeout.0),
     ];
-    if let Some(p) = &args.pin {
-        v.extend(["--pin".into(), p.clone()]);
-    }
-    if let Some(p) = args.rt_priority {
-        v.extend(["--rt-priority".into(), p.to_string()]);
-    }
-    if let Some(h) = args.hlog_interval {
-        v.extend(["--hlog-interval".into(), format!("{}s", h.0)]);
-    }
+    v.extend(LoopFlags { realtime_factor: None, idle_poll: false, ..args.flags.clone() }.to_args());
     v
 }
 
@@ -307,4 +266,51 @@ pub fn assemble(
         plots::run_plots(dir, scenario, &series, &latency)?;
     }
     Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The children parse what the launcher renders into the flags it was given
+    /// (less the real-time factor, which the scenario file carries, and
+    /// `--idle-poll`, which the launcher holds).
+    #[test]
+    fn the_children_get_the_flags_the_run_was_given() {
+        use clap::Parser;
+        #[derive(clap::Parser)]
+        struct Child {
+            #[command(flatten)]
+            p: ProcessArgs,
+        }
+        let cases: &[&[&str]] = &[
+            &[],
+            &["--wait", "spin-then-block", "--transport", "unix", "--mode", "lockstep", "--idle-poll"],
+            &[
+                "--wait",
+                "busy-poll",
+                "--transport",
+                "uds",
+                "--pin",
+                "plant=0,detector=1",
+                "--rt-priority",
+                "5",
+            ],
+            &["--connect-timeout", "250ms", "--hlog-interval", "0.5s", "--realtime-factor", "0.5"],
+        ];
+        let run_id = RunId::new("child-args-test").unwrap();
+        for case in cases {
+            let run = RunArgs::from_args(case.iter().copied()).unwrap();
+            let argv = child_args(&run, Path::new("/tmp/s.toml"), &run_id, Path::new("/tmp/out"));
+            let child =
+                Child::try_parse_from(std::iter::once("child".to_string()).chain(argv.iter().cloned()))
+                    .unwrap_or_else(|e| panic!("{case:?} rendered as {argv:?}: {e}"))
+                    .p;
+            let want = LoopFlags { realtime_factor: None, idle_poll: false, ..run.flags.clone() };
+            assert_eq!(child.flags, want, "{case:?} rendered as {argv:?}");
+            assert_eq!(child.overrides, ScenarioOverrides::default(), "the scenario file carries them");
+            assert_eq!((child.scenario.as_str(), child.run_id.as_str()), ("/tmp/s.toml", "child-args-test"));
+            assert_eq!(child.out.as_deref(), Some(Path::new("/tmp/out")));
+        }
+    }
 }

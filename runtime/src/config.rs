@@ -4,7 +4,7 @@
 //! start the three by hand in three terminals with the same scenario and run
 //! id (the launcher does exactly that for them).
 
-use crate::duration::{Seconds, parse_duration};
+use crate::flags::{LoopFlags, ScenarioOverrides};
 use etcosim_core::scenario::{DEFAULT_SCENARIO, Scenario, ScenarioError};
 use etcosim_ipc::rt::{self, PinSpec};
 use etcosim_ipc::{RunId, TransportKind, WaitStrategy};
@@ -40,45 +40,15 @@ pub struct ProcessArgs {
     /// `etcosim/<run-id>/<channel>` ([A-Za-z0-9_-], at most 64 characters).
     #[arg(long)]
     pub run_id: String,
-    /// realtime (paced by the clock) or lockstep (as fast as possible, bit for bit like `sim`).
-    #[arg(long, value_enum, default_value = "realtime")]
-    pub mode: Mode,
     /// Folder for this process's part of the report (default runs/<run-id>).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Override the scenario's duration (e.g. 10s, 2m).
-    #[arg(long, value_parser = parse_duration)]
-    pub duration: Option<Seconds>,
-    /// Override the scenario's tick rate in Hz.
-    #[arg(long)]
-    pub rate: Option<f64>,
-    /// Override the real-time factor (simulated seconds per wall-clock second).
-    #[arg(long)]
-    pub realtime_factor: Option<f64>,
-    /// Pin to CPUs: "same" (all three on the first allowed CPU), a set for all
-    /// three ("0", "0,1", "0-1"), or one per process ("plant=0,detector=1,controller=1").
-    #[arg(long)]
-    pub pin: Option<String>,
-    /// SCHED_FIFO priority base N (plant N, detector N+1, controller N+2); falls back with a warning.
-    #[arg(long, value_parser = clap::value_parser!(i32).range(1..=97))]
-    pub rt_priority: Option<i32>,
-    /// How to wait for messages: block, spin-then-block[:ns] or busy-poll.
-    #[arg(long, default_value = "block")]
-    pub wait: String,
-    /// Keep idle CPUs polling instead of halting while this process lives (a
-    /// 0 µs PM QoS request, as `etcosim run --idle-poll` holds; root only,
-    /// falls back with a warning). One of the three asking is enough.
-    #[arg(long)]
-    pub idle_poll: bool,
-    /// iceoryx2 (shared memory) or uds (Unix domain sockets, the copying baseline).
-    #[arg(long, default_value = "iceoryx2")]
-    pub transport: String,
-    /// How long to wait for the other two processes at start-up.
-    #[arg(long, value_parser = parse_duration, default_value = "10s")]
-    pub connect_timeout: Seconds,
-    /// Write a loop-latency interval log (`loop.hlog`) with one interval per this long (plant).
-    #[arg(long, value_parser = parse_duration)]
-    pub hlog_interval: Option<Seconds>,
+    /// What to override of the scenario.
+    #[command(flatten)]
+    pub overrides: ScenarioOverrides,
+    /// How the loop runs.
+    #[command(flatten)]
+    pub flags: LoopFlags,
     /// Restart count of this process (set by the launcher).
     #[arg(long, default_value_t = 0, hide = true)]
     pub incarnation: u32,
@@ -133,38 +103,30 @@ impl ProcessArgs {
     /// Validates the arguments.
     pub fn into_config(self) -> Result<ProcessConfig, ConfigError> {
         let run_id = RunId::new(&self.run_id).map_err(|e| ConfigError::Argument(format!("--run-id: {e}")))?;
+        let flags = self.flags;
         let mut scenario = Scenario::load(&self.scenario)?;
-        if let Some(d) = self.duration {
-            scenario.set_duration(d.0)?;
-        }
-        if let Some(r) = self.rate {
-            scenario.set_rate(r)?;
-        }
-        if let Some(f) = self.realtime_factor {
+        self.overrides.apply(&mut scenario)?;
+        if let Some(f) = flags.realtime_factor {
             scenario.set_realtime_factor(f)?;
         }
         scenario.validate()?;
-        let pin = self.pin.as_deref().map(PinPlan::parse).transpose().map_err(ConfigError::Argument)?;
+        let pin = flags.pin.as_deref().map(PinPlan::parse).transpose().map_err(ConfigError::Argument)?;
         if let (Some(plan), Ok(allowed)) = (&pin, rt::current_affinity()) {
             plan.check_available(&allowed).map_err(ConfigError::Argument)?;
         }
-        let wait =
-            WaitStrategy::parse(&self.wait).map_err(|e| ConfigError::Argument(format!("--wait: {e}")))?;
-        let transport = TransportKind::parse(&self.transport)
-            .map_err(|e| ConfigError::Argument(format!("--transport: {e}")))?;
         let out_dir = self.out.unwrap_or_else(|| PathBuf::from("runs").join(run_id.as_str()));
         Ok(ProcessConfig {
             run_id,
             scenario,
-            mode: self.mode,
+            mode: flags.mode,
             out_dir,
             pin,
-            rt_priority: self.rt_priority,
-            wait,
-            idle_poll: self.idle_poll,
-            transport,
-            connect_timeout: Duration::from_secs_f64(self.connect_timeout.0),
-            hlog_interval: self.hlog_interval.map(|s| Duration::from_secs_f64(s.0)),
+            rt_priority: flags.rt_priority,
+            wait: flags.wait,
+            idle_poll: flags.idle_poll,
+            transport: flags.transport,
+            connect_timeout: Duration::from_secs_f64(flags.connect_timeout.0),
+            hlog_interval: flags.hlog_interval.map(|s| Duration::from_secs_f64(s.0)),
             incarnation: self.incarnation,
             parent_pid: self.parent_pid,
         })

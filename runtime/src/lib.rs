@@ -6,6 +6,8 @@
 //!
 //! - [`config`]: the command-line arguments every process takes, and the
 //!   real-time set-up they ask for (pinning, SCHED_FIFO, timer slack);
+//! - [`flags`]: the loop flags `run`, `sim`, the role commands and the
+//!   process binaries share, declared once;
 //! - [`duration`]: durations as users type them (`10s`, `500ms`);
 //! - [`latency`]: HdrHistogram wrappers, percentile summaries and `.hgrm` files;
 //! - [`live`]: counters and the plant's checkpoint in memory-mapped files
@@ -27,6 +29,7 @@
 pub mod config;
 pub mod duration;
 pub mod exit;
+pub mod flags;
 pub mod latency;
 pub mod live;
 pub mod pacing;

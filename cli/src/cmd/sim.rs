@@ -11,7 +11,7 @@ use etcosim_core::report::{Divergence, HorizonEvents, Report};
 use etcosim_core::scenario::Scenario;
 use etcosim_launch::plots;
 use etcosim_launch::report::{add_l2, base_report, grid_options, load_scenario, simulate};
-use etcosim_runtime::duration::{Seconds, parse_duration};
+use etcosim_runtime::flags::ScenarioOverrides;
 use std::path::{Path, PathBuf};
 
 /// Arguments of `etcosim sim`.
@@ -19,12 +19,9 @@ use std::path::{Path, PathBuf};
 pub struct SimArgs {
     /// Built-in scenario name or TOML file (default: example1-static).
     pub scenario: Option<String>,
-    /// Simulated duration, e.g. 10s, 500ms, 2m (default: the scenario's).
-    #[arg(long, value_parser = parse_duration)]
-    pub duration: Option<Seconds>,
-    /// Tick rate in Hz (default: the scenario's, usually 1000).
-    #[arg(long)]
-    pub rate: Option<f64>,
+    /// What to override of the scenario.
+    #[command(flatten)]
+    pub overrides: ScenarioOverrides,
     /// Localise each event inside its tick by bisection, so results converge as h shrinks.
     #[arg(long)]
     pub localize: bool,
@@ -80,7 +77,7 @@ fn monte_carlo(s: &Scenario, args: &SimArgs, horizons: &[f64]) -> (SweepSummary,
 
 /// Runs `etcosim sim`.
 pub fn run(args: SimArgs) -> CmdResult {
-    let s = load_scenario(args.scenario.as_deref(), args.duration, args.rate)?;
+    let s = load_scenario(args.scenario.as_deref(), args.overrides.duration, args.overrides.rate)?;
     let out = simulate(&s, args.localize, true);
     let times: Vec<f64> = out.events.iter().map(|e| e.event.t).collect();
     let ticks = out.diverged_at.unwrap_or(s.timing.ticks());

@@ -1,0 +1,277 @@
+//! The flags `etcosim run`, `etcosim sim`, the role commands and the three
+//! process binaries share, declared once and flattened (`#[command(flatten)]`)
+//! into each, so a flag means the same and reads the same everywhere.
+//!
+//! [`ScenarioOverrides`] is what every command may change of a scenario;
+//! [`LoopFlags`] is how the three processes run the loop. Both parse into
+//! typed values (a bad `--wait` or `--transport` is one line naming the flag
+//! and what is allowed) and render back into the argv the launcher passes to
+//! its children ([`LoopFlags::to_args`]), which parses to the same values.
+
+use crate::config::Mode;
+use crate::duration::{Seconds, parse_duration};
+use clap::builder::TypedValueParser;
+use clap::error::ErrorKind;
+use etcosim_core::scenario::{Scenario, ScenarioError};
+use etcosim_ipc::{TransportKind, WaitStrategy};
+use std::ffi::OsStr;
+use std::fmt::Display;
+use std::marker::PhantomData;
+use std::str::FromStr;
+
+/// What `run`, `sim` and the processes may override of the scenario's timing.
+#[derive(clap::Args, Clone, Debug, Default, PartialEq)]
+pub struct ScenarioOverrides {
+    /// Simulated duration, e.g. 10s, 500ms, 2m (default: the scenario's).
+    #[arg(long, value_parser = parse_duration)]
+    pub duration: Option<Seconds>,
+    /// Tick rate in Hz (default: the scenario's, usually 1000).
+    #[arg(long)]
+    pub rate: Option<f64>,
+}
+
+impl ScenarioOverrides {
+    /// Applies the overrides given to `scenario` (the caller validates it after).
+    pub fn apply(&self, scenario: &mut Scenario) -> Result<(), ScenarioError> {
+        if let Some(d) = self.duration {
+            scenario.set_duration(d.0)?;
+        }
+        if let Some(r) = self.rate {
+            scenario.set_rate(r)?;
+        }
+        Ok(())
+    }
+
+    /// The flags that parse back into these overrides.
+    pub fn to_args(&self) -> Vec<String> {
+        let mut v = Vec::new();
+        if let Some(d) = self.duration {
+            v.extend(["--duration".into(), seconds_arg(d)]);
+        }
+        if let Some(r) = self.rate {
+            v.extend(["--rate".into(), r.to_string()]);
+        }
+        v
+    }
+}
+
+/// How the three processes run the loop: `etcosim run` takes these and
+/// passes them on to its children; each process binary takes them itself.
+#[derive(clap::Args, Clone, Debug, PartialEq)]
+pub struct LoopFlags {
+    /// Real-time factor: simulated seconds per wall-clock second (default: the scenario's, 1).
+    #[arg(long)]
+    pub realtime_factor: Option<f64>,
+    /// realtime (paced by CLOCK_MONOTONIC) or lockstep (as fast as possible, equal to `sim` bit for bit).
+    #[arg(long, value_enum, default_value = "realtime")]
+    pub mode: Mode,
+    /// Pin the processes: "same" (all three on the first allowed CPU: fastest
+    /// here), a set for all three ("0", "0,1", "0-1"), or one per process
+    /// ("plant=0,detector=1,controller=1").
+    #[arg(long)]
+    pub pin: Option<String>,
+    /// SCHED_FIFO priority base N (plant N, detector N+1, controller N+2); falls back with a warning.
+    #[arg(long, value_parser = clap::value_parser!(i32).range(1..=97))]
+    pub rt_priority: Option<i32>,
+    /// How the processes wait: block, spin-then-block[:ns] or busy-poll.
+    #[arg(long, default_value = "block", value_parser = NamedFlag::<WaitStrategy>::new())]
+    pub wait: WaitStrategy,
+    /// Keep idle CPUs polling instead of halting (a 0 µs PM QoS request on
+    /// /dev/cpu_dma_latency, as cyclictest does) for the run, or while a
+    /// process started by hand lives (one of the three asking is enough):
+    /// wake-ups get cheaper and steadier, idle CPUs spin (a hypervisor sees
+    /// busy vCPUs); root only, falls back with a warning.
+    #[arg(long)]
+    pub idle_poll: bool,
+    /// Transport between the processes: iceoryx2 (shared memory) or uds (Unix
+    /// domain sockets, the copying baseline).
+    #[arg(long, default_value = "iceoryx2", value_parser = NamedFlag::<TransportKind>::new())]
+    pub transport: TransportKind,
+    /// How long the processes wait for each other at start-up.
+    #[arg(long, value_parser = parse_duration, default_value = "10s")]
+    pub connect_timeout: Seconds,
+    /// Write a loop-latency interval log (loop.hlog), one interval per this long (the plant writes it).
+    #[arg(long, value_parser = parse_duration)]
+    pub hlog_interval: Option<Seconds>,
+}
+
+impl LoopFlags {
+    /// The flags that parse back into these values: every flag with a
+    /// default, and each optional one that is set.
+    pub fn to_args(&self) -> Vec<String> {
+        let mut v = vec!["--mode".to_string(), self.mode.name().into()];
+        if let Some(f) = self.realtime_factor {
+            v.extend(["--realtime-factor".into(), f.to_string()]);
+        }
+        if let Some(p) = &self.pin {
+            v.extend(["--pin".into(), p.clone()]);
+        }
+        if let Some(p) = self.rt_priority {
+            v.extend(["--rt-priority".into(), p.to_string()]);
+        }
+        v.extend(["--wait".into(), self.wait.to_string()]);
+        if self.idle_poll {
+            v.push("--idle-poll".into());
+        }
+        v.extend(["--transport".into(), self.transport.to_string()]);
+        v.extend(["--connect-timeout".into(), seconds_arg(self.connect_timeout)]);
+        if let Some(h) = self.hlog_interval {
+            v.extend(["--hlog-interval".into(), seconds_arg(h)]);
+        }
+        v
+    }
+}
+
+/// `s` as a duration flag value that parses back to the same `f64`
+/// (`{}` of an `f64` is the shortest text that round-trips, never exponent notation).
+fn seconds_arg(s: Seconds) -> String {
+    format!("{}s", s.0)
+}
+
+/// A clap value parser for any `FromStr` type whose error, when the value is
+/// wrong, is one line naming the flag: `--wait: invalid wait strategy "x": …`
+/// (the parse error itself says what is allowed).
+pub struct NamedFlag<T>(PhantomData<fn() -> T>);
+
+impl<T> NamedFlag<T> {
+    /// The parser (for `#[arg(value_parser = NamedFlag::<T>::new())]`).
+    pub fn new() -> Self {
+        NamedFlag(PhantomData)
+    }
+}
+
+impl<T> Default for NamedFlag<T> {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl<T> Clone for NamedFlag<T> {
+    fn clone(&self) -> Self {
+        Self::new()
+    }
+}
+
+impl<T> TypedValueParser for NamedFlag<T>
+where
+    T: FromStr + Clone + Send + Sync + 'static,
+    T::Err: Display,
+{
+    type Value = T;
+
+    fn parse_ref(
+        &self,
+        _cmd: &clap::Command,
+        arg: Option<&clap::Arg>,
+        value: &OsStr,
+    ) -> Result<T, clap::Error> {
+        let flag = arg.map_or_else(
+            || "value".to_string(),
+            |a| a.get_long().map_or_else(|| a.get_id().to_string(), |l| format!("--{l}")),
+        );
+        // A raw message, not formatted with the command: clap prints it as
+        // `error: <message>` on one line, without usage or a help hint.
+        let fail = |msg: String| clap::Error::raw(ErrorKind::ValueValidation, format!("{flag}: {msg}\n"));
+        let text = value.to_str().ok_or_else(|| fail(format!("{value:?} is not UTF-8")))?;
+        text.parse::<T>().map_err(|e| fail(e.to_string()))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(clap::Parser, Debug)]
+    struct Probe {
+        #[command(flatten)]
+        overrides: ScenarioOverrides,
+        #[command(flatten)]
+        flags: LoopFlags,
+    }
+
+    fn parse(args: &[String]) -> Result<Probe, clap::Error> {
+        Probe::try_parse_from(std::iter::once("probe".to_string()).chain(args.iter().cloned()))
+    }
+
+    fn strings(args: &[&str]) -> Vec<String> {
+        args.iter().map(|s| s.to_string()).collect()
+    }
+
+    #[test]
+    fn the_defaults_are_the_documented_ones() {
+        let p = parse(&[]).unwrap();
+        assert_eq!(p.overrides, ScenarioOverrides::default());
+        assert_eq!(p.flags.mode, Mode::Realtime);
+        assert_eq!(p.flags.wait, WaitStrategy::Block);
+        assert_eq!(p.flags.transport, TransportKind::Iceoryx2);
+        assert_eq!(p.flags.connect_timeout, Seconds(10.0));
+        assert!(!p.flags.idle_poll);
+        assert_eq!((p.flags.pin, p.flags.rt_priority, p.flags.hlog_interval), (None, None, None));
+    }
+
+    #[test]
+    fn rendered_flags_parse_back_to_the_same_values() {
+        let cases: &[&[&str]] = &[
+            &[],
+            &["--wait", "spin-then-block", "--transport", "uds", "--mode", "lockstep"],
+            &["--wait", "spin-then-block:20000", "--transport", "unix", "--idle-poll"],
+            &["--wait", "busy-poll", "--transport", "in-process", "--pin", "plant=0,detector=1"],
+            &["--transport", "iox2", "--rt-priority", "97", "--realtime-factor", "0.3"],
+            &[
+                "--duration",
+                "1.5s",
+                "--rate",
+                "2500",
+                "--connect-timeout",
+                "200ms",
+                "--hlog-interval",
+                "0.1s",
+            ],
+            &["--duration", "1h", "--rate", "0.1", "--connect-timeout", "250us", "--hlog-interval", "7ms"],
+        ];
+        for case in cases {
+            let first = parse(&strings(case)).unwrap();
+            let mut again = first.overrides.to_args();
+            again.extend(first.flags.to_args());
+            let second = parse(&again).unwrap_or_else(|e| panic!("{case:?} rendered as {again:?}: {e}"));
+            assert_eq!(second.overrides, first.overrides, "{case:?} rendered as {again:?}");
+            assert_eq!(second.flags, first.flags, "{case:?} rendered as {again:?}");
+        }
+        // Every strategy and transport renders to a text that parses to itself.
+        for wait in [
+            WaitStrategy::Block,
+            WaitStrategy::BusyPoll,
+            WaitStrategy::SpinThenBlock { spin_ns: 1 },
+            WaitStrategy::SpinThenBlock { spin_ns: etcosim_ipc::wait::MAX_SPIN_NS },
+        ] {
+            for transport in TransportKind::ALL {
+                let flags = LoopFlags { wait, transport, ..parse(&[]).unwrap().flags };
+                assert_eq!(parse(&flags.to_args()).unwrap().flags, flags);
+            }
+        }
+    }
+
+    #[test]
+    fn a_bad_value_is_one_line_naming_the_flag_and_what_is_allowed() {
+        let cases = [
+            (&["--wait", "nope"][..], "error: --wait: invalid wait strategy \"nope\""),
+            (&["--wait", "spin-then-block:0"], "error: --wait: invalid wait strategy \"spin-then-block:0\""),
+            (&["--transport", "tcp"], "error: --transport: invalid transport \"tcp\""),
+        ];
+        for (args, start) in cases {
+            let e = parse(&strings(args)).unwrap_err();
+            let text = e.to_string();
+            assert_eq!(e.exit_code(), 2, "{args:?}");
+            assert!(text.starts_with(start), "{args:?}: {text}");
+            assert!(text.lines().count() == 1 && text.ends_with('\n'), "{args:?}: {text:?}");
+        }
+        let wait = parse(&strings(&["--wait", "nope"])).unwrap_err().to_string();
+        assert!(
+            wait.contains("\"block\", \"spin-then-block\", \"spin-then-block:<ns>\" or \"busy-poll\""),
+            "{wait}"
+        );
+        let transport = parse(&strings(&["--transport", "tcp"])).unwrap_err().to_string();
+        assert!(transport.contains("\"iceoryx2\", \"uds\" or \"in-process\""), "{transport}");
+    }
+}
