@@ -138,7 +138,7 @@ pub fn launch(args: &RunArgs, on_poll: &mut dyn FnMut(&mut Supervisor)) -> Resul
         wait: flags.wait.to_string(),
         idle_poll,
         idle_poll_warning: idle_warning,
-        pin: flags.pin.clone(),
+        pin: flags.pin.as_ref().map(|p| p.to_string()),
         rt_priority: flags.rt_priority,
         restart: format!("{:?}", args.restart).to_lowercase(),
         cpus: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),

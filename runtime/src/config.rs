@@ -8,6 +8,7 @@ use crate::flags::{LoopFlags, ScenarioOverrides};
 use etcosim_core::scenario::{DEFAULT_SCENARIO, Scenario, ScenarioError};
 use etcosim_ipc::rt::{self, PinSpec};
 use etcosim_ipc::{RunId, TransportKind, WaitStrategy};
+use std::fmt;
 use std::path::PathBuf;
 use std::time::Duration;
 
@@ -110,7 +111,7 @@ impl ProcessArgs {
             scenario.set_realtime_factor(f)?;
         }
         scenario.validate()?;
-        let pin = flags.pin.as_deref().map(PinPlan::parse).transpose().map_err(ConfigError::Argument)?;
+        let pin = flags.pin;
         if let (Some(plan), Ok(allowed)) = (&pin, rt::current_affinity()) {
             plan.check_available(&allowed).map_err(ConfigError::Argument)?;
         }
@@ -185,6 +186,38 @@ impl PinPlan {
             PinPlan::All(s) => Some(s),
             PinPlan::PerRole(v) => v.iter().find(|(r, _)| *r == role).map(|(_, s)| s),
         }
+    }
+}
+
+impl std::str::FromStr for PinPlan {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        Self::parse(s)
+    }
+}
+
+/// The `--pin` text that parses back to the plan: `same`, `0,1`, or
+/// `plant=0,detector=1-2` (a process's CPUs as a range, as `--pin` takes them).
+impl fmt::Display for PinPlan {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let per = match self {
+            PinPlan::All(spec) => return write!(f, "{spec}"),
+            PinPlan::PerRole(per) => per,
+        };
+        for (i, (role, spec)) in per.iter().enumerate() {
+            let sep = if i == 0 { "" } else { "," };
+            write!(f, "{sep}{}=", role.name())?;
+            match spec {
+                PinSpec::Same => f.write_str("same")?,
+                // One process's set parses from one item: a CPU or a range.
+                PinSpec::Cpus(cpus) => match (cpus.first(), cpus.last()) {
+                    (Some(a), Some(b)) if a != b => write!(f, "{a}-{b}")?,
+                    (Some(a), _) => write!(f, "{a}")?,
+                    (None, _) => {}
+                },
+            }
+        }
+        Ok(())
     }
 }
 
@@ -316,6 +349,12 @@ mod tests {
         assert_eq!(p.for_role(Role::Controller), Some(&PinSpec::Cpus(vec![1])));
         let p = PinPlan::parse("detector=0-1").unwrap();
         assert_eq!(p.for_role(Role::Plant), None);
+        for text in ["same", "0,1", "0-3", "plant=0,detector=1,controller=1", "detector=0-1,plant=same"] {
+            let plan = PinPlan::parse(text).unwrap();
+            assert_eq!(PinPlan::parse(&plan.to_string()), Ok(plan), "{text}");
+        }
+        assert_eq!(PinPlan::parse("controller=2-3,plant=0").unwrap().to_string(), "controller=2-3,plant=0");
+        assert_eq!(PinPlan::parse("0-2,5").unwrap().to_string(), "0,1,2,5");
         for bad in ["plant=0,plant=1", "pump=0", "plant", "plant=x", "banana"] {
             let e = PinPlan::parse(bad).unwrap_err();
             assert!(e.contains("--pin"), "{bad}: {e}");

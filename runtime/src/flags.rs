@@ -8,7 +8,7 @@
 //! and what is allowed) and render back into the argv the launcher passes to
 //! its children ([`LoopFlags::to_args`]), which parses to the same values.
 
-use crate::config::Mode;
+use crate::config::{Mode, PinPlan};
 use crate::duration::{Seconds, parse_duration};
 use clap::builder::TypedValueParser;
 use clap::error::ErrorKind;
@@ -68,8 +68,8 @@ pub struct LoopFlags {
     /// Pin the processes: "same" (all three on the first allowed CPU: fastest
     /// here), a set for all three ("0", "0,1", "0-1"), or one per process
     /// ("plant=0,detector=1,controller=1").
-    #[arg(long)]
-    pub pin: Option<String>,
+    #[arg(long, value_parser = NamedFlag::<PinPlan>::new())]
+    pub pin: Option<PinPlan>,
     /// SCHED_FIFO priority base N (plant N, detector N+1, controller N+2); falls back with a warning.
     #[arg(long, value_parser = clap::value_parser!(i32).range(1..=97))]
     pub rt_priority: Option<i32>,
@@ -104,7 +104,7 @@ impl LoopFlags {
             v.extend(["--realtime-factor".into(), f.to_string()]);
         }
         if let Some(p) = &self.pin {
-            v.extend(["--pin".into(), p.clone()]);
+            v.extend(["--pin".into(), p.to_string()]);
         }
         if let Some(p) = self.rt_priority {
             v.extend(["--rt-priority".into(), p.to_string()]);
@@ -130,7 +130,8 @@ fn seconds_arg(s: Seconds) -> String {
 
 /// A clap value parser for any `FromStr` type whose error, when the value is
 /// wrong, is one line naming the flag: `--wait: invalid wait strategy "x": …`
-/// (the parse error itself says what is allowed).
+/// (the parse error itself says what is allowed; one that already names the
+/// flag, as `invalid --pin value …` does, is left as it is).
 pub struct NamedFlag<T>(PhantomData<fn() -> T>);
 
 impl<T> NamedFlag<T> {
@@ -171,7 +172,10 @@ where
         );
         // A raw message, not formatted with the command: clap prints it as
         // `error: <message>` on one line, without usage or a help hint.
-        let fail = |msg: String| clap::Error::raw(ErrorKind::ValueValidation, format!("{flag}: {msg}\n"));
+        let fail = |msg: String| {
+            let msg = if msg.contains(&flag) { msg } else { format!("{flag}: {msg}") };
+            clap::Error::raw(ErrorKind::ValueValidation, format!("{msg}\n"))
+        };
         let text = value.to_str().ok_or_else(|| fail(format!("{value:?} is not UTF-8")))?;
         text.parse::<T>().map_err(|e| fail(e.to_string()))
     }
@@ -216,7 +220,9 @@ mod tests {
             &[],
             &["--wait", "spin-then-block", "--transport", "uds", "--mode", "lockstep"],
             &["--wait", "spin-then-block:20000", "--transport", "unix", "--idle-poll"],
-            &["--wait", "busy-poll", "--transport", "in-process", "--pin", "plant=0,detector=1"],
+            &["--wait", "busy-poll", "--transport", "in-process", "--pin", "plant=0,detector=1-2"],
+            &["--pin", "0-1,3"],
+            &["--pin", "same"],
             &["--transport", "iox2", "--rt-priority", "97", "--realtime-factor", "0.3"],
             &[
                 "--duration",
@@ -258,6 +264,8 @@ mod tests {
             (&["--wait", "nope"][..], "error: --wait: invalid wait strategy \"nope\""),
             (&["--wait", "spin-then-block:0"], "error: --wait: invalid wait strategy \"spin-then-block:0\""),
             (&["--transport", "tcp"], "error: --transport: invalid transport \"tcp\""),
+            (&["--pin", "banana"], "error: invalid --pin value \"banana\""),
+            (&["--pin", "plant=0,pump=1"], "error: invalid --pin value \"plant=0,pump=1\""),
         ];
         for (args, start) in cases {
             let e = parse(&strings(args)).unwrap_err();
