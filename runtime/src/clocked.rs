@@ -31,6 +31,7 @@
 
 use crate::config::{Mode, ProcessConfig, Role};
 use crate::exit::ProcessRun;
+use crate::interval_log::IntervalLog;
 use crate::latency::{LatencyHistogram, SmallCounts};
 use crate::live::{Checkpoint, Counter, LiveCounters, PlantCheckpoint};
 use crate::pacing::Pacer;
@@ -128,7 +129,7 @@ struct Clock<'c, 'p, T: Transport, C> {
     pacer: Pacer,
     actuation_delay: SmallCounts,
     controls: RecordWriter,
-    hlog: Option<IntervalLog>,
+    hlog: Option<IntervalLog<std::io::BufWriter<std::fs::File>>>,
     /// Input switches of the current tick: (fraction of the tick, u).
     switches: Vec<(f64, Input)>,
     stale_ticks: u64,
@@ -151,7 +152,12 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
             std::fs::write(&scenario_file, s.to_toml())?;
         }
         let hlog = match config.hlog_interval {
-            Some(every) => Some(IntervalLog::open(&config.out_dir.join("loop.hlog"), every)?),
+            Some(every) => Some(IntervalLog::open(
+                &config.out_dir.join("loop.hlog"),
+                "loop latency (state published → update applied at the plant)",
+                every,
+                now_ns(),
+            )?),
             None => None,
         };
         Ok(Self {
@@ -259,7 +265,7 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
                 self.live.record_cpu(now_ns());
             }
             if let Some(log) = &mut self.hlog {
-                log.maybe_flush(now_ns(), &mut self.loop_latency)?;
+                let _ = log.maybe_flush(now_ns(), &mut self.loop_latency)?;
             }
             if k % per_second == 0 {
                 self.store_live_histograms();
@@ -562,62 +568,11 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
     fn loop_latency_total(&self) -> LatencyHistogram {
         match &self.hlog {
             Some(log) => {
-                let mut total = log.total.clone();
+                let mut total = log.total().clone();
                 total.add(&self.loop_latency);
                 total
             }
             None => self.loop_latency.clone(),
         }
-    }
-}
-
-/// A loop-latency interval log (HdrHistogram `.hlog`), one interval per `every`.
-struct IntervalLog {
-    file: std::io::BufWriter<std::fs::File>,
-    every_ns: u64,
-    last_ns: u64,
-    total: LatencyHistogram,
-}
-
-impl IntervalLog {
-    /// Opens the log, appending after a restart. Interval start times are
-    /// CLOCK_MONOTONIC seconds, so the intervals of every incarnation line up.
-    fn open(path: &std::path::Path, every: Duration) -> std::io::Result<Self> {
-        let fresh = !path.exists();
-        let mut file =
-            std::io::BufWriter::new(std::fs::OpenOptions::new().create(true).append(true).open(path)?);
-        if fresh {
-            writeln!(
-                file,
-                "#[Histogram log: loop latency (state published → update applied at the plant), values in ns]"
-            )?;
-            writeln!(
-                file,
-                "#[StartTimestamp: CLOCK_MONOTONIC seconds; Interval_Max in ms (MaxValueDivisor 1e6)]"
-            )?;
-            writeln!(
-                file,
-                "\"StartTimestamp\",\"Interval_Length\",\"Interval_Max\",\"Interval_Compressed_Histogram\""
-            )?;
-        }
-        let now = now_ns();
-        Ok(Self { file, every_ns: every.as_nanos() as u64, last_ns: now, total: LatencyHistogram::new() })
-    }
-
-    fn maybe_flush(&mut self, now: u64, current: &mut LatencyHistogram) -> std::io::Result<()> {
-        if now.saturating_sub(self.last_ns) >= self.every_ns { self.flush_now(now, current) } else { Ok(()) }
-    }
-
-    fn flush_now(&mut self, now: u64, current: &mut LatencyHistogram) -> std::io::Result<()> {
-        let start = self.last_ns as f64 * 1e-9;
-        let length = (now - self.last_ns) as f64 * 1e-9;
-        // Interval_Max in ms, HdrHistogram's default unit for this column.
-        let max = if current.is_empty() { 0.0 } else { current.inner().max() as f64 / 1e6 };
-        writeln!(self.file, "{start:.3},{length:.3},{max:.3},{}", current.to_hlog_base64())?;
-        self.file.flush()?;
-        self.total.add(current);
-        current.reset();
-        self.last_ns = now;
-        Ok(())
     }
 }

@@ -6,6 +6,8 @@
 //!
 //! - [`config`]: the command-line arguments every process takes, and the
 //!   real-time set-up they ask for (pinning, SCHED_FIFO, timer slack);
+//! - [`flags`]: the loop flags `run`, `sim`, the role commands and the
+//!   process binaries share, declared once;
 //! - [`duration`]: durations as users type them (`10s`, `500ms`);
 //! - [`latency`]: HdrHistogram wrappers, percentile summaries and `.hgrm` files;
 //! - [`interval_log`]: HdrHistogram interval logs (`.hlog`), written per
@@ -33,6 +35,7 @@ pub mod clocked;
 pub mod config;
 pub mod duration;
 pub mod exit;
+pub mod flags;
 pub mod interval_log;
 pub mod latency;
 pub mod live;
