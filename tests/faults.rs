@@ -241,6 +241,25 @@ fn a_killed_detector_keeps_its_histograms_up_to_its_last_store() {
 }
 
 #[test]
+fn a_recorded_run_with_a_killed_detector_replays_bit_for_bit() {
+    let run = Run::new("krec");
+    let mut launcher = spawn_run(&run, &["--duration", "5s", "--restart", "on-failure", "--record"]);
+    let pid = child_pid(launcher.id(), "detector", &run);
+    std::thread::sleep(Duration::from_millis(1500));
+    kill(pid, libc::SIGKILL);
+    let status = wait_with_timeout(&mut launcher, Duration::from_secs(30));
+    let r = run.report();
+    assert!(status.success(), "recovered run: {status:?} {r:#}");
+    assert_eq!(r["processes"]["detector"]["incarnations"], 2, "{r}");
+    let out = etcosim().arg("replay").arg(run.dir()).arg("--json").output().unwrap();
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(out.status.code(), Some(0), "{v:#}");
+    assert_eq!(v["incarnations"], 3, "two detectors and one controller: {v:#}");
+    assert!(v["events"].as_u64().unwrap() > 2, "{v:#}");
+    assert!(run.leftovers().is_empty(), "leftovers {:?}", run.leftovers());
+}
+
+#[test]
 fn sigint_to_the_launcher_stops_all_three_within_a_second() {
     let run = Run::new("si");
     let mut launcher = spawn_run(&run, &["--duration", "60s"]);

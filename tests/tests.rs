@@ -10,5 +10,6 @@ mod faults;
 mod leftovers;
 mod lockstep;
 mod realtime;
+mod record;
 mod report_keys;
 mod soak;

@@ -39,6 +39,10 @@ enum Command {
     Report(cmd::report::ReportArgs),
     /// Soak test: hours in real time, processes killed and restarted, and a verdict.
     Soak(cmd::soak::SoakArgs),
+    /// Print or export the recording of a run made with --record (text, --csv, --json).
+    Log(cmd::log::LogArgs),
+    /// Replay a recording through the detector and controller code and check every decision bit for bit.
+    Replay(cmd::replay::ReplayArgs),
     /// Validate a scenario file and exit (0 valid, 2 invalid).
     Check(cmd::check::CheckArgs),
     /// List the built-in scenarios, or print one as TOML (`scenarios show NAME`).
@@ -66,6 +70,8 @@ pub fn main_with(cli: Cli) -> ExitCode {
         Command::Sim(a) => cmd::sim::run(a),
         Command::Reproduce(a) => cmd::reproduce::run(a),
         Command::Check(a) => cmd::check::run(a),
+        Command::Log(a) => cmd::log::run(a),
+        Command::Replay(a) => cmd::replay::run(a),
         Command::Soak(a) => cmd::soak::run(a),
         Command::Report(a) => cmd::report::run(a),
         Command::Scenarios(a) => cmd::scenarios::run(a),

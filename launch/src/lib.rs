@@ -14,6 +14,7 @@
 pub mod merge;
 pub mod output;
 pub mod plots;
+pub mod replay;
 pub mod report;
 pub mod role;
 pub mod run;

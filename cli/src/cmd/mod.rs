@@ -1,8 +1,10 @@
 //! One module per sub-command.
 
 pub mod check;
+pub mod log;
 /// The figures (the launch library's, which writes them into run folders).
 pub use etcosim_launch::plots;
+pub mod replay;
 pub mod report;
 pub mod reproduce;
 pub mod role;

@@ -1,0 +1,118 @@
+//! Recording (`run --record`), `etcosim log` and `etcosim replay`: every
+//! message is in the log, and the decisions replay bit for bit.
+
+use crate::util::{Run, assert_success, etcosim};
+use etcosim_runtime::recorder::{Direction, Recorder, Wire, read_run};
+use serde_json::Value;
+use std::collections::BTreeMap;
+
+/// Rows of `etcosim log --csv`, counted by (role, direction, channel).
+fn log_counts(run: &Run) -> BTreeMap<(String, String, String), u64> {
+    let out = etcosim().arg("log").arg(run.dir()).arg("--csv").output().unwrap();
+    assert_success(&out, "etcosim log --csv");
+    let text = String::from_utf8(out.stdout).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some(etcosim::cmd::log::CSV_HEADER));
+    let mut counts = BTreeMap::new();
+    for l in lines {
+        let f: Vec<&str> = l.split(',').collect();
+        assert_eq!(f.len(), 12, "{l}");
+        *counts.entry((f[1].to_string(), f[3].to_string(), f[4].to_string())).or_insert(0) += 1;
+    }
+    counts
+}
+
+fn replay_json(run: &Run, extra: &[&str]) -> (Option<i32>, Value) {
+    let out = etcosim().arg("replay").arg(run.dir()).arg("--json").args(extra).output().unwrap();
+    let v = serde_json::from_slice(&out.stdout)
+        .unwrap_or_else(|e| panic!("{e}: {}", String::from_utf8_lossy(&out.stderr)));
+    (out.status.code(), v)
+}
+
+fn count(c: &BTreeMap<(String, String, String), u64>, role: &str, dir: &str, ch: &str) -> u64 {
+    c.get(&(role.into(), dir.into(), ch.into())).copied().unwrap_or(0)
+}
+
+#[test]
+fn a_recorded_run_logs_every_message_and_replays_bit_for_bit() {
+    let run = Run::new("rec");
+    let out = run.etcosim(&["run", "example1-static", "--duration", "3s", "--record"]);
+    assert_success(&out, "run --record");
+    let r = run.report();
+    let c = log_counts(&run);
+    let m = |ch: &str, k: &str| r["messages"][ch][k].as_u64().unwrap();
+    assert_eq!(count(&c, "plant", "sent", "state"), m("state", "sent"), "{c:?}");
+    assert_eq!(count(&c, "detector", "received", "state"), m("state", "received"), "{c:?}");
+    assert_eq!(count(&c, "detector", "sent", "event"), m("event", "sent"), "{c:?}");
+    assert_eq!(count(&c, "controller", "received", "event"), m("event", "received"), "{c:?}");
+    assert_eq!(count(&c, "controller", "sent", "control"), m("control", "sent"), "{c:?}");
+    assert_eq!(count(&c, "plant", "received", "control"), m("control", "received"), "{c:?}");
+    assert!(m("event", "sent") > 1, "{r}");
+    let (code, v) = replay_json(&run, &[]);
+    assert_eq!(code, Some(0), "{v:#}");
+    assert_eq!(v["agree"], true);
+    assert_eq!(v["states"].as_u64(), Some(m("state", "received")), "{v:#}");
+    assert_eq!(v["events"].as_u64(), Some(m("event", "sent")), "{v:#}");
+    assert_eq!(v["updates"].as_u64(), Some(m("control", "sent")), "{v:#}");
+    // A window compares fewer messages and still agrees.
+    let (code, w) = replay_json(&run, &["--from", "1", "--to", "2"]);
+    assert_eq!((code, &w["agree"]), (Some(0), &Value::Bool(true)), "{w:#}");
+    assert!(w["events"].as_u64().unwrap() < v["events"].as_u64().unwrap(), "{w:#}");
+    // The JSON lines of one channel carry the messages themselves.
+    let out = etcosim().arg("log").arg(run.dir()).args(["--json", "--channel", "event"]).output().unwrap();
+    assert_success(&out, "log --json");
+    let lines: Vec<Value> =
+        String::from_utf8(out.stdout).unwrap().lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len() as u64, m("event", "sent") + m("event", "received"));
+    assert!(lines.iter().all(|l| l["channel"] == "event" && l["message"]["Event"]["x"].is_array()));
+    assert!(run.leftovers().is_empty(), "leftovers {:?}", run.leftovers());
+}
+
+#[test]
+fn a_recorded_lockstep_run_replays_its_verdicts() {
+    let run = Run::new("recl");
+    let out =
+        run.etcosim(&["run", "example2-discrete", "--mode", "lockstep", "--duration", "2s", "--record"]);
+    assert_success(&out, "lockstep run --record");
+    let (code, v) = replay_json(&run, &[]);
+    assert_eq!(code, Some(0), "{v:#}");
+    let states = run.report()["messages"]["state"]["received"].as_u64().unwrap();
+    assert_eq!(v["verdicts"].as_u64(), Some(states), "one verdict per state: {v:#}");
+}
+
+#[test]
+fn a_changed_decision_is_the_first_difference_replay_prints() {
+    let run = Run::new("recx");
+    assert_success(&run.etcosim(&["run", "example1-static", "--duration", "2s", "--record"]), "run");
+    // Rewrite the controller's recording with one bit of its second update flipped.
+    let files = read_run(&run.dir()).unwrap();
+    let ctl = files.iter().find(|f| f.header.role == "controller").unwrap();
+    let mut w = Recorder::create(&run.dir(), "controller", 0, &ctl.header.run_id).unwrap();
+    let mut updates = 0;
+    for rec in &ctl.records {
+        let mut m = rec.message;
+        if let (Direction::Sent, Wire::Control(c)) = (rec.direction, &mut m) {
+            updates += 1;
+            if updates == 2 {
+                c.u[0] = f64::from_bits(c.u[0].to_bits() ^ 1);
+            }
+        }
+        w.push(rec.direction, rec.at_ns, m);
+    }
+    w.finish().unwrap();
+    let out = etcosim().arg("replay").arg(run.dir()).output().unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("first difference: controller (incarnation 0), control"), "{text}");
+    assert!(text.contains("recorded: [") && text.contains("replayed: ["), "{text}");
+    // Without a recording: one line naming the folder, exit 2.
+    let empty = tempfile::tempdir().unwrap();
+    std::fs::write(
+        empty.path().join("scenario.toml"),
+        etcosim_core::scenario::Scenario::load("example1-static").unwrap().to_toml(),
+    )
+    .unwrap();
+    let out = etcosim().arg("replay").arg(empty.path()).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("no recording here (run with --record)"));
+}
