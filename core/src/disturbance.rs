@@ -12,9 +12,12 @@
 use crate::plant::Plant;
 use crate::rng::{splitmix64, unit_f64};
 use crate::{Dist, State};
+use serde::{Deserialize, Serialize};
 
-/// A disturbance signal `w(t, x)`.
-#[derive(Clone, Debug, PartialEq)]
+/// A disturbance signal `w(t, x)`: the scenario's `[disturbance]` table as it is
+/// written (`kind` names the variant) and the model the integrator evaluates.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum Disturbance {
     /// `w = 0`.
     Zero,
@@ -36,18 +39,17 @@ pub enum Disturbance {
         /// Phase φ in rad.
         phase: f64,
     },
-    /// Seeded, bounded noise: `w_j = amplitude · γ3(|x|) · n_j(t) / sqrt(q)` where
-    /// `n_j` interpolates linearly between independent uniform values on `[−1, 1]`
-    /// placed every `correlation_time` seconds. `|w| ≤ amplitude · γ3(|x|)`.
+    /// Seeded, bounded noise: `w_j = amplitude · γ3(|x|) · n_j(t) / sqrt(q)` for
+    /// each of the plant's `q` disturbance components, where `n_j` interpolates
+    /// linearly between independent uniform values on `[−1, 1]` placed every
+    /// `correlation_time_s` seconds. `|w| ≤ amplitude · γ3(|x|)`.
     Noise {
         /// Fraction of the admissible bound.
         amplitude: f64,
         /// Spacing of the noise knots in seconds.
-        correlation_time: f64,
+        correlation_time_s: f64,
         /// Seed of the noise.
         seed: u64,
-        /// Number of disturbance components `q`.
-        components: usize,
     },
     /// `w = amplitude · sin(ω t + φ)` along the plant's disturbance direction,
     /// independent of the state. It does not satisfy (bound_on_w) near the
@@ -67,15 +69,15 @@ pub enum Disturbance {
         /// Peak value.
         amplitude: f64,
         /// Start time in s.
-        start: f64,
+        start_s: f64,
         /// Duration in s.
-        width: f64,
+        width_s: f64,
     },
 }
 
 impl Disturbance {
-    /// Short name used in reports and scenario files.
-    pub fn name(&self) -> &'static str {
+    /// Scenario name of the kind (the `kind` of the scenario file).
+    pub fn kind(&self) -> &'static str {
         match self {
             Disturbance::Zero => "zero",
             Disturbance::BoundSin { .. } => "bound-sin",
@@ -84,6 +86,23 @@ impl Disturbance {
             Disturbance::Sin { .. } => "sin",
             Disturbance::Pulse { .. } => "pulse",
         }
+    }
+
+    /// All kind names.
+    pub const KINDS: [&'static str; 6] = ["zero", "bound-sin", "bound-cos", "noise", "sin", "pulse"];
+
+    /// The default of each kind (`bound-*` at the full bound, ω = 1 rad/s): the
+    /// value of every field a scenario file omits.
+    pub fn default_of(kind: &str) -> Option<Self> {
+        Some(match kind {
+            "zero" => Disturbance::Zero,
+            "bound-sin" => Disturbance::BoundSin { amplitude: 1.0, omega: 1.0, phase: 0.0 },
+            "bound-cos" => Disturbance::BoundCos { amplitude: 1.0, omega: 1.0, phase: 0.0 },
+            "noise" => Disturbance::Noise { amplitude: 1.0, correlation_time_s: 0.05, seed: 1 },
+            "sin" => Disturbance::Sin { amplitude: 0.1, omega: 1.0, phase: 0.0 },
+            "pulse" => Disturbance::Pulse { amplitude: 0.5, start_s: 1.0, width_s: 2.0 },
+            _ => return None,
+        })
     }
 
     /// Evaluates `w(t, x)` for `plant`.
@@ -99,13 +118,14 @@ impl Disturbance {
                 plant.disturbance_direction()
                     * (amplitude * plant.disturbance_bound(x) * (omega * t + phase).cos())
             }
-            Disturbance::Noise { amplitude, correlation_time, seed, components } => {
+            Disturbance::Noise { amplitude, correlation_time_s, seed } => {
+                let components = plant.dims().q;
                 let scale = amplitude * plant.disturbance_bound(x) / (components as f64).sqrt();
                 let mut w = Dist::zeros();
                 if scale == 0.0 {
                     return w;
                 }
-                let s = t.max(0.0) / correlation_time;
+                let s = t.max(0.0) / correlation_time_s;
                 let k = s.floor();
                 let frac = s - k;
                 let k = k as u64;
@@ -119,7 +139,7 @@ impl Disturbance {
             Disturbance::Sin { amplitude, omega, phase } => {
                 plant.disturbance_direction() * (amplitude * (omega * t + phase).sin())
             }
-            Disturbance::Pulse { amplitude, start, width } => {
+            Disturbance::Pulse { amplitude, start_s: start, width_s: width } => {
                 if t < start || t > start + width {
                     Dist::zeros()
                 } else {
@@ -150,7 +170,7 @@ mod tests {
         let kinds = [
             Disturbance::BoundSin { amplitude: 1.0, omega: 3.0, phase: 0.2 },
             Disturbance::BoundCos { amplitude: 1.0, omega: 3.0, phase: 0.0 },
-            Disturbance::Noise { amplitude: 1.0, correlation_time: 0.05, seed: 9, components: 1 },
+            Disturbance::Noise { amplitude: 1.0, correlation_time_s: 0.05, seed: 9 },
         ];
         for d in &kinds {
             for i in 0..2000 {
@@ -175,8 +195,8 @@ mod tests {
     fn noise_is_seeded_and_continuous() {
         let p = Example1::default();
         let x = state_from(&[1.0]);
-        let a = Disturbance::Noise { amplitude: 1.0, correlation_time: 0.1, seed: 1, components: 1 };
-        let b = Disturbance::Noise { amplitude: 1.0, correlation_time: 0.1, seed: 2, components: 1 };
+        let a = Disturbance::Noise { amplitude: 1.0, correlation_time_s: 0.1, seed: 1 };
+        let b = Disturbance::Noise { amplitude: 1.0, correlation_time_s: 0.1, seed: 2 };
         assert_eq!(a.eval(&p, 0.33, &x), a.eval(&p, 0.33, &x));
         assert_ne!(a.eval(&p, 0.33, &x), b.eval(&p, 0.33, &x));
         let jump = (a.eval(&p, 0.2 + 1e-9, &x) - a.eval(&p, 0.2 - 1e-9, &x)).norm();
@@ -187,7 +207,7 @@ mod tests {
     fn pulse_has_the_stated_energy() {
         let p = Example1::default();
         let x = State::zeros();
-        let d = Disturbance::Pulse { amplitude: 2.0, start: 1.0, width: 0.5 };
+        let d = Disturbance::Pulse { amplitude: 2.0, start_s: 1.0, width_s: 0.5 };
         let n = 100_000;
         let dt = 3.0 / n as f64;
         let energy: f64 = (0..n).map(|i| d.eval(&p, (i as f64 + 0.5) * dt, &x).norm_squared() * dt).sum();

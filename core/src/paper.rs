@@ -12,10 +12,11 @@
 //! report our 100 s values for it (with no paper numbers next to them).
 
 use crate::closed_loop::{AdaptiveOptions, simulate_adaptive};
+use crate::disturbance::Disturbance;
 use crate::metrics::interval_stats;
 use crate::montecarlo::{HorizonSummary, horizon_summary, par_map, uniform_ball};
 use crate::rule::PerturbationForm;
-use crate::scenario::{DisturbanceSpec, Example, PaperKind, RuleSpec, Scenario};
+use crate::scenario::{Example, PaperKind, RuleSpec, Scenario};
 
 /// One cell pair of the paper: samples and minimum inter-event time.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -110,7 +111,7 @@ pub struct ReproduceOptions {
     /// Relative tolerance of the adaptive integrator.
     pub rtol: f64,
     /// The disturbance (the paper does not say which it used).
-    pub disturbance: DisturbanceSpec,
+    pub disturbance: Disturbance,
     /// Longest horizon in s.
     pub horizon_s: f64,
     /// The readings of the Section 4 rules to run, for all three examples
@@ -129,7 +130,7 @@ impl Default for ReproduceOptions {
             initial_conditions: 100,
             seed: 1,
             rtol: 1e-8,
-            disturbance: DisturbanceSpec::BoundCos { amplitude: 1.0, omega: 1.0, phase: 0.0 },
+            disturbance: Disturbance::BoundCos { amplitude: 1.0, omega: 1.0, phase: 0.0 },
             horizon_s: 100.0,
             forms: vec![DEFAULT_FORM],
         }

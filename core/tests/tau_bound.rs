@@ -3,15 +3,16 @@
 //! disturbance at the admissible bound `|w| ≤ ĉ|x|`.
 
 use etcosim_core::closed_loop::{AdaptiveOptions, simulate_adaptive};
+use etcosim_core::disturbance::Disturbance;
 use etcosim_core::metrics::{interval_stats, tau_bound};
 use etcosim_core::montecarlo::uniform_ball;
-use etcosim_core::scenario::{DisturbanceSpec, Scenario};
+use etcosim_core::scenario::Scenario;
 
 #[test]
 fn measured_inter_event_times_respect_tau() {
     for kind in ["bound-sin", "bound-cos", "noise", "zero"] {
         let mut s = Scenario::builtin("linear-relative").unwrap();
-        s.disturbance = DisturbanceSpec::default_of(kind).unwrap();
+        s.disturbance = Disturbance::default_of(kind).unwrap();
         let model = s.loop_model();
         let tau = tau_bound(&s).expect("linear plant with the relative rule");
         assert!(tau > 0.0);

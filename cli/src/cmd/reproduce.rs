@@ -4,11 +4,11 @@ use crate::output::{self, progress};
 use crate::{CmdResult, bad_input};
 use anyhow::anyhow;
 use clap::Args;
+use etcosim_core::disturbance::Disturbance;
 use etcosim_core::paper::{
     self, ReproduceOptions, Row, change_in_std_errors, count_agreeing_cells, relative_changes,
 };
 use etcosim_core::rule::PerturbationForm;
-use etcosim_core::scenario::DisturbanceSpec;
 use serde_json::json;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -66,11 +66,11 @@ pub fn run(args: ReproduceArgs) -> CmdResult {
             args.tolerance
         )));
     }
-    let disturbance = DisturbanceSpec::default_of(&args.disturbance).ok_or_else(|| {
+    let disturbance = Disturbance::default_of(&args.disturbance).ok_or_else(|| {
         bad_input(anyhow!(
             "--disturbance = {:?}: expected one of {}",
             args.disturbance,
-            DisturbanceSpec::KINDS.join(", ")
+            Disturbance::KINDS.join(", ")
         ))
     })?;
     let forms = parse_forms(args.form.as_deref()).map_err(|e| bad_input(anyhow!(e)))?;
@@ -208,22 +208,22 @@ pub fn run(args: ReproduceArgs) -> CmdResult {
     Ok(())
 }
 
-fn describe_disturbance(d: &DisturbanceSpec) -> String {
+fn describe_disturbance(d: &Disturbance) -> String {
     match d {
-        DisturbanceSpec::Zero => "w = 0".into(),
-        DisturbanceSpec::BoundSin { amplitude, omega, .. } => {
+        Disturbance::Zero => "w = 0".into(),
+        Disturbance::BoundSin { amplitude, omega, .. } => {
             format!("w = {amplitude}·γ3(|x|)·sin({omega}·t), at the admissible bound (eq. bound_on_w)")
         }
-        DisturbanceSpec::BoundCos { amplitude, omega, .. } => {
+        Disturbance::BoundCos { amplitude, omega, .. } => {
             format!("w = {amplitude}·γ3(|x|)·cos({omega}·t), at the admissible bound (eq. bound_on_w)")
         }
-        DisturbanceSpec::Noise { amplitude, correlation_time_s, seed } => {
+        Disturbance::Noise { amplitude, correlation_time_s, seed } => {
             format!("seeded noise |w| ≤ {amplitude}·γ3(|x|), knots every {correlation_time_s} s, seed {seed}")
         }
-        DisturbanceSpec::Sin { amplitude, omega, .. } => {
+        Disturbance::Sin { amplitude, omega, .. } => {
             format!("w = {amplitude}·sin({omega}·t), independent of the state (outside bound_on_w)")
         }
-        DisturbanceSpec::Pulse { amplitude, start_s, width_s } => {
+        Disturbance::Pulse { amplitude, start_s, width_s } => {
             format!("half-sine pulse of {amplitude} from {start_s} s for {width_s} s")
         }
     }

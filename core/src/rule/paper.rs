@@ -46,7 +46,8 @@ use crate::plant::{norm_2, norm_inf_2};
 /// (Example 3: `r = |x|∞`, `D(r) = 1 + 2λL_f(1 + a r²)`, `m(r) = min{b + a·b·r², 1/4}`,
 /// `σ̄ = r²·m(r)`.) Without a perturbation (`p = 0`, the static rule) both forms
 /// fire at the same instants.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum PerturbationForm {
     /// The ψ-form: `p` is an absolute allowance on the `|e|` side, bounded as
     /// the state shrinks, and fades away as `p` decays.

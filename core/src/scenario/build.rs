@@ -1,11 +1,10 @@
 //! From a checked [`Scenario`] to the executable models: the plant, its
 //! controller, the triggering rule and the disturbance.
 
-use super::{DisturbanceSpec, PaperKind, PaperParams, PlantSpec, RuleSpec, Scenario};
+use super::{PaperKind, PaperParams, PlantSpec, RuleSpec, Scenario};
 use crate::Dist;
 use crate::closed_loop::LoopModel;
 use crate::controller::ControllerModel;
-use crate::disturbance::Disturbance;
 use crate::plant::{Example1, Example2, Example3, Linear, PlantModel, SectorNonlinearity};
 use crate::rule::{PaperDesign, PaperRule, Periodic, Perturbation, Relative, RuleModel};
 use nalgebra::SMatrix;
@@ -61,29 +60,7 @@ impl Scenario {
                 },
             }),
         };
-        let q = self.plant.n().max(1);
-        let disturbance = match &self.disturbance {
-            DisturbanceSpec::Zero => Disturbance::Zero,
-            DisturbanceSpec::BoundSin { amplitude, omega, phase } => {
-                Disturbance::BoundSin { amplitude: *amplitude, omega: *omega, phase: *phase }
-            }
-            DisturbanceSpec::BoundCos { amplitude, omega, phase } => {
-                Disturbance::BoundCos { amplitude: *amplitude, omega: *omega, phase: *phase }
-            }
-            DisturbanceSpec::Noise { amplitude, correlation_time_s, seed } => Disturbance::Noise {
-                amplitude: *amplitude,
-                correlation_time: *correlation_time_s,
-                seed: *seed,
-                components: if matches!(self.plant, PlantSpec::Linear { .. }) { q } else { 1 },
-            },
-            DisturbanceSpec::Sin { amplitude, omega, phase } => {
-                Disturbance::Sin { amplitude: *amplitude, omega: *omega, phase: *phase }
-            }
-            DisturbanceSpec::Pulse { amplitude, start_s, width_s } => {
-                Disturbance::Pulse { amplitude: *amplitude, start: *start_s, width: *width_s }
-            }
-        };
-        LoopModel { plant, controller, rule, disturbance }
+        LoopModel { plant, controller, rule, disturbance: self.disturbance.clone() }
     }
 }
 

@@ -1,9 +1,8 @@
 //! The built-in scenarios: the paper's Examples 1–3 with each rule, the
 //! classic baselines, and a linear plant.
 
-use super::{
-    DisturbanceSpec, Example, IcSpec, PaperKind, PaperParams, PlantSpec, RuleSpec, Scenario, Timing,
-};
+use super::{Example, IcSpec, PaperKind, PaperParams, PlantSpec, RuleSpec, Scenario, Timing};
+use crate::disturbance::Disturbance;
 
 /// The scenario `etcosim run` and `etcosim sim` use when none is given.
 pub const DEFAULT_SCENARIO: &str = "example1-static";
@@ -65,16 +64,6 @@ pub(crate) fn default_sigma(plant: &PlantSpec) -> f64 {
     }
 }
 
-fn tabuada_linear() -> PlantSpec {
-    PlantSpec::Linear {
-        a: vec![vec![0.0, 1.0], vec![-2.0, 3.0]],
-        b: vec![vec![0.0], vec![1.0]],
-        k: vec![vec![1.0, -4.0]],
-        disturbance_gain: 0.05,
-        disturbance_direction: vec![1.0, 1.0],
-    }
-}
-
 /// Builds the built-in scenario `name`.
 pub(crate) fn lookup(name: &str) -> Option<Scenario> {
     let description = BUILTINS.iter().find(|(n, _)| *n == name)?.1.to_string();
@@ -82,17 +71,11 @@ pub(crate) fn lookup(name: &str) -> Option<Scenario> {
         let mut s = lookup("example2-static")?;
         s.name = name.to_string();
         s.description = description;
-        s.disturbance = DisturbanceSpec::Sin { amplitude: 0.1, omega: 1.0, phase: 0.0 };
+        s.disturbance = Disturbance::Sin { amplitude: 0.1, omega: 1.0, phase: 0.0 };
         return Some(s);
     }
     let (plant_name, rule_name) = name.split_once('-')?;
-    let plant = match plant_name {
-        "example1" => PlantSpec::paper(Example::One),
-        "example2" => PlantSpec::paper(Example::Two),
-        "example3" => PlantSpec::paper(Example::Three),
-        "linear" => tabuada_linear(),
-        _ => return None,
-    };
+    let plant = PlantSpec::of(plant_name)?;
     let rule = match rule_name {
         "periodic" => RuleSpec::Periodic { period_s: default_period(&plant) },
         "relative" => RuleSpec::Relative { sigma: default_sigma(&plant) },
@@ -108,7 +91,7 @@ pub(crate) fn lookup(name: &str) -> Option<Scenario> {
         plant,
         x0,
         rule,
-        disturbance: DisturbanceSpec::BoundCos { amplitude: 1.0, omega: 1.0, phase: 0.0 },
+        disturbance: Disturbance::BoundCos { amplitude: 1.0, omega: 1.0, phase: 0.0 },
         timing: Timing::default(),
         initial_conditions: IcSpec::default(),
     })

@@ -31,8 +31,10 @@ mod validate;
 pub use build::paper_design;
 pub use builtin::{BUILTINS, DEFAULT_SCENARIO, SOAK_SCENARIO};
 
+use crate::disturbance::Disturbance;
 use crate::rule::PerturbationForm;
 use crate::{State, state_from};
+use serde::{Deserialize, Serialize};
 
 /// A mistake in a scenario: one line naming the field, the value and what is allowed.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
@@ -99,8 +101,10 @@ impl Example {
     }
 }
 
-/// The plant of a scenario.
-#[derive(Clone, Debug, PartialEq)]
+/// The plant of a scenario: the `[plant]` table as it is written (`model`
+/// names the variant; its `x0` is the scenario's).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "model", rename_all = "lowercase", deny_unknown_fields)]
 pub enum PlantSpec {
     /// Example 1 with gain `k` and bound constant `c̄`.
     Example1 {
@@ -132,10 +136,13 @@ pub enum PlantSpec {
     /// Linear plant `ẋ = A x + B u + w`, `u = K x`.
     Linear {
         /// `A`, `n × n`.
+        #[serde(rename = "A")]
         a: Vec<Vec<f64>>,
         /// `B`, `n × m`.
+        #[serde(rename = "B")]
         b: Vec<Vec<f64>>,
         /// `K`, `m × n`.
+        #[serde(rename = "K")]
         k: Vec<Vec<f64>>,
         /// `ĉ` of `γ3(|x|) = ĉ|x|`.
         disturbance_gain: f64,
@@ -153,6 +160,23 @@ impl PlantSpec {
             Example::Two => PlantSpec::Example2 { k: 1.0, c_bar: 0.05, h_a: 1.5, h_b: 0.5 },
             Example::Three => PlantSpec::Example3 { a: 1.0, b: 10.0, c_bar: 0.45 },
         }
+    }
+    /// One plant of each model, in listing order: the paper's examples with
+    /// the paper's values, and Tabuada's linear plant (whose matrices a file
+    /// must give: they have no default).
+    pub fn each() -> [PlantSpec; 4] {
+        let linear = PlantSpec::Linear {
+            a: vec![vec![0.0, 1.0], vec![-2.0, 3.0]],
+            b: vec![vec![0.0], vec![1.0]],
+            k: vec![vec![1.0, -4.0]],
+            disturbance_gain: 0.05,
+            disturbance_direction: vec![1.0, 1.0],
+        };
+        [Self::paper(Example::One), Self::paper(Example::Two), Self::paper(Example::Three), linear]
+    }
+    /// The plant of [`PlantSpec::each`] whose model is named `model`.
+    pub fn of(model: &str) -> Option<Self> {
+        Self::each().into_iter().find(|p| p.model() == model)
     }
     /// The paper's initial state for this plant (`None`: a linear plant must give one).
     pub fn default_x0(&self) -> Option<Vec<f64>> {
@@ -231,7 +255,7 @@ impl PaperKind {
 
 /// Parameters of the paper's rules (those that do not apply to the chosen
 /// example or rule are ignored and not written out).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PaperParams {
     /// `c ∈ (0, 1)`.
     pub c: f64,
@@ -335,90 +359,8 @@ impl RuleSpec {
     }
 }
 
-/// The disturbance of a scenario.
-#[derive(Clone, Debug, PartialEq)]
-pub enum DisturbanceSpec {
-    /// `w = 0`.
-    Zero,
-    /// `amplitude·γ3(|x|)·sin(ω t + φ)`.
-    BoundSin {
-        /// Fraction of the bound, in [0, 1].
-        amplitude: f64,
-        /// ω in rad/s.
-        omega: f64,
-        /// φ in rad.
-        phase: f64,
-    },
-    /// `amplitude·γ3(|x|)·cos(ω t + φ)`.
-    BoundCos {
-        /// Fraction of the bound, in [0, 1].
-        amplitude: f64,
-        /// ω in rad/s.
-        omega: f64,
-        /// φ in rad.
-        phase: f64,
-    },
-    /// Seeded bounded noise.
-    Noise {
-        /// Fraction of the bound, in [0, 1].
-        amplitude: f64,
-        /// Knot spacing in s.
-        correlation_time_s: f64,
-        /// Seed.
-        seed: u64,
-    },
-    /// `amplitude·sin(ω t + φ)`, not scaled by the state (outside the theory).
-    Sin {
-        /// Amplitude.
-        amplitude: f64,
-        /// ω in rad/s.
-        omega: f64,
-        /// φ in rad.
-        phase: f64,
-    },
-    /// Finite-energy half-sine pulse.
-    Pulse {
-        /// Peak value.
-        amplitude: f64,
-        /// Start in s.
-        start_s: f64,
-        /// Duration in s.
-        width_s: f64,
-    },
-}
-
-impl DisturbanceSpec {
-    /// Scenario name of the kind.
-    pub fn kind(&self) -> &'static str {
-        match self {
-            DisturbanceSpec::Zero => "zero",
-            DisturbanceSpec::BoundSin { .. } => "bound-sin",
-            DisturbanceSpec::BoundCos { .. } => "bound-cos",
-            DisturbanceSpec::Noise { .. } => "noise",
-            DisturbanceSpec::Sin { .. } => "sin",
-            DisturbanceSpec::Pulse { .. } => "pulse",
-        }
-    }
-
-    /// The default of each kind (`bound-*` at the full bound, ω = 1 rad/s).
-    pub fn default_of(kind: &str) -> Option<Self> {
-        Some(match kind {
-            "zero" => DisturbanceSpec::Zero,
-            "bound-sin" => DisturbanceSpec::BoundSin { amplitude: 1.0, omega: 1.0, phase: 0.0 },
-            "bound-cos" => DisturbanceSpec::BoundCos { amplitude: 1.0, omega: 1.0, phase: 0.0 },
-            "noise" => DisturbanceSpec::Noise { amplitude: 1.0, correlation_time_s: 0.05, seed: 1 },
-            "sin" => DisturbanceSpec::Sin { amplitude: 0.1, omega: 1.0, phase: 0.0 },
-            "pulse" => DisturbanceSpec::Pulse { amplitude: 0.5, start_s: 1.0, width_s: 2.0 },
-            _ => return None,
-        })
-    }
-
-    /// All kind names.
-    pub const KINDS: [&'static str; 6] = ["zero", "bound-sin", "bound-cos", "noise", "sin", "pulse"];
-}
-
 /// Timing of the tick grid (and of realtime runs).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Timing {
     /// Tick rate in Hz (`h = 1/rate_hz`).
     pub rate_hz: f64,
@@ -449,7 +391,7 @@ impl Timing {
 
 /// Initial conditions of a Monte Carlo sweep: uniform in the ball `|x0| ≤ radius`
 /// (an interval for Example 1, a disc for Examples 2–3, as in the paper).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct IcSpec {
     /// Number of initial conditions.
     pub count: usize,
@@ -479,7 +421,7 @@ pub struct Scenario {
     /// The triggering rule.
     pub rule: RuleSpec,
     /// The disturbance.
-    pub disturbance: DisturbanceSpec,
+    pub disturbance: Disturbance,
     /// The tick grid.
     pub timing: Timing,
     /// Monte Carlo initial conditions.

@@ -3,7 +3,8 @@
 //! number, an integer in a range, a vector, a matrix of rows) and a mistake in
 //! a type becomes one [`ScenarioError`] line naming the dotted field, the value
 //! as written and what is allowed. Ranges, defaults and which fields apply to
-//! which kind are the business of [`super::validate`].
+//! which kind are the business of [`super::validate`], which reads the values
+//! themselves into the scenario's types (so most fields here only declare a type).
 
 use super::ScenarioError;
 use serde::Deserialize;
@@ -14,6 +15,7 @@ use toml::{Table, Value};
 /// The whole file.
 #[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
+#[allow(dead_code, reason = "a field that only declares its type")]
 pub(crate) struct File {
     pub name: Option<Text>,
     pub description: Option<Text>,
@@ -35,6 +37,7 @@ pub(crate) const SECTIONS: [&str; 5] = ["plant", "rule", "disturbance", "timing"
 /// `[plant]`: the fields of every model (which apply depends on `model`).
 #[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields, expecting = "a table ([section])")]
+#[allow(dead_code, reason = "a field that only declares its type")]
 pub(crate) struct PlantFile {
     pub model: Option<Text>,
     pub x0: Option<Vector>,
@@ -57,6 +60,7 @@ pub(crate) struct PlantFile {
 /// `[rule]`: the fields of every rule kind (which apply depends on `kind` and the plant).
 #[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields, expecting = "a table ([section])")]
+#[allow(dead_code, reason = "a field that only declares its type")]
 pub(crate) struct RuleFile {
     pub kind: Option<Text>,
     pub period_s: Option<Num>,
@@ -76,6 +80,7 @@ pub(crate) struct RuleFile {
 /// `[disturbance]`: the fields of every disturbance kind.
 #[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields, expecting = "a table ([section])")]
+#[allow(dead_code, reason = "a field that only declares its type")]
 pub(crate) struct DisturbanceFile {
     pub kind: Option<Text>,
     pub amplitude: Option<Num>,
@@ -90,6 +95,7 @@ pub(crate) struct DisturbanceFile {
 /// `[timing]`.
 #[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields, expecting = "a table ([section])")]
+#[allow(dead_code, reason = "a field that only declares its type")]
 pub(crate) struct TimingFile {
     pub rate_hz: Option<Num>,
     pub substeps: Option<Int<1, { super::limits::MAX_SUBSTEPS }>>,
@@ -100,6 +106,7 @@ pub(crate) struct TimingFile {
 /// `[initial_conditions]`.
 #[derive(Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields, expecting = "a table ([section])")]
+#[allow(dead_code, reason = "a field that only declares its type")]
 pub(crate) struct IcFile {
     pub count: Option<Int<1, 1_000_000>>,
     pub radius: Option<Num>,
@@ -116,6 +123,7 @@ pub(crate) struct Num(pub f64);
 
 /// An integer in `[MIN, MAX]`.
 #[derive(Clone, Copy, Debug)]
+#[allow(dead_code, reason = "only declares a type")]
 pub(crate) struct Int<const MIN: i64, const MAX: i64>(pub i64);
 
 /// An array of finite numbers.

@@ -2,7 +2,8 @@
 //! files in `scenarios/`). Every field is written, with a comment saying what
 //! it is and what is allowed, so a user can start editing from it.
 
-use super::{DisturbanceSpec, Example, PaperKind, PlantSpec, RuleSpec, Scenario};
+use super::{Example, PaperKind, PlantSpec, RuleSpec, Scenario};
+use crate::disturbance::Disturbance;
 use std::fmt::Display;
 
 /// A float in the shortest form that reads back to the same value.
@@ -147,27 +148,27 @@ pub(crate) fn write(s: &Scenario) -> String {
         format!("{:?}", s.disturbance.kind()),
     );
     match &s.disturbance {
-        DisturbanceSpec::Zero => {}
-        DisturbanceSpec::BoundSin { amplitude, omega, phase }
-        | DisturbanceSpec::BoundCos { amplitude, omega, phase } => {
+        Disturbance::Zero => {}
+        Disturbance::BoundSin { amplitude, omega, phase }
+        | Disturbance::BoundCos { amplitude, omega, phase } => {
             let w = "w = amplitude·γ3(|x|)·sin|cos(omega·t + phase); amplitude in [0, 1] of the bound";
             d.set(w, "amplitude", num(*amplitude));
             d.set("rad/s, ≥ 0", "omega", num(*omega));
             d.set("rad", "phase", num(*phase));
         }
-        DisturbanceSpec::Noise { amplitude, correlation_time_s, seed } => {
+        Disturbance::Noise { amplitude, correlation_time_s, seed } => {
             d.set("seeded noise, |w| ≤ amplitude·γ3(|x|); amplitude in [0, 1]", "amplitude", num(*amplitude));
             let knots = "spacing of the random knots (linear in between), s";
             d.set(knots, "correlation_time_s", num(*correlation_time_s));
             d.set("", "seed", seed);
         }
-        DisturbanceSpec::Sin { amplitude, omega, phase } => {
+        Disturbance::Sin { amplitude, omega, phase } => {
             let w = "w = amplitude·sin(omega·t + phase), independent of x (outside the theory's bound)";
             d.set(w, "amplitude", num(*amplitude));
             d.set("", "omega", num(*omega));
             d.set("", "phase", num(*phase));
         }
-        DisturbanceSpec::Pulse { amplitude, start_s, width_s } => {
+        Disturbance::Pulse { amplitude, start_s, width_s } => {
             let w = "half-sine L2 pulse amplitude·sin(π(t − start)/width) on [start, start + width]";
             d.set(w, "amplitude", num(*amplitude));
             d.set("", "start_s", num(*start_s));

@@ -4,15 +4,15 @@
 //! allowed. [`check`] holds the cross-field constraints that command-line
 //! overrides must also meet.
 
-use super::schema::{self, DisturbanceFile, File, IcFile, Num, PlantFile, RuleFile, SECTIONS, TimingFile};
+use super::schema::{self, File, Num, PlantFile, RuleFile, SECTIONS};
 use super::schema::{fmt_num, show};
 use super::{
-    DisturbanceSpec, Example, IcSpec, PaperKind, PaperParams, PlantSpec, RuleSpec, Scenario, ScenarioError,
-    Timing, builtin, limits,
+    Example, IcSpec, PaperKind, PlantSpec, RuleSpec, Scenario, ScenarioError, Timing, builtin, limits,
 };
+use crate::disturbance::Disturbance;
 use crate::plant::SectorNonlinearity;
-use crate::rule::PerturbationForm;
 use crate::{MAX_INPUT, MAX_STATE};
+use serde::{Serialize, de::DeserializeOwned};
 use toml::{Table, Value};
 
 type Result<T> = std::result::Result<T, ScenarioError>;
@@ -21,15 +21,25 @@ type Result<T> = std::result::Result<T, ScenarioError>;
 const TOP: [&str; 7] =
     ["name", "description", "plant", "rule", "disturbance", "timing", "initial_conditions"];
 
-/// The fields of plant `model`, or `None` for a model that does not exist.
-fn plant_fields(model: &str) -> Option<&'static [&'static str]> {
-    Some(match model {
-        "example1" => &["model", "x0", "k", "c_bar"],
-        "example2" => &["model", "x0", "k", "c_bar", "h_a", "h_b"],
-        "example3" => &["model", "x0", "a", "b", "c_bar"],
-        "linear" => &["model", "x0", "A", "B", "K", "disturbance_gain", "disturbance_direction"],
-        _ => return None,
-    })
+/// The fields `value` is written with: those of its type, or of its kind.
+fn fields_of(value: &impl Serialize) -> Vec<String> {
+    Table::try_from(value).map(|t| t.keys().cloned().collect()).unwrap_or_default()
+}
+
+/// `default` with the fields the file's `section` sets (but `skip`) replaced:
+/// read once the schema has typed them and [`only_known`] admitted them.
+fn filled<T: Serialize + DeserializeOwned>(
+    root: &Table,
+    section: &str,
+    default: &T,
+    skip: &str,
+) -> Result<T> {
+    let error = |e: &dyn std::fmt::Display| ScenarioError::new(section, "(its fields)", e.to_string());
+    let mut table = Table::try_from(default).map_err(|e| error(&e))?;
+    if let Some(given) = root.get(section).and_then(Value::as_table) {
+        table.extend(given.iter().filter(|(k, _)| k.as_str() != skip).map(|(k, v)| (k.clone(), v.clone())));
+    }
+    table.try_into().map_err(|e: toml::de::Error| error(&e))
 }
 
 /// The fields of rule `kind` on `example` (`None`: a linear plant), or `None`
@@ -59,29 +69,13 @@ fn rule_fields(kind: &str, example: Option<Example>) -> Option<Vec<&'static str>
     Some(f)
 }
 
-/// The fields of disturbance `kind`.
-fn disturbance_fields(kind: &str) -> Option<&'static [&'static str]> {
-    Some(match kind {
-        "zero" => &["kind"],
-        "bound-sin" | "bound-cos" | "sin" => &["kind", "amplitude", "omega", "phase"],
-        "noise" => &["kind", "amplitude", "correlation_time_s", "seed"],
-        "pulse" => &["kind", "amplitude", "start_s", "width_s"],
-        _ => return None,
-    })
-}
-
 /// A string field as written, if it is one.
 fn raw_str<'a>(root: &'a Table, section: &str, key: &str) -> Option<&'a str> {
     root.get(section)?.as_table()?.get(key)?.as_str()
 }
 
 fn example_of(model: &str) -> Option<Example> {
-    Some(match model {
-        "example1" => Example::One,
-        "example2" => Example::Two,
-        "example3" => Example::Three,
-        _ => return None,
-    })
+    PlantSpec::of(model)?.example()
 }
 
 /// The default rule kind for plant `model`.
@@ -91,22 +85,26 @@ fn default_rule_kind(model: &str) -> &'static str {
 
 /// The known fields of `section` as the file sets its kinds, with the context
 /// that names those kinds in an unknown-field message (`None`: a kind is itself wrong).
-fn known(root: &Table, section: &str) -> Option<(Vec<&'static str>, String)> {
+fn known(root: &Table, section: &str) -> Option<(Vec<String>, String)> {
     let model = raw_str(root, "plant", "model").unwrap_or("example1");
+    let names = |f: &[&str]| f.iter().map(|s| s.to_string()).collect::<Vec<_>>();
     Some(match section {
-        "" => (TOP.to_vec(), " at the top level".to_string()),
-        "plant" => (plant_fields(model)?.to_vec(), format!(" for plant model {model:?}")),
+        "" => (names(&TOP), " at the top level".to_string()),
+        "plant" => {
+            let fields = fields_of(&PlantSpec::of(model)?);
+            (names(&["x0"]).into_iter().chain(fields).collect(), format!(" for plant model {model:?}"))
+        }
         "rule" => {
             let kind = raw_str(root, "rule", "kind").unwrap_or(default_rule_kind(model));
-            plant_fields(model)?;
-            (rule_fields(kind, example_of(model))?, format!(" for rule kind {kind:?} on {model}"))
+            PlantSpec::of(model)?;
+            (names(&rule_fields(kind, example_of(model))?), format!(" for rule kind {kind:?} on {model}"))
         }
         "disturbance" => {
             let kind = raw_str(root, "disturbance", "kind").unwrap_or("bound-cos");
-            (disturbance_fields(kind)?.to_vec(), format!(" for disturbance kind {kind:?}"))
+            (fields_of(&Disturbance::default_of(kind)?), format!(" for disturbance kind {kind:?}"))
         }
-        "timing" => (vec!["rate_hz", "substeps", "duration_s", "realtime_factor"], String::new()),
-        "initial_conditions" => (vec!["count", "radius", "seed"], String::new()),
+        "timing" => (fields_of(&Timing::default()), String::new()),
+        "initial_conditions" => (fields_of(&IcSpec::default()), String::new()),
         _ => return None,
     })
 }
@@ -116,7 +114,7 @@ fn only_known(root: &Table, section: &str) -> Result<()> {
     let table = if section.is_empty() { Some(root) } else { root.get(section).and_then(Value::as_table) };
     let (Some(table), Some((mut fields, context))) = (table, known(root, section)) else { return Ok(()) };
     for (key, value) in table {
-        if !fields.contains(&key.as_str()) {
+        if !fields.contains(key) {
             fields.sort_unstable();
             let field = if section.is_empty() { key.clone() } else { format!("{section}.{key}") };
             return fail(
@@ -141,9 +139,7 @@ pub(crate) fn scenario(root: &Table, fallback_name: &str) -> Result<Scenario> {
         // A field that is not one of its section's kind reads as unknown, whatever its type.
         let section = match e.keys.as_slice() {
             [_] => Some(""),
-            [s, k, ..] => {
-                known(root, s).filter(|(f, _)| e.unknown || !f.contains(&k.as_str())).map(|_| s.as_str())
-            }
+            [s, k, ..] => known(root, s).filter(|(f, _)| e.unknown || !f.contains(k)).map(|_| s.as_str()),
             _ => None,
         };
         match section.map(|s| only_known(root, s)) {
@@ -152,12 +148,21 @@ pub(crate) fn scenario(root: &Table, fallback_name: &str) -> Result<Scenario> {
         }
     })?;
     only_known(root, "")?;
-    let File { name, description, plant, rule, disturbance, timing, initial_conditions } = file;
+    let File { name, description, plant, rule, disturbance, .. } = file;
     let (plant, x0) = plant_spec(root, plant)?;
     let rule = rule_spec(root, rule, &plant)?;
-    let disturbance = disturbance_spec(root, disturbance)?;
-    let timing = timing_spec(timing);
-    let initial_conditions = ic_spec(root, initial_conditions)?;
+    let kind = disturbance.kind.map_or_else(|| "bound-cos".to_string(), |t| t.0);
+    let Some(default) = Disturbance::default_of(&kind) else {
+        let kinds: Vec<String> = Disturbance::KINDS.iter().map(|k| format!("{k:?}")).collect();
+        return Err(kind_error("disturbance.kind", &kind, &format!("one of {}", kinds.join(", "))));
+    };
+    only_known(root, "disturbance")?;
+    in_range(root, "disturbance", &kind)?;
+    let disturbance = filled(root, "disturbance", &default, "kind")?;
+    // Timing's ranges are checked in `check`, as flags can change them.
+    let timing = filled(root, "timing", &Timing::default(), "")?;
+    in_range(root, "initial_conditions", "")?;
+    let initial_conditions = filled(root, "initial_conditions", &IcSpec::default(), "")?;
     let scenario = Scenario {
         name: name.map_or_else(|| fallback_name.to_string(), |t| t.0),
         description: description.map(|t| t.0).unwrap_or_default(),
@@ -231,30 +236,24 @@ fn kind_error(field: &str, kind: &str, allowed: &str) -> ScenarioError {
 
 fn plant_spec(root: &Table, mut p: PlantFile) -> Result<(PlantSpec, Vec<f64>)> {
     let model = p.model.take().map_or_else(|| "example1".to_string(), |t| t.0);
-    if plant_fields(&model).is_none() {
-        let allowed = "one of \"example1\", \"example2\", \"example3\", \"linear\"";
-        return Err(kind_error("plant.model", &model, allowed));
-    }
+    let Some(default) = PlantSpec::of(&model) else {
+        let models: Vec<String> = PlantSpec::each().iter().map(|p| format!("{:?}", p.model())).collect();
+        return Err(kind_error("plant.model", &model, &format!("one of {}", models.join(", "))));
+    };
     only_known(root, "plant")?;
     in_range(root, "plant", &model)?;
-    let plant = match example_of(&model).map(PlantSpec::paper) {
-        Some(PlantSpec::Example1 { k, c_bar }) => {
-            PlantSpec::Example1 { k: or(p.k, k), c_bar: or(p.c_bar, c_bar) }
-        }
-        Some(PlantSpec::Example2 { k, c_bar, h_a, h_b }) => {
-            let (h_a, h_b) = (or(p.h_a, h_a), or(p.h_b, h_b));
-            let h = SectorNonlinearity { a: h_a, b: h_b };
-            if h.c1() < 1.0 - 1e-12 || h.c2() > 2.0 + 1e-12 {
-                let sector = "h(r) = h_a·r + h_b·sin r in the paper's sector [1, 2], i.e. 1 ≤ h_a − |h_b| and h_a + |h_b| ≤ 2";
-                return fail("plant.h_b", fmt_num(h_b), format!("{sector} (h_a = {})", fmt_num(h_a)));
-            }
-            PlantSpec::Example2 { k: or(p.k, k), c_bar: or(p.c_bar, c_bar), h_a, h_b }
-        }
-        Some(PlantSpec::Example3 { a, b, c_bar }) => {
-            PlantSpec::Example3 { a: or(p.a, a), b: or(p.b, b), c_bar: or(p.c_bar, c_bar) }
-        }
-        _ => linear(&mut p)?,
+    let plant = match default {
+        PlantSpec::Linear { .. } => linear(&mut p)?,
+        paper => filled(root, "plant", &paper, "x0")?,
     };
+    if let PlantSpec::Example2 { h_a, h_b, .. } = plant
+        && let h = (SectorNonlinearity { a: h_a, b: h_b })
+        && (h.c1() < 1.0 - 1e-12 || h.c2() > 2.0 + 1e-12)
+    {
+        let sector =
+            "h(r) = h_a·r + h_b·sin r in the paper's sector [1, 2], i.e. 1 ≤ h_a − |h_b| and h_a + |h_b| ≤ 2";
+        return fail("plant.h_b", fmt_num(h_b), format!("{sector} (h_a = {})", fmt_num(h_a)));
+    }
     let n = plant.n();
     let x0 = match p.x0 {
         Some(schema::Vector(v)) if v.len() != n => {
@@ -331,82 +330,13 @@ fn rule_spec(root: &Table, r: RuleFile, plant: &PlantSpec) -> Result<RuleSpec> {
         "periodic" => RuleSpec::Periodic { period_s: or(r.period_s, builtin::default_period(plant)) },
         "relative" => RuleSpec::Relative { sigma: or(r.sigma, builtin::default_sigma(plant)) },
         paper => {
+            if let Some(form) = r.form.filter(|f| !["additive", "lyapunov"].contains(&f.0.as_str())) {
+                return Err(kind_error("rule.form", &form.0, "\"additive\" or \"lyapunov\""));
+            }
             let kind = PaperKind::ALL.into_iter().find(|k| k.name() == paper).expect("a kind of rule_fields");
-            let d = plant.paper_params().expect("rule_fields admits paper rules on examples only");
-            let form = match r.form.as_ref().map(|t| t.0.as_str()) {
-                None => d.form,
-                Some("additive") => PerturbationForm::Additive,
-                Some("lyapunov") => PerturbationForm::Lyapunov,
-                Some(other) => return Err(kind_error("rule.form", other, "\"additive\" or \"lyapunov\"")),
-            };
-            let params = PaperParams {
-                c: or(r.c, d.c),
-                lambda: or(r.lambda, d.lambda),
-                form,
-                l_f: or(r.l_f, d.l_f),
-                l_k: or(r.l_k, d.l_k),
-                kappa: or(r.kappa, d.kappa),
-                zeta: or(r.zeta, d.zeta),
-                kappa_hat: or(r.kappa_hat, d.kappa_hat),
-                theta: or(r.theta, d.theta),
-                delta_s: or(r.delta_s, d.delta_s),
-            };
-            RuleSpec::Paper { kind, params }
+            let defaults = plant.paper_params().expect("rule_fields admits paper rules on examples only");
+            RuleSpec::Paper { kind, params: filled(root, "rule", &defaults, "kind")? }
         }
-    })
-}
-
-fn disturbance_spec(root: &Table, d: DisturbanceFile) -> Result<DisturbanceSpec> {
-    let kind = d.kind.map_or_else(|| "bound-cos".to_string(), |t| t.0);
-    let Some(default) = DisturbanceSpec::default_of(&kind) else {
-        let allowed = "one of \"zero\", \"bound-sin\", \"bound-cos\", \"noise\", \"sin\", \"pulse\"";
-        return Err(kind_error("disturbance.kind", &kind, allowed));
-    };
-    only_known(root, "disturbance")?;
-    in_range(root, "disturbance", &kind)?;
-    let (amplitude, omega, phase) = (|a| or(d.amplitude, a), |w| or(d.omega, w), |p| or(d.phase, p));
-    Ok(match default {
-        DisturbanceSpec::Zero => DisturbanceSpec::Zero,
-        DisturbanceSpec::BoundSin { amplitude: a, omega: w, phase: p } => {
-            DisturbanceSpec::BoundSin { amplitude: amplitude(a), omega: omega(w), phase: phase(p) }
-        }
-        DisturbanceSpec::BoundCos { amplitude: a, omega: w, phase: p } => {
-            DisturbanceSpec::BoundCos { amplitude: amplitude(a), omega: omega(w), phase: phase(p) }
-        }
-        DisturbanceSpec::Noise { amplitude: a, correlation_time_s: t, seed } => DisturbanceSpec::Noise {
-            amplitude: amplitude(a),
-            correlation_time_s: or(d.correlation_time_s, t),
-            seed: d.seed.map_or(seed, |s| s.0 as u64),
-        },
-        DisturbanceSpec::Sin { amplitude: a, omega: w, phase: p } => {
-            DisturbanceSpec::Sin { amplitude: amplitude(a), omega: omega(w), phase: phase(p) }
-        }
-        DisturbanceSpec::Pulse { amplitude: a, start_s, width_s } => DisturbanceSpec::Pulse {
-            amplitude: amplitude(a),
-            start_s: or(d.start_s, start_s),
-            width_s: or(d.width_s, width_s),
-        },
-    })
-}
-
-/// The tick grid (its ranges are checked in `check`, as flags can change it).
-fn timing_spec(t: TimingFile) -> Timing {
-    let d = Timing::default();
-    Timing {
-        rate_hz: or(t.rate_hz, d.rate_hz),
-        substeps: t.substeps.map_or(d.substeps, |s| s.0 as u32),
-        duration_s: or(t.duration_s, d.duration_s),
-        realtime_factor: or(t.realtime_factor, d.realtime_factor),
-    }
-}
-
-fn ic_spec(root: &Table, ic: IcFile) -> Result<IcSpec> {
-    in_range(root, "initial_conditions", "")?;
-    let d = IcSpec::default();
-    Ok(IcSpec {
-        count: ic.count.map_or(d.count, |c| c.0 as usize),
-        radius: or(ic.radius, d.radius),
-        seed: ic.seed.map_or(d.seed, |s| s.0 as u64),
     })
 }
 
