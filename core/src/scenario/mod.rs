@@ -31,6 +31,8 @@ mod validate;
 pub use build::paper_design;
 pub use builtin::{BUILTINS, DEFAULT_SCENARIO, SOAK_SCENARIO};
 
+use builtin::Preset;
+
 use crate::disturbance::Disturbance;
 use crate::rule::PerturbationForm;
 use crate::{State, state_from};
@@ -152,43 +154,14 @@ pub enum PlantSpec {
 }
 
 impl PlantSpec {
-    /// The plant of paper example `example` with the paper's values: the
-    /// default of every omitted plant field.
-    pub fn paper(example: Example) -> Self {
-        match example {
-            Example::One => PlantSpec::Example1 { k: 1.0, c_bar: 0.45 },
-            Example::Two => PlantSpec::Example2 { k: 1.0, c_bar: 0.05, h_a: 1.5, h_b: 0.5 },
-            Example::Three => PlantSpec::Example3 { a: 1.0, b: 10.0, c_bar: 0.45 },
-        }
-    }
-    /// One plant of each model, in listing order: the paper's examples with
-    /// the paper's values, and Tabuada's linear plant (whose matrices a file
-    /// must give: they have no default).
-    pub fn each() -> [PlantSpec; 4] {
-        let linear = PlantSpec::Linear {
-            a: vec![vec![0.0, 1.0], vec![-2.0, 3.0]],
-            b: vec![vec![0.0], vec![1.0]],
-            k: vec![vec![1.0, -4.0]],
-            disturbance_gain: 0.05,
-            disturbance_direction: vec![1.0, 1.0],
-        };
-        [Self::paper(Example::One), Self::paper(Example::Two), Self::paper(Example::Three), linear]
-    }
-    /// The plant of [`PlantSpec::each`] whose model is named `model`.
-    pub fn of(model: &str) -> Option<Self> {
-        Self::each().into_iter().find(|p| p.model() == model)
-    }
     /// The paper's initial state for this plant (`None`: a linear plant must give one).
     pub fn default_x0(&self) -> Option<Vec<f64>> {
-        match self.example()? {
-            Example::One => Some(vec![1.0]),
-            Example::Two | Example::Three => Some(vec![0.87, 0.5]),
-        }
+        self.example().map(|_| Preset::of(self).x0)
     }
     /// The defaults of the paper's rules on this plant: [`PaperParams::paper`]
     /// with `L_k` the gain `k` for Example 2 (`None`: not an example plant).
     pub fn paper_params(&self) -> Option<PaperParams> {
-        let mut p = PaperParams::paper(self.example()?);
+        let mut p = Preset::of(self).params?;
         if let PlantSpec::Example2 { k, .. } = self {
             p.l_k = *k;
         }
@@ -282,47 +255,8 @@ pub struct PaperParams {
 impl PaperParams {
     /// The paper's values for `example` (Section 5).
     pub fn paper(example: Example) -> Self {
-        match example {
-            // k = 1, ε = 1, c = 0.5, c̄ = 0.45, λ = 0.5, κ = 15, ζ = 1.6, κ̂ = 1.5, θ = 1, Δ = 1.1
-            Example::One => PaperParams {
-                c: 0.5,
-                lambda: 0.5,
-                l_f: 1.0,
-                l_k: 1.0,
-                form: PerturbationForm::Additive,
-                kappa: 15.0,
-                zeta: 1.6,
-                kappa_hat: 1.5,
-                theta: 1.0,
-                delta_s: 1.1,
-            },
-            // ε = 1, λ = 1e-3, c = 0.7, c̄ = 0.05, κ = κ̂ = 50, ζ = θ = 1, Δ = 4
-            Example::Two => PaperParams {
-                c: 0.7,
-                lambda: 1e-3,
-                l_f: 1.0,
-                l_k: 1.0,
-                form: PerturbationForm::Additive,
-                kappa: 50.0,
-                zeta: 1.0,
-                kappa_hat: 50.0,
-                theta: 1.0,
-                delta_s: 4.0,
-            },
-            // a = 1, b = 10, c = 0.5, c̄ = 0.45, κ = 10, κ̂ = 10, ζ = 1, θ = 5, Δ = 1, λ = 1
-            Example::Three => PaperParams {
-                c: 0.5,
-                lambda: 1.0,
-                l_f: 1.0,
-                l_k: std::f64::consts::SQRT_2,
-                form: PerturbationForm::Additive,
-                kappa: 10.0,
-                zeta: 1.0,
-                kappa_hat: 10.0,
-                theta: 5.0,
-                delta_s: 1.0,
-            },
-        }
+        let preset = Preset::all().into_iter().find(|p| p.plant.example() == Some(example));
+        preset.and_then(|p| p.params).expect("every example has the paper's parameters")
     }
 }
 

@@ -4,11 +4,10 @@
 //! allowed. [`check`] holds the cross-field constraints that command-line
 //! overrides must also meet.
 
+use super::builtin::Preset;
 use super::schema::{self, File, Num, PlantFile, RuleFile, SECTIONS};
 use super::schema::{fmt_num, show};
-use super::{
-    Example, IcSpec, PaperKind, PlantSpec, RuleSpec, Scenario, ScenarioError, Timing, builtin, limits,
-};
+use super::{Example, IcSpec, PaperKind, PlantSpec, RuleSpec, Scenario, ScenarioError, Timing, limits};
 use crate::disturbance::Disturbance;
 use crate::plant::SectorNonlinearity;
 use crate::{MAX_INPUT, MAX_STATE};
@@ -75,7 +74,7 @@ fn raw_str<'a>(root: &'a Table, section: &str, key: &str) -> Option<&'a str> {
 }
 
 fn example_of(model: &str) -> Option<Example> {
-    PlantSpec::of(model)?.example()
+    Preset::named(model)?.plant.example()
 }
 
 /// The default rule kind for plant `model`.
@@ -91,12 +90,12 @@ fn known(root: &Table, section: &str) -> Option<(Vec<String>, String)> {
     Some(match section {
         "" => (names(&TOP), " at the top level".to_string()),
         "plant" => {
-            let fields = fields_of(&PlantSpec::of(model)?);
+            let fields = fields_of(&Preset::named(model)?.plant);
             (names(&["x0"]).into_iter().chain(fields).collect(), format!(" for plant model {model:?}"))
         }
         "rule" => {
             let kind = raw_str(root, "rule", "kind").unwrap_or(default_rule_kind(model));
-            PlantSpec::of(model)?;
+            Preset::named(model)?;
             (names(&rule_fields(kind, example_of(model))?), format!(" for rule kind {kind:?} on {model}"))
         }
         "disturbance" => {
@@ -236,8 +235,8 @@ fn kind_error(field: &str, kind: &str, allowed: &str) -> ScenarioError {
 
 fn plant_spec(root: &Table, mut p: PlantFile) -> Result<(PlantSpec, Vec<f64>)> {
     let model = p.model.take().map_or_else(|| "example1".to_string(), |t| t.0);
-    let Some(default) = PlantSpec::of(&model) else {
-        let models: Vec<String> = PlantSpec::each().iter().map(|p| format!("{:?}", p.model())).collect();
+    let Some(Preset { plant: default, .. }) = Preset::named(&model) else {
+        let models: Vec<String> = Preset::all().iter().map(|p| format!("{:?}", p.plant.model())).collect();
         return Err(kind_error("plant.model", &model, &format!("one of {}", models.join(", "))));
     };
     only_known(root, "plant")?;
@@ -327,8 +326,8 @@ fn rule_spec(root: &Table, r: RuleFile, plant: &PlantSpec) -> Result<RuleSpec> {
     only_known(root, "rule")?;
     // The ranges of the rule's numbers are checked in `check`.
     Ok(match kind.as_str() {
-        "periodic" => RuleSpec::Periodic { period_s: or(r.period_s, builtin::default_period(plant)) },
-        "relative" => RuleSpec::Relative { sigma: or(r.sigma, builtin::default_sigma(plant)) },
+        "periodic" => RuleSpec::Periodic { period_s: or(r.period_s, Preset::of(plant).period_s) },
+        "relative" => RuleSpec::Relative { sigma: or(r.sigma, Preset::of(plant).sigma) },
         paper => {
             if let Some(form) = r.form.filter(|f| !["additive", "lyapunov"].contains(&f.0.as_str())) {
                 return Err(kind_error("rule.form", &form.0, "\"additive\" or \"lyapunov\""));
