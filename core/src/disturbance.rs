@@ -204,6 +204,20 @@ mod tests {
     }
 
     #[test]
+    fn noise_spreads_over_the_plants_disturbance_components() {
+        let s = crate::scenario::Scenario::builtin("linear-relative").unwrap();
+        let p = s.loop_model().plant;
+        let x = state_from(&[1.0, -0.5]);
+        let d = Disturbance::Noise { amplitude: 1.0, correlation_time_s: 0.1, seed: 3 };
+        for i in 0..200 {
+            let w = d.eval(&p, i as f64 * 0.037, &x);
+            assert!(w[0] != 0.0 && w[1] != 0.0, "both of q = 2 components: {w:?}");
+            assert!(w.iter().skip(2).all(|v| *v == 0.0), "padding stays zero: {w:?}");
+            assert!(w.norm() <= p.disturbance_bound(&x) * (1.0 + 1e-12));
+        }
+    }
+
+    #[test]
     fn pulse_has_the_stated_energy() {
         let p = Example1::default();
         let x = State::zeros();

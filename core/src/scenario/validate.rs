@@ -152,8 +152,7 @@ pub(crate) fn scenario(root: &Table, fallback_name: &str) -> Result<Scenario> {
     let rule = rule_spec(root, rule, &plant)?;
     let kind = disturbance.kind.map_or_else(|| "bound-cos".to_string(), |t| t.0);
     let Some(default) = Disturbance::default_of(&kind) else {
-        let kinds: Vec<String> = Disturbance::KINDS.iter().map(|k| format!("{k:?}")).collect();
-        return Err(kind_error("disturbance.kind", &kind, &format!("one of {}", kinds.join(", "))));
+        return Err(kind_error("disturbance.kind", &kind, &one_of(Disturbance::KINDS)));
     };
     only_known(root, "disturbance")?;
     in_range(root, "disturbance", &kind)?;
@@ -229,6 +228,12 @@ fn fail<T>(field: impl Into<String>, value: impl Into<String>, allowed: impl Int
     Err(ScenarioError::new(field, value, allowed))
 }
 
+/// `one of "a", "b"`.
+fn one_of<'a>(names: impl IntoIterator<Item = &'a str>) -> String {
+    let quoted: Vec<String> = names.into_iter().map(|n| format!("{n:?}")).collect();
+    format!("one of {}", quoted.join(", "))
+}
+
 fn kind_error(field: &str, kind: &str, allowed: &str) -> ScenarioError {
     ScenarioError::new(field, format!("{kind:?}"), allowed)
 }
@@ -236,8 +241,7 @@ fn kind_error(field: &str, kind: &str, allowed: &str) -> ScenarioError {
 fn plant_spec(root: &Table, mut p: PlantFile) -> Result<(PlantSpec, Vec<f64>)> {
     let model = p.model.take().map_or_else(|| "example1".to_string(), |t| t.0);
     let Some(Preset { plant: default, .. }) = Preset::named(&model) else {
-        let models: Vec<String> = Preset::all().iter().map(|p| format!("{:?}", p.plant.model())).collect();
-        return Err(kind_error("plant.model", &model, &format!("one of {}", models.join(", "))));
+        return Err(kind_error("plant.model", &model, &one_of(Preset::all().map(|p| p.plant.model()))));
     };
     only_known(root, "plant")?;
     in_range(root, "plant", &model)?;
@@ -316,8 +320,8 @@ fn linear(p: &mut PlantFile) -> Result<PlantSpec> {
 fn rule_spec(root: &Table, r: RuleFile, plant: &PlantSpec) -> Result<RuleSpec> {
     let kind = r.kind.map_or_else(|| default_rule_kind(plant.model()).to_string(), |t| t.0);
     if rule_fields(&kind, Some(Example::One)).is_none() {
-        let allowed = "one of \"periodic\", \"relative\", \"static\", \"continuous\", \"discrete\"";
-        return Err(kind_error("rule.kind", &kind, allowed));
+        let kinds = ["periodic", "relative"].into_iter().chain(PaperKind::ALL.map(PaperKind::name));
+        return Err(kind_error("rule.kind", &kind, &one_of(kinds)));
     }
     if rule_fields(&kind, plant.example()).is_none() {
         let allowed = "\"periodic\" or \"relative\" for a linear plant (the paper's rules are instantiated for examples 1–3)";
