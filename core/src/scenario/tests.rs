@@ -141,3 +141,16 @@ fn paper_parameters_can_be_overridden() {
     assert_eq!(params.kappa_hat, 10.0);
     assert_eq!(params.delta_s, 1.0);
 }
+
+#[test]
+fn a_changed_scenario_is_checked_by_the_same_ranges_as_a_file() {
+    let mut s = Scenario::builtin("example1-discrete").unwrap();
+    let RuleSpec::Paper { params, .. } = &mut s.rule else { panic!() };
+    params.theta = 0.0;
+    assert_eq!(s.validate().unwrap_err().to_string(), "rule.theta = 0.0: expected θ > 0");
+    let RuleSpec::Paper { params, .. } = &mut s.rule else { panic!() };
+    (params.theta, params.l_f) = (1.0, -1.0);
+    assert_eq!(s.validate().unwrap_err().to_string(), "rule.l_f = -1.0: expected L_f > 0");
+    s.rule = RuleSpec::Periodic { period_s: f64::NAN };
+    assert_eq!(s.validate().unwrap_err().to_string(), "rule.period_s = NaN: expected a period > 0 s");
+}

@@ -182,7 +182,8 @@ struct Range {
 }
 
 /// The range of number `key` in `section` of kind `kind`: a test and what it allows.
-/// Rule and timing numbers are checked on the whole scenario by [`check`].
+/// Rule numbers are checked on the whole scenario by [`check`] (`rule.c`'s range
+/// depends on the plant), and so are timing numbers, as flags can change them.
 fn range(section: &str, kind: &str, key: &str) -> Option<Range> {
     let r = |ok: fn(f64) -> bool, allowed| Some(Range { ok, allowed });
     match (section, kind, key) {
@@ -200,8 +201,26 @@ fn range(section: &str, kind: &str, key: &str) -> Option<Range> {
         ("disturbance", _, "correlation_time_s") => r(|v| v >= 1e-6, "a knot spacing ≥ 1e-6 s"),
         ("disturbance", _, "start_s") => r(|v| v >= 0.0, "a start time ≥ 0 s"),
         ("disturbance", _, "width_s") => r(|v| v > 0.0, "a width > 0 s"),
+        ("rule", _, "period_s") => r(|v| v > 0.0, "a period > 0 s"),
+        ("rule", _, "sigma") => r(|v| v > 0.0, "σ > 0"),
+        ("rule", _, "lambda") => r(|v| v > 0.0, "λ > 0"),
+        ("rule", _, "l_f") => r(|v| v > 0.0, "L_f > 0"),
+        ("rule", _, "l_k") => r(|v| v > 0.0, "L_k > 0"),
+        ("rule", _, "kappa") => r(|v| v >= 0.0, "κ ≥ 0"),
+        ("rule", _, "zeta") => r(|v| v > 0.0, "ζ > 0 (1/s)"),
+        ("rule", _, "kappa_hat") => r(|v| v >= 0.0, "κ̂ ≥ 0"),
+        ("rule", _, "theta") => r(|v| v > 0.0, "θ > 0"),
+        ("rule", _, "delta_s") => r(|v| v > 0.0, "Δ > 0 s"),
         ("initial_conditions", _, "radius") => r(|v| v > 0.0, "a radius ε > 0"),
         _ => None,
+    }
+}
+
+/// Checks `section.key = x` against its [`range`], if it has one.
+fn within(section: &str, kind: &str, key: &str, x: f64) -> Result<()> {
+    match range(section, kind, key) {
+        Some(Range { ok, allowed }) if !ok(x) => fail(format!("{section}.{key}"), fmt_num(x), allowed),
+        _ => Ok(()),
     }
 }
 
@@ -209,11 +228,8 @@ fn range(section: &str, kind: &str, key: &str) -> Option<Range> {
 fn in_range(root: &Table, section: &str, kind: &str) -> Result<()> {
     let Some(table) = root.get(section).and_then(Value::as_table) else { return Ok(()) };
     for (key, value) in table {
-        let x = value.as_float().or(value.as_integer().map(|i| i as f64));
-        if let (Some(x), Some(Range { ok, allowed })) = (x, range(section, kind, key))
-            && !ok(x)
-        {
-            return Err(ScenarioError::new(format!("{section}.{key}"), fmt_num(x), allowed));
+        if let Some(x) = value.as_float().or(value.as_integer().map(|i| i as f64)) {
+            within(section, kind, key, x)?;
         }
     }
     Ok(())
@@ -395,14 +411,9 @@ pub(crate) fn check(s: &Scenario) -> Result<()> {
 }
 
 fn check_rule(plant: &PlantSpec, rule: &RuleSpec) -> Result<()> {
-    let above = |field: &str, v: f64, ok: bool, allowed: &str| {
-        if ok { Ok(()) } else { fail(field, fmt_num(v), allowed) }
-    };
     let (kind, p) = match rule {
-        RuleSpec::Periodic { period_s } => {
-            return above("rule.period_s", *period_s, *period_s > 0.0, "a period > 0 s");
-        }
-        RuleSpec::Relative { sigma } => return above("rule.sigma", *sigma, *sigma > 0.0, "σ > 0"),
+        RuleSpec::Periodic { period_s } => return within("rule", "", "period_s", *period_s),
+        RuleSpec::Relative { sigma } => return within("rule", "", "sigma", *sigma),
         RuleSpec::Paper { kind, params } => (kind, params),
     };
     let (hi, why) = match plant {
@@ -419,22 +430,18 @@ fn check_rule(plant: &PlantSpec, rule: &RuleSpec) -> Result<()> {
             );
         }
     };
-    above("rule.c", p.c, p.c > 0.0 && p.c < hi, &format!("c in (0, {}){why}", fmt_num_short(hi)))?;
-    above("rule.lambda", p.lambda, p.lambda > 0.0, "λ > 0")?;
-    above("rule.l_f", p.l_f, p.l_f > 0.0, "L_f > 0")?;
-    above("rule.l_k", p.l_k, p.l_k > 0.0, "L_k > 0")?;
-    match kind {
-        PaperKind::Static => Ok(()),
-        PaperKind::Continuous => {
-            above("rule.kappa", p.kappa, p.kappa >= 0.0, "κ ≥ 0")?;
-            above("rule.zeta", p.zeta, p.zeta > 0.0, "ζ > 0 (1/s)")
-        }
-        PaperKind::Discrete => {
-            above("rule.kappa_hat", p.kappa_hat, p.kappa_hat >= 0.0, "κ̂ ≥ 0")?;
-            above("rule.theta", p.theta, p.theta > 0.0, "θ > 0")?;
-            above("rule.delta_s", p.delta_s, p.delta_s > 0.0, "Δ > 0 s")
+    if !(p.c > 0.0 && p.c < hi) {
+        return fail("rule.c", fmt_num(p.c), format!("c in (0, {}){why}", fmt_num_short(hi)));
+    }
+    // The fields of the kind on the example that has them all: every parameter
+    // is checked, whichever plant uses it, in the order a file lists them.
+    let values = Table::try_from(p).map_err(|e| ScenarioError::new("rule", "(its fields)", e.to_string()))?;
+    for key in rule_fields(kind.name(), Some(Example::Two)).unwrap_or_default() {
+        if let Some(x) = values.get(key).and_then(Value::as_float) {
+            within("rule", "", key, x)?;
         }
     }
+    Ok(())
 }
 
 fn fmt_num_short(x: f64) -> String {
