@@ -31,8 +31,12 @@ mod validate;
 pub use build::paper_design;
 pub use builtin::{BUILTINS, DEFAULT_SCENARIO, SOAK_SCENARIO};
 
+use builtin::Preset;
+
+use crate::disturbance::Disturbance;
 use crate::rule::PerturbationForm;
 use crate::{State, state_from};
+use serde::{Deserialize, Serialize};
 
 /// A mistake in a scenario: one line naming the field, the value and what is allowed.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
@@ -99,8 +103,10 @@ impl Example {
     }
 }
 
-/// The plant of a scenario.
-#[derive(Clone, Debug, PartialEq)]
+/// The plant of a scenario: the `[plant]` table as it is written (`model`
+/// names the variant; its `x0` is the scenario's).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "model", rename_all = "lowercase", deny_unknown_fields)]
 pub enum PlantSpec {
     /// Example 1 with gain `k` and bound constant `c̄`.
     Example1 {
@@ -132,10 +138,13 @@ pub enum PlantSpec {
     /// Linear plant `ẋ = A x + B u + w`, `u = K x`.
     Linear {
         /// `A`, `n × n`.
+        #[serde(rename = "A")]
         a: Vec<Vec<f64>>,
         /// `B`, `n × m`.
+        #[serde(rename = "B")]
         b: Vec<Vec<f64>>,
         /// `K`, `m × n`.
+        #[serde(rename = "K")]
         k: Vec<Vec<f64>>,
         /// `ĉ` of `γ3(|x|) = ĉ|x|`.
         disturbance_gain: f64,
@@ -145,26 +154,14 @@ pub enum PlantSpec {
 }
 
 impl PlantSpec {
-    /// The plant of paper example `example` with the paper's values: the
-    /// default of every omitted plant field.
-    pub fn paper(example: Example) -> Self {
-        match example {
-            Example::One => PlantSpec::Example1 { k: 1.0, c_bar: 0.45 },
-            Example::Two => PlantSpec::Example2 { k: 1.0, c_bar: 0.05, h_a: 1.5, h_b: 0.5 },
-            Example::Three => PlantSpec::Example3 { a: 1.0, b: 10.0, c_bar: 0.45 },
-        }
-    }
     /// The paper's initial state for this plant (`None`: a linear plant must give one).
     pub fn default_x0(&self) -> Option<Vec<f64>> {
-        match self.example()? {
-            Example::One => Some(vec![1.0]),
-            Example::Two | Example::Three => Some(vec![0.87, 0.5]),
-        }
+        self.example().map(|_| Preset::of(self).x0)
     }
     /// The defaults of the paper's rules on this plant: [`PaperParams::paper`]
     /// with `L_k` the gain `k` for Example 2 (`None`: not an example plant).
     pub fn paper_params(&self) -> Option<PaperParams> {
-        let mut p = PaperParams::paper(self.example()?);
+        let mut p = Preset::of(self).params?;
         if let PlantSpec::Example2 { k, .. } = self {
             p.l_k = *k;
         }
@@ -231,7 +228,7 @@ impl PaperKind {
 
 /// Parameters of the paper's rules (those that do not apply to the chosen
 /// example or rule are ignored and not written out).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct PaperParams {
     /// `c ∈ (0, 1)`.
     pub c: f64,
@@ -258,47 +255,8 @@ pub struct PaperParams {
 impl PaperParams {
     /// The paper's values for `example` (Section 5).
     pub fn paper(example: Example) -> Self {
-        match example {
-            // k = 1, ε = 1, c = 0.5, c̄ = 0.45, λ = 0.5, κ = 15, ζ = 1.6, κ̂ = 1.5, θ = 1, Δ = 1.1
-            Example::One => PaperParams {
-                c: 0.5,
-                lambda: 0.5,
-                l_f: 1.0,
-                l_k: 1.0,
-                form: PerturbationForm::Additive,
-                kappa: 15.0,
-                zeta: 1.6,
-                kappa_hat: 1.5,
-                theta: 1.0,
-                delta_s: 1.1,
-            },
-            // ε = 1, λ = 1e-3, c = 0.7, c̄ = 0.05, κ = κ̂ = 50, ζ = θ = 1, Δ = 4
-            Example::Two => PaperParams {
-                c: 0.7,
-                lambda: 1e-3,
-                l_f: 1.0,
-                l_k: 1.0,
-                form: PerturbationForm::Additive,
-                kappa: 50.0,
-                zeta: 1.0,
-                kappa_hat: 50.0,
-                theta: 1.0,
-                delta_s: 4.0,
-            },
-            // a = 1, b = 10, c = 0.5, c̄ = 0.45, κ = 10, κ̂ = 10, ζ = 1, θ = 5, Δ = 1, λ = 1
-            Example::Three => PaperParams {
-                c: 0.5,
-                lambda: 1.0,
-                l_f: 1.0,
-                l_k: std::f64::consts::SQRT_2,
-                form: PerturbationForm::Additive,
-                kappa: 10.0,
-                zeta: 1.0,
-                kappa_hat: 10.0,
-                theta: 5.0,
-                delta_s: 1.0,
-            },
-        }
+        let preset = Preset::all().into_iter().find(|p| p.plant.example() == Some(example));
+        preset.and_then(|p| p.params).expect("every example has the paper's parameters")
     }
 }
 
@@ -335,90 +293,8 @@ impl RuleSpec {
     }
 }
 
-/// The disturbance of a scenario.
-#[derive(Clone, Debug, PartialEq)]
-pub enum DisturbanceSpec {
-    /// `w = 0`.
-    Zero,
-    /// `amplitude·γ3(|x|)·sin(ω t + φ)`.
-    BoundSin {
-        /// Fraction of the bound, in [0, 1].
-        amplitude: f64,
-        /// ω in rad/s.
-        omega: f64,
-        /// φ in rad.
-        phase: f64,
-    },
-    /// `amplitude·γ3(|x|)·cos(ω t + φ)`.
-    BoundCos {
-        /// Fraction of the bound, in [0, 1].
-        amplitude: f64,
-        /// ω in rad/s.
-        omega: f64,
-        /// φ in rad.
-        phase: f64,
-    },
-    /// Seeded bounded noise.
-    Noise {
-        /// Fraction of the bound, in [0, 1].
-        amplitude: f64,
-        /// Knot spacing in s.
-        correlation_time_s: f64,
-        /// Seed.
-        seed: u64,
-    },
-    /// `amplitude·sin(ω t + φ)`, not scaled by the state (outside the theory).
-    Sin {
-        /// Amplitude.
-        amplitude: f64,
-        /// ω in rad/s.
-        omega: f64,
-        /// φ in rad.
-        phase: f64,
-    },
-    /// Finite-energy half-sine pulse.
-    Pulse {
-        /// Peak value.
-        amplitude: f64,
-        /// Start in s.
-        start_s: f64,
-        /// Duration in s.
-        width_s: f64,
-    },
-}
-
-impl DisturbanceSpec {
-    /// Scenario name of the kind.
-    pub fn kind(&self) -> &'static str {
-        match self {
-            DisturbanceSpec::Zero => "zero",
-            DisturbanceSpec::BoundSin { .. } => "bound-sin",
-            DisturbanceSpec::BoundCos { .. } => "bound-cos",
-            DisturbanceSpec::Noise { .. } => "noise",
-            DisturbanceSpec::Sin { .. } => "sin",
-            DisturbanceSpec::Pulse { .. } => "pulse",
-        }
-    }
-
-    /// The default of each kind (`bound-*` at the full bound, ω = 1 rad/s).
-    pub fn default_of(kind: &str) -> Option<Self> {
-        Some(match kind {
-            "zero" => DisturbanceSpec::Zero,
-            "bound-sin" => DisturbanceSpec::BoundSin { amplitude: 1.0, omega: 1.0, phase: 0.0 },
-            "bound-cos" => DisturbanceSpec::BoundCos { amplitude: 1.0, omega: 1.0, phase: 0.0 },
-            "noise" => DisturbanceSpec::Noise { amplitude: 1.0, correlation_time_s: 0.05, seed: 1 },
-            "sin" => DisturbanceSpec::Sin { amplitude: 0.1, omega: 1.0, phase: 0.0 },
-            "pulse" => DisturbanceSpec::Pulse { amplitude: 0.5, start_s: 1.0, width_s: 2.0 },
-            _ => return None,
-        })
-    }
-
-    /// All kind names.
-    pub const KINDS: [&'static str; 6] = ["zero", "bound-sin", "bound-cos", "noise", "sin", "pulse"];
-}
-
 /// Timing of the tick grid (and of realtime runs).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Timing {
     /// Tick rate in Hz (`h = 1/rate_hz`).
     pub rate_hz: f64,
@@ -449,7 +325,7 @@ impl Timing {
 
 /// Initial conditions of a Monte Carlo sweep: uniform in the ball `|x0| ≤ radius`
 /// (an interval for Example 1, a disc for Examples 2–3, as in the paper).
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct IcSpec {
     /// Number of initial conditions.
     pub count: usize,
@@ -479,7 +355,7 @@ pub struct Scenario {
     /// The triggering rule.
     pub rule: RuleSpec,
     /// The disturbance.
-    pub disturbance: DisturbanceSpec,
+    pub disturbance: Disturbance,
     /// The tick grid.
     pub timing: Timing,
     /// Monte Carlo initial conditions.
