@@ -203,25 +203,36 @@ fn restart_on_failure_recovers_every_process_and_accounts_exactly() {
     assert!(run.leftovers().is_empty(), "leftovers {:?}", run.leftovers());
 }
 
-#[test]
-fn a_killed_detector_keeps_its_histograms_up_to_its_last_store() {
-    use etcosim_runtime::live::{Counter, LiveCounters};
-    let run = Run::new("kh");
-    let mut launcher = spawn_run(&run, &["--duration", "6s", "--restart", "on-failure"]);
-    let pid = child_pid(launcher.id(), "detector", &run);
-    // Kill it once it has stored its histograms at least twice.
-    let live0 = run.dir().join("detector-0.live");
-    let stored = Instant::now() + Duration::from_secs(10);
-    while LiveCounters::read(&live0).map_or(0, |s| s.histograms_cover()) == 0 {
-        assert!(Instant::now() < stored, "the detector never stored its histograms");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    std::thread::sleep(Duration::from_millis(1500));
+/// Runs with `--restart on-failure`, kills the first detector once
+/// `before_kill` returns, and returns the report of the recovered run.
+fn kill_the_detector_once(run: &Run, extra: &[&str], before_kill: impl FnOnce()) -> serde_json::Value {
+    let mut args = vec!["--restart", "on-failure"];
+    args.extend_from_slice(extra);
+    let mut launcher = spawn_run(run, &args);
+    let pid = child_pid(launcher.id(), "detector", run);
+    before_kill();
     kill(pid, libc::SIGKILL);
     let status = wait_with_timeout(&mut launcher, Duration::from_secs(30));
     let r = run.report();
     assert!(status.success(), "recovered run: {status:?} {r:#}");
     assert_eq!(r["processes"]["detector"]["incarnations"], 2, "{r}");
+    r
+}
+
+#[test]
+fn a_killed_detector_keeps_its_histograms_up_to_its_last_store() {
+    use etcosim_runtime::live::{Counter, LiveCounters};
+    let run = Run::new("kh");
+    let live0 = run.dir().join("detector-0.live");
+    let r = kill_the_detector_once(&run, &["--duration", "6s"], || {
+        // Kill it once it has stored its histograms at least twice.
+        let stored = Instant::now() + Duration::from_secs(10);
+        while LiveCounters::read(&live0).map_or(0, |s| s.histograms_cover()) == 0 {
+            assert!(Instant::now() < stored, "the detector never stored its histograms");
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        std::thread::sleep(Duration::from_millis(1500));
+    });
     // What the dead detector received after its last store is all that is
     // missing from the hop it measured; every other hop holds every message.
     let dead = LiveCounters::read(&live0).unwrap();
@@ -243,14 +254,9 @@ fn a_killed_detector_keeps_its_histograms_up_to_its_last_store() {
 #[test]
 fn a_recorded_run_with_a_killed_detector_replays_bit_for_bit() {
     let run = Run::new("krec");
-    let mut launcher = spawn_run(&run, &["--duration", "5s", "--restart", "on-failure", "--record"]);
-    let pid = child_pid(launcher.id(), "detector", &run);
-    std::thread::sleep(Duration::from_millis(1500));
-    kill(pid, libc::SIGKILL);
-    let status = wait_with_timeout(&mut launcher, Duration::from_secs(30));
-    let r = run.report();
-    assert!(status.success(), "recovered run: {status:?} {r:#}");
-    assert_eq!(r["processes"]["detector"]["incarnations"], 2, "{r}");
+    kill_the_detector_once(&run, &["--duration", "5s", "--record"], || {
+        std::thread::sleep(Duration::from_millis(1500))
+    });
     let out = etcosim().arg("replay").arg(run.dir()).arg("--json").output().unwrap();
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(out.status.code(), Some(0), "{v:#}");
