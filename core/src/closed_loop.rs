@@ -583,12 +583,94 @@ fn padded<const N: usize>(y: &SVector<f64, N>) -> State {
     x
 }
 
-/// [`held_rate`] on the first `N` states; without `energies` the quadrature
-/// integrands are left at zero (and `z` is not evaluated).
+/// `w(t, x)` as the adaptive simulator evaluates it: [`Disturbance::eval`],
+/// except for the two kinds at the bound driven by a sinusoid,
+/// `w = amplitude·γ3(|x|)·cos(ωt + φ)` (`bound-sin`: `sin`), whose `cos` it
+/// takes from a [`Wave`] instead of calling the library's `cos` in every stage.
+/// The two agree to a few units in the last place (see the tests).
+struct StageDisturbance<'a> {
+    disturbance: &'a Disturbance,
+    wave: Option<(f64, Wave)>,
+    direction: Dist,
+}
+
+impl<'a> StageDisturbance<'a> {
+    fn new(plant: &PlantModel, disturbance: &'a Disturbance) -> Self {
+        let wave = match *disturbance {
+            Disturbance::BoundCos { amplitude, omega, phase } => Some((amplitude, Wave::new(omega, phase))),
+            Disturbance::BoundSin { amplitude, omega, phase } => {
+                Some((amplitude, Wave::new(omega, phase - std::f64::consts::FRAC_PI_2)))
+            }
+            _ => None,
+        };
+        Self { disturbance, wave, direction: plant.disturbance_direction() }
+    }
+
+    #[inline]
+    fn eval(&self, plant: &PlantModel, t: f64, x: &State) -> Dist {
+        match &self.wave {
+            Some((amplitude, wave)) => {
+                self.direction * (amplitude * plant.disturbance_bound(x) * wave.cos(t))
+            }
+            None => self.disturbance.eval(plant, t, x),
+        }
+    }
+}
+
+/// `cos(ωt + φ)` at the stage times of a run, which advance in small steps:
+/// one `sin_cos` at an anchor time `t_a`, then the angle-addition formula
+/// with Taylor polynomials of `cos δ` and `sin δ` for `δ = ω(t − t_a)`,
+/// re-anchoring once `|δ|` exceeds [`Wave::MAX_OFFSET`]. There the first
+/// terms left out (`δ¹⁴/14!`, `δ¹⁵/15!`) are below 1e-18.
+struct Wave {
+    omega: f64,
+    phase: f64,
+    /// `(t_a, cos(ωt_a + φ), sin(ωt_a + φ))`.
+    anchor: std::cell::Cell<(f64, f64, f64)>,
+}
+
+impl Wave {
+    /// Largest `|δ|` served from an anchor, rad.
+    const MAX_OFFSET: f64 = 0.3;
+
+    fn new(omega: f64, phase: f64) -> Self {
+        let (s, c) = phase.sin_cos();
+        Self { omega, phase, anchor: std::cell::Cell::new((0.0, c, s)) }
+    }
+
+    #[inline]
+    fn cos(&self, t: f64) -> f64 {
+        let (ta, ca, sa) = self.anchor.get();
+        let d = self.omega * (t - ta);
+        if !(d.abs() <= Self::MAX_OFFSET) {
+            let (s, c) = (self.omega * t + self.phase).sin_cos();
+            self.anchor.set((t, c, s));
+            return c;
+        }
+        let z = d * d;
+        let cos_d = 1.0
+            + z * (-1.0 / 2.0
+                + z * (1.0 / 24.0
+                    + z * (-1.0 / 720.0
+                        + z * (1.0 / 40_320.0 + z * (-1.0 / 3_628_800.0 + z * (1.0 / 479_001_600.0))))));
+        let sin_d = d
+            * (1.0
+                + z * (-1.0 / 6.0
+                    + z * (1.0 / 120.0
+                        + z * (-1.0 / 5040.0
+                            + z * (1.0 / 362_880.0
+                                + z * (-1.0 / 39_916_800.0 + z * (1.0 / 6_227_020_800.0)))))));
+        ca * cos_d - sa * sin_d
+    }
+}
+
+/// [`held_rate`] on the first `N` states, with `w` from a [`StageDisturbance`];
+/// without `energies` the quadrature integrands are left at zero (and `z` is
+/// not evaluated).
 #[inline]
 fn held_rate_in<'a, const N: usize>(
     plant: &'a PlantModel,
-    disturbance: &'a Disturbance,
+    disturbance: &'a StageDisturbance<'a>,
     u: Input,
     energies: bool,
 ) -> impl Fn(f64, &SVector<f64, N>) -> Rate<N, 2> + 'a {
@@ -609,16 +691,28 @@ fn adaptive_in<const N: usize>(model: &LoopModel, x0: State, opts: &AdaptiveOpti
     let mut u = controller.on_event(&x0);
     let (mut t, mut x) = (0.0_f64, head::<N>(&x0));
     let mut h = opts.h_max.min(1e-3);
+    let disturbance = StageDisturbance::new(&model.plant, &model.disturbance);
+    let kinks = scales_with_bound(&model.disturbance) && model.plant.disturbance_bound_switch(&x0).is_some();
 
     'events: while t < opts.horizon {
-        let f = held_rate_in::<N>(&model.plant, &model.disturbance, u, opts.energies);
+        let f = held_rate_in::<N>(&model.plant, &disturbance, u, opts.energies);
         let mut k = f(t, &x);
         let deadline = model.rule.deadline(&last).unwrap_or(f64::INFINITY).min(opts.horizon);
         loop {
             let to_deadline = deadline - t;
-            let landing = h >= to_deadline * (1.0 - 1e-12);
-            let step = if landing { to_deadline } else { h };
-            let a = dopri5::attempt(&f, t, &x, &k, step, &tol);
+            let mut landing = h >= to_deadline * (1.0 - 1e-12);
+            let mut step = if landing { to_deadline } else { h };
+            let mut a = dopri5::attempt(&f, t, &x, &k, step, &tol);
+            let mut at_kink = false;
+            // A kink of the disturbance bound inside the step: end the step on
+            // it (the attempt's dense output places it) rather than let the
+            // step control shrink the step around it.
+            if kinks && let Some(t_kink) = find_kink(model, &x, &a.dense, t, t + step) {
+                landing = false;
+                at_kink = true;
+                step = t_kink - t;
+                a = dopri5::attempt(&f, t, &x, &k, step, &tol);
+            }
             if !(a.err <= 1.0) {
                 if step < 1e-14 * t.abs().max(1.0) {
                     out.diverged = true;
@@ -638,8 +732,17 @@ fn adaptive_in<const N: usize>(model: &LoopModel, x0: State, opts: &AdaptiveOpti
             // like |x|/3 dip to zero when a component passes through zero, and
             // a crossing that opens and closes within one step must not be missed.
             if let Some((lo, hi)) = scan_for_crossing(model, &last, &a.dense, t, t_new) {
-                let (t_star, x_star, dq) =
-                    locate_crossing(&f, model, &last, (t, &x, &k), &a, (lo, hi), &tol, opts.time_tol);
+                let (t_star, x_star, dq) = locate_crossing(
+                    &f,
+                    model,
+                    &last,
+                    (t, &x, &k),
+                    &a,
+                    (lo, hi),
+                    &tol,
+                    opts.time_tol,
+                    opts.energies,
+                );
                 out.z_energy += dq[0];
                 out.w_energy += dq[1];
                 if t_star - last.t < MIN_EVENT_SEPARATION_S {
@@ -663,7 +766,10 @@ fn adaptive_in<const N: usize>(model: &LoopModel, x0: State, opts: &AdaptiveOpti
             t = t_new;
             x = a.y;
             k = a.k_end;
-            h = (step * tol.factor(a.err)).min(opts.h_max);
+            // After a step cut short at a kink, go on with the step that was
+            // tried: the kink, not the solution, was what it ran into.
+            let tried = if at_kink { h } else { 0.0 };
+            h = (step * tol.factor(a.err)).min(opts.h_max).max(tried);
             if !x.iter().all(|v| v.is_finite()) {
                 out.diverged = true;
                 break 'events;
@@ -683,6 +789,53 @@ fn adaptive_in<const N: usize>(model: &LoopModel, x0: State, opts: &AdaptiveOpti
         }
     }
     out
+}
+
+/// Whether `w` is scaled by the plant's disturbance bound (and so inherits its kinks).
+fn scales_with_bound(d: &Disturbance) -> bool {
+    matches!(d, Disturbance::BoundSin { .. } | Disturbance::BoundCos { .. } | Disturbance::Noise { .. })
+}
+
+/// The first instant in `(t0, t1)` at which the plant's
+/// [`Plant::disturbance_bound_switch`] changes sign on the dense output of a
+/// step, located by bisection to 1e-12 of the step (on the far side of the
+/// kink), or `None` if it keeps its sign at the scan points. A kink within
+/// 1e-6 of the step from either end is left to the step control: straddling
+/// it costs next to nothing, and stopping there would only add tiny steps.
+fn find_kink<const N: usize>(
+    model: &LoopModel,
+    x0: &SVector<f64, N>,
+    dense: &dopri5::Dense<N>,
+    t0: f64,
+    t1: f64,
+) -> Option<f64> {
+    let side = |y: &SVector<f64, N>| model.plant.disturbance_bound_switch(&padded(y)).map(|s| s > 0.0);
+    let start = side(x0)?;
+    let span = t1 - t0;
+    let (mut lo, mut hi) = (t0, None);
+    for j in 1..=SCAN_POINTS {
+        let tj = t0 + span * (j as f64 / SCAN_POINTS as f64);
+        if side(&dense.eval(tj))? != start {
+            hi = Some(tj);
+            break;
+        }
+        lo = tj;
+    }
+    let mut hi = hi?;
+    // At most 40 halvings: 1e-12 of the step, or fewer where the times run
+    // out of bits (the midpoint of two neighbouring floats is one of them).
+    for _ in 0..40 {
+        let mid = 0.5 * (lo + hi);
+        if hi - lo <= 1e-12 * span || mid <= lo || mid >= hi {
+            break;
+        }
+        if side(&dense.eval(mid))? != start {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    (hi - t0 > 1e-6 * span && t1 - hi > 1e-6 * span).then_some(hi)
 }
 
 /// Points per step at which the margin is checked on the dense output.
@@ -712,8 +865,8 @@ fn scan_for_crossing<const N: usize>(
 }
 
 /// Finds the first instant in the bracket `(lo, hi]` of the step from
-/// `(t0, x0)` where the margin reaches zero, on the dense output, then takes
-/// one fresh step from `t0` to that instant for a fifth-order state there.
+/// `(t0, x0)` where the margin reaches zero, on the dense output, and the
+/// state there (with the quadrature increments from `t0` if `energies`).
 #[allow(clippy::too_many_arguments)]
 fn locate_crossing<const N: usize, F>(
     f: &F,
@@ -724,6 +877,7 @@ fn locate_crossing<const N: usize, F>(
     (lo, hi): (f64, f64),
     tol: &Tolerance,
     time_tol: f64,
+    energies: bool,
 ) -> (f64, SVector<f64, N>, [f64; 2])
 where
     F: Fn(f64, &SVector<f64, N>) -> Rate<N, 2>,
@@ -767,9 +921,12 @@ where
             side = -1;
         }
     }
+    // The state there is the dense output's, accurate to the step's
+    // tolerance like the step itself; the quadratures, which the dense output
+    // does not carry, come from a fresh step to the instant when they are wanted.
     let t_star = b;
-    let fresh = dopri5::attempt(f, t0, x0, k0, t_star - t0, tol);
-    (t_star, fresh.y, fresh.dq)
+    let dq = if energies { dopri5::attempt(f, t0, x0, k0, t_star - t0, tol).dq } else { [0.0; 2] };
+    (t_star, step.dense.eval(t_star), dq)
 }
 
 #[cfg(test)]
@@ -887,5 +1044,69 @@ mod tests {
         let d = first(&plain, 1) - adaptive.event_times[1];
         assert!((-1e-9..1.0e-3 + 1e-9).contains(&d), "{d}");
         assert!(plain.events.iter().all(|e| (e.event.t - e.event.tick as f64 * 1e-3).abs() < 1e-12));
+    }
+
+    #[test]
+    fn the_stage_disturbance_is_the_disturbance() {
+        let plant = Scenario::builtin("example3-static").unwrap().loop_model().plant;
+        let kinds = [
+            Disturbance::BoundCos { amplitude: 0.8, omega: 1.0, phase: 0.0 },
+            Disturbance::BoundSin { amplitude: 1.0, omega: 2.5, phase: 0.4 },
+            Disturbance::Sin { amplitude: 1.0, omega: 1.0, phase: 0.0 },
+            Disturbance::Zero,
+        ];
+        for d in &kinds {
+            let stage = StageDisturbance::new(&plant, d);
+            // Forward in small and large strides, and back (a rejected step).
+            let mut t = 0.0;
+            for i in 0..5000 {
+                t += [0.003, 0.04, 0.2, -0.05, 1.7][i % 5];
+                let x = crate::state_from(&[(0.37 * i as f64).sin(), -0.6 + 1e-3 * i as f64]);
+                let (a, b) = (stage.eval(&plant, t, &x)[0], d.eval(&plant, t, &x)[0]);
+                // Both round the angle ωt + φ, to a few ulp of it.
+                let ulps = 4.0 * f64::EPSILON * (1.0 + 2.5 * t.abs());
+                assert!((a - b).abs() <= ulps * plant.disturbance_bound(&x), "{d:?} t={t}: {a} vs {b}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_step_ends_on_a_kink_of_the_bound_not_across_it() {
+        // Example 3 from x0 = (0.6, −0.3): |x1| − |x2| changes sign within 0.1 s.
+        let m = Scenario::builtin("example3-static").unwrap().loop_model();
+        let stage = StageDisturbance::new(&m.plant, &m.disturbance);
+        let x0 = nalgebra::Vector2::new(0.6, -0.3);
+        let u = ControllerStep::new(m.controller.clone()).on_event(&padded(&x0));
+        let f = held_rate_in::<2>(&m.plant, &stage, u, false);
+        let tol = Tolerance { rtol: 1e-8, atol: 1e-300, h_max: 0.2 };
+        let a = dopri5::attempt(&f, 0.0, &x0, &f(0.0, &x0), 0.1, &tol);
+        let switch = |t: f64| m.plant.disturbance_bound_switch(&padded(&a.dense.eval(t))).unwrap();
+        assert!(switch(0.0) > 0.0 && switch(0.1) < 0.0);
+        let t_kink = find_kink(&m, &x0, &a.dense, 0.0, 0.1).expect("a kink inside the step");
+        assert!(switch(t_kink) <= 0.0 && switch(t_kink - 1e-12) > 0.0, "{t_kink}");
+        // No kink: no cut.
+        assert_eq!(find_kink(&m, &x0, &a.dense, 0.0, 0.5 * t_kink), None);
+    }
+
+    #[test]
+    fn through_kinks_the_adaptive_run_converges() {
+        // Example 3, discrete rule: its state condition never fires, so the
+        // runs differ only in how they integrate (through kinks of |x|∞).
+        let s = Scenario::builtin("example3-continuous").unwrap();
+        let m = s.loop_model();
+        let x0 = crate::state_from(&[0.6, -0.3]);
+        let run = |rtol: f64| {
+            simulate_adaptive(
+                &m,
+                x0,
+                &AdaptiveOptions { horizon: 10.0, rtol, energies: false, ..Default::default() },
+            )
+        };
+        let (a, b) = (run(1e-8), run(1e-12));
+        assert!(a.event_times.len() > 3, "{:?}", a.event_times);
+        assert_eq!(a.event_times.len(), b.event_times.len());
+        for (x, y) in a.event_times.iter().zip(&b.event_times) {
+            assert!((x - y).abs() < 1e-6, "{x} vs {y}");
+        }
     }
 }

@@ -49,6 +49,13 @@ impl Plant for Example3 {
         self.c_bar * (self.b * r + self.a * self.b * r * r * r).min(r / 4.0)
     }
 
+    /// `|x1| − |x2|`: `r = |x|∞` switches component there. (The `min` never
+    /// switches: scenarios keep `b > 1/4`, where `b·r ≥ r/4`.)
+    #[inline]
+    fn disturbance_bound_switch(&self, x: &State) -> Option<f64> {
+        Some(x[0].abs() - x[1].abs())
+    }
+
     fn disturbance_direction(&self) -> Dist {
         let mut d = Dist::zeros();
         d[0] = 1.0;

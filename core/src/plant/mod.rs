@@ -31,6 +31,17 @@ pub trait Plant {
     fn disturbance_bound(&self, x: &State) -> f64;
     /// Unit direction in which a scalar disturbance signal enters `w`.
     fn disturbance_direction(&self) -> Dist;
+    /// A continuous function of the state whose sign changes where
+    /// [`Plant::disturbance_bound`] has a kink (a norm switching between
+    /// components, an absolute value through zero), or `None` where the bound
+    /// is smooth away from the origin. The adaptive integrator ends a step on
+    /// such a kink instead of straddling it: across one, a disturbance at the
+    /// bound has a jump in its derivative, and the step control would shrink
+    /// the step to nothing around it.
+    #[inline]
+    fn disturbance_bound_switch(&self, _x: &State) -> Option<f64> {
+        None
+    }
 }
 
 /// The built-in plants, dispatched statically (no trait objects in the hot path).
@@ -81,6 +92,10 @@ impl Plant for PlantModel {
     #[inline]
     fn disturbance_direction(&self) -> Dist {
         dispatch!(self, p => p.disturbance_direction())
+    }
+    #[inline]
+    fn disturbance_bound_switch(&self, x: &State) -> Option<f64> {
+        dispatch!(self, p => p.disturbance_bound_switch(x))
     }
 }
 
