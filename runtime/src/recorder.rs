@@ -257,9 +257,22 @@ thread_local! {
     static RECORDER: RefCell<Option<Recorder>> = const { RefCell::new(None) };
 }
 
-/// Installs `r` as this thread's recorder.
-pub fn install(r: Recorder) {
+/// Installs `r` as this thread's recorder. Keep the guard for the life of
+/// the loop: dropped (also on an early return), it finishes the recorder, so
+/// a stage that stops on an error still writes what it recorded.
+pub fn install(r: Recorder) -> Installed {
     RECORDER.with(|c| *c.borrow_mut() = Some(r));
+    Installed
+}
+
+/// Finishes this thread's recorder, if still installed, when dropped.
+#[must_use = "the recorder is finished when this guard is dropped"]
+pub struct Installed;
+
+impl Drop for Installed {
+    fn drop(&mut self) {
+        let _ = finish();
+    }
 }
 
 /// Records `m` if this thread has a recorder (a few ns when it has none).
@@ -478,7 +491,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         record(Direction::Sent, 1, &state(0));
         assert!(finish().is_none(), "nothing installed, nothing recorded");
-        install(Recorder::create(dir.path(), "controller", 0, "t").unwrap());
+        let _installed = install(Recorder::create(dir.path(), "controller", 0, "t").unwrap());
         record(Direction::Sent, 2, &state(1));
         hand_off();
         record(Direction::Received, 3, &Verdict::default());

@@ -265,14 +265,15 @@ fn react<T: Transport, R: Reactor<T>>(
     let ctx = StageContext { config, run_hash, live };
     ctx.live.set(Counter::StartedNs, part.started_ns);
 
-    if config.record {
-        recorder::install(recorder::Recorder::create(
+    let _recording = match config.record {
+        true => Some(recorder::install(recorder::Recorder::create(
             &config.out_dir,
             R::ROLE.name(),
             config.incarnation,
             config.run_id.as_str(),
-        )?);
-    }
+        )?)),
+        false => None,
+    };
     let mut inbox = Inbox::default();
     let mut hop = LatencyHistogram::new();
     let mut rss = RssSampler::new(part.started_ns);
