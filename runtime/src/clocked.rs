@@ -96,15 +96,7 @@ pub fn run_clocked<T: Transport, C: Clocked>(
         part.run_id = config.run_id.as_str().to_string();
         part.mode = config.mode.name().to_string();
         let mut clock = Clock::<T, C>::new(config, transport, part)?;
-        let _recording = match config.record {
-            true => Some(recorder::install(recorder::Recorder::create(
-                &config.out_dir,
-                Role::Plant.name(),
-                config.incarnation,
-                config.run_id.as_str(),
-            )?)),
-            false => None,
-        };
+        let _recording = recorder::start(config, Role::Plant)?;
         let result = clock.run();
         clock.finish(&result);
         recorder::finish_into(clock.part);

@@ -265,6 +265,19 @@ pub fn install(r: Recorder) -> Installed {
     Installed
 }
 
+/// Installs a recorder for `role` on this thread if `config` asks for one
+/// (`--record`); keep the guard for the life of the loop.
+pub fn start(
+    config: &crate::config::ProcessConfig,
+    role: crate::config::Role,
+) -> io::Result<Option<Installed>> {
+    if !config.record {
+        return Ok(None);
+    }
+    let r = Recorder::create(&config.out_dir, role.name(), config.incarnation, config.run_id.as_str())?;
+    Ok(Some(install(r)))
+}
+
 /// Finishes this thread's recorder, if still installed, when dropped.
 #[must_use = "the recorder is finished when this guard is dropped"]
 pub struct Installed;

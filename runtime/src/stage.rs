@@ -265,15 +265,7 @@ fn react<T: Transport, R: Reactor<T>>(
     let ctx = StageContext { config, run_hash, live };
     ctx.live.set(Counter::StartedNs, part.started_ns);
 
-    let _recording = match config.record {
-        true => Some(recorder::install(recorder::Recorder::create(
-            &config.out_dir,
-            R::ROLE.name(),
-            config.incarnation,
-            config.run_id.as_str(),
-        )?)),
-        false => None,
-    };
+    let _recording = recorder::start(config, R::ROLE)?;
     let mut inbox = Inbox::default();
     let mut hop = LatencyHistogram::new();
     let mut rss = RssSampler::new(part.started_ns);
