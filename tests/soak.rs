@@ -71,6 +71,45 @@ fn a_one_minute_soak_with_a_kill_every_10_s_passes() {
 }
 
 #[test]
+fn a_soak_takes_the_loop_flags_of_run_and_refuses_the_ones_it_sets_itself() {
+    // The soak shares `run`'s loop flags: a short soak over Unix sockets,
+    // with nothing killed, loses nothing and says which transport it used
+    // (22 s: the verdict wants loop.hlog intervals, 10 s each, after the warm-up).
+    let run = Run::new("skf");
+    let out = crate::util::etcosim()
+        .args(["soak", "--duration", "22s", "--transport", "uds", "--no-plots", "--json"])
+        .args(["--run-id", run.id.as_str(), "--out"])
+        .arg(run.dir())
+        .stderr(Stdio::piped())
+        .output()
+        .expect("etcosim soak runs");
+    let verdict = read_json(&run.dir().join("soak.json"));
+    assert!(out.status.success(), "{verdict:#}\n{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(verdict["pass"], true, "{verdict:#}");
+    assert_eq!(verdict["lost_outside_gaps"], 0);
+    let report = read_json(&run.dir().join("report.json"));
+    assert_eq!(report["setup"]["transport"], "uds", "{:#}", report["setup"]);
+    assert!(run.leftovers().is_empty(), "leftovers {:?}", run.leftovers());
+
+    // A soak is realtime and writes its own interval log: one line, exit 2, no folder.
+    for (flags, names) in [(["--mode", "lockstep"], "--mode"), (["--hlog-interval", "1s"], "--hlog-interval")]
+    {
+        let bad = Run::new("skb");
+        let out = crate::util::etcosim()
+            .args(["soak", "--duration", "2s"])
+            .args(flags)
+            .arg("--out")
+            .arg(bad.dir())
+            .output()
+            .expect("etcosim soak runs");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{flags:?}: {err}");
+        assert!(err.contains(names) && err.lines().count() == 1, "{flags:?}: {err}");
+        assert!(!bad.dir().exists(), "{flags:?} left a run folder");
+    }
+}
+
+#[test]
 #[ignore = "one hour; run on demand"]
 fn one_hour_soak_with_a_kill_every_30_s() {
     let (run, v) = soak("1h", "30s", "1");

@@ -29,8 +29,11 @@ use etcosim_core::report::Report;
 use etcosim_core::rng::Xoshiro256;
 use etcosim_ipc::names::RunId;
 use etcosim_launch::run::{RunArgs, launch};
+use etcosim_launch::supervisor::RestartPolicy;
 use etcosim_launch::supervisor::Supervisor;
+use etcosim_runtime::config::Mode;
 use etcosim_runtime::duration::{Seconds, parse_duration};
+use etcosim_runtime::flags::{LoopFlags, ScenarioOverrides};
 use etcosim_runtime::interval_log::{self, Interval};
 use etcosim_runtime::latency::LatencyHistogram;
 use serde_json::{Value, json};
@@ -65,15 +68,10 @@ pub struct SoakArgs {
     /// third of the run if it is shorter than three minutes).
     #[arg(long, value_parser = parse_duration)]
     pub warmup: Option<Seconds>,
-    /// Pin the processes ("same", "0", "0,1", …).
-    #[arg(long)]
-    pub pin: Option<String>,
-    /// SCHED_FIFO priority base.
-    #[arg(long)]
-    pub rt_priority: Option<i32>,
-    /// Keep idle CPUs polling instead of halting for the soak (as `run --idle-poll`).
-    #[arg(long)]
-    pub idle_poll: bool,
+    /// How the processes run the loop, as for `etcosim run` (the soak is
+    /// always realtime, and writes its own loop.hlog every 10 s).
+    #[command(flatten)]
+    pub flags: LoopFlags,
     /// Run folder (default runs/<scenario>-soak-<timestamp>).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -165,6 +163,14 @@ fn rss_of(pid: u32) -> Option<u64> {
 
 /// Runs `etcosim soak`.
 pub fn run(args: SoakArgs) -> CmdResult {
+    if args.flags.mode != Mode::Realtime {
+        return Err(bad_input(anyhow!("--mode = {}: a soak runs in realtime only", args.flags.mode.name())));
+    }
+    if args.flags.hlog_interval.is_some() {
+        return Err(bad_input(anyhow!(
+            "--hlog-interval: a soak writes its own loop.hlog, one interval per 10s"
+        )));
+    }
     if let Some(k) = args.kill_every
         && k.0 < 1.0
     {
@@ -187,34 +193,16 @@ pub fn run(args: SoakArgs) -> CmdResult {
         std::fs::File::create(&rss_path).map_err(|e| anyhow!("creating {}: {e}", rss_path.display()))?,
     );
     writeln!(rss_csv, "t_s,process,incarnation,pid,age_s,rss_kib")?;
-    let mut run_args = vec![
-        scenario.clone(),
-        "--duration".into(),
-        format!("{}s", args.duration.0),
-        "--rate".into(),
-        args.rate.to_string(),
-        "--restart".into(),
-        "on-failure".into(),
-        "--hlog-interval".into(),
-        format!("{HLOG_INTERVAL_S}s"),
-        "--out".into(),
-        out.display().to_string(),
-        "--run-id".into(),
-        run_id.as_str().to_string(),
-    ];
-    if let Some(p) = &args.pin {
-        run_args.extend(["--pin".into(), p.clone()]);
-    }
-    if let Some(p) = args.rt_priority {
-        run_args.extend(["--rt-priority".into(), p.to_string()]);
-    }
-    if args.idle_poll {
-        run_args.push("--idle-poll".into());
-    }
-    if args.no_plots {
-        run_args.push("--no-plots".into());
-    }
-    let run = RunArgs::from_args(run_args).map_err(|e| bad_input(anyhow!("{}", e.to_string().trim())))?;
+    let run = RunArgs {
+        scenario: Some(scenario.clone()),
+        overrides: ScenarioOverrides { duration: Some(args.duration), rate: Some(args.rate) },
+        flags: LoopFlags { hlog_interval: Some(Seconds(HLOG_INTERVAL_S)), ..args.flags.clone() },
+        out: Some(out.clone()),
+        run_id: Some(run_id.as_str().to_string()),
+        restart: RestartPolicy::OnFailure,
+        no_plots: args.no_plots,
+        json: false,
+    };
 
     let bar = progress(total.ceil() as u64, "soak", args.json);
     let mut rng = Xoshiro256::seed(args.seed);
