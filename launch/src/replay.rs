@@ -10,9 +10,11 @@
 //! starting up and did not evaluate are the ones before its first event (a
 //! replacement's first evaluated sample is always an event).
 
-use etcosim_core::closed_loop::{ControllerStep, DetectorStep};
+use etcosim_core::Input;
+use etcosim_core::closed_loop::{ControllerStep, DetectorStep, Event};
+use etcosim_core::rule::RuleModel;
 use etcosim_core::scenario::Scenario;
-use etcosim_core::wire::{FLAG_EVENT, unpack};
+use etcosim_core::wire::{EventSample, FLAG_EVENT, StateSample, unpack};
 use etcosim_runtime::recorder::{Direction, RecordedFile, Wire};
 use serde::Serialize;
 
@@ -31,7 +33,8 @@ impl Window {
     /// The whole run.
     pub const ALL: Window = Window { from: f64::NEG_INFINITY, to: f64::INFINITY };
 
-    fn contains(&self, t: f64) -> bool {
+    /// Whether simulated time `t` is in the window.
+    pub fn contains(&self, t: f64) -> bool {
         t >= self.from && t <= self.to
     }
 }
@@ -78,31 +81,129 @@ pub struct ReplayVerdict {
     pub mismatch: Option<Mismatch>,
 }
 
+/// What the replayed detector made of one recorded state.
+#[derive(Clone, Copy, Debug)]
+pub enum Decision {
+    /// It did not evaluate the state (a replacement starting up).
+    Skipped,
+    /// It evaluated the state: maybe an event, and in lockstep its verdict
+    /// (`Some(event or not)`, `None` if no verdict came).
+    Decided {
+        /// The event it raised, if any.
+        event: Option<Event>,
+        /// Its verdict on the state (lockstep).
+        verdict: Option<bool>,
+    },
+    /// The state never reached the replayed detector.
+    Lost,
+}
+
+/// How a replayed detector decides on each recorded state, in order.
+pub type Decide<'a> = Box<dyn FnMut(&StateSample) -> Decision + 'a>;
+
+/// The update a replayed controller sends for each recorded event (`None`: none).
+pub type Answer<'a> = Box<dyn FnMut(&EventSample) -> Option<Input> + 'a>;
+
+/// The side of a replay that decides again on the recorded inputs: the core
+/// code in-process ([`replay`]), or the real processes
+/// ([`crate::replay_live`]). [`compare`] holds what it decides against the
+/// recording, message by message.
+pub trait Replayed {
+    /// How the replayed detector decides on each recorded state of the
+    /// detector recording `f`, in order; `None`: `f` is not compared.
+    fn detector<'a>(&'a mut self, f: &RecordedFile) -> Option<Decide<'a>>;
+    /// The update the replayed controller sends for each recorded event of
+    /// the controller recording `f` (`None`: it sent none).
+    fn controller<'a>(&'a mut self, f: &RecordedFile) -> Option<Answer<'a>>;
+}
+
 /// Replays `files` (one run's recording) under `scenario`'s rule and controller.
 pub fn replay(scenario: &Scenario, files: &[RecordedFile], window: Window) -> ReplayVerdict {
     let model = scenario.loop_model();
+    compare(
+        files,
+        window,
+        &mut CoreReplay { rule: model.rule, controller: ControllerStep::new(model.controller) },
+    )
+}
+
+/// Compares what `replayed` decides on the recorded inputs of `files` with
+/// what the recorded processes sent, detectors first (the controller's
+/// inputs come from them), and stops at the first difference.
+pub fn compare(files: &[RecordedFile], window: Window, replayed: &mut dyn Replayed) -> ReplayVerdict {
     let lockstep = files.iter().any(|f| f.records.iter().any(|r| matches!(r.message, Wire::Verdict(_))));
     let mut v =
         ReplayVerdict { torn_files: files.iter().filter(|f| f.torn).count() as u64, ..Default::default() };
-    for f in files {
-        let result = match f.header.role.as_str() {
-            "detector" => {
-                v.incarnations += 1;
-                replay_detector(&model.rule, f, lockstep, window, &mut v)
+    for role in ["detector", "controller"] {
+        for f in files.iter().filter(|f| f.header.role == role) {
+            let result = if role == "detector" {
+                match replayed.detector(f) {
+                    Some(mut decide) => {
+                        v.incarnations += 1;
+                        replay_detector(&mut *decide, f, lockstep, window, &mut v)
+                    }
+                    None => Ok(()),
+                }
+            } else {
+                match replayed.controller(f) {
+                    Some(mut answer) => {
+                        v.incarnations += 1;
+                        replay_controller(&mut *answer, f, window, &mut v)
+                    }
+                    None => Ok(()),
+                }
+            };
+            if let Err(m) = result {
+                v.mismatch = Some(*m);
+                return v;
             }
-            "controller" => {
-                v.incarnations += 1;
-                replay_controller(&ControllerStep::new(model.controller.clone()), f, window, &mut v)
-            }
-            _ => Ok(()),
-        };
-        if let Err(m) = result {
-            v.mismatch = Some(*m);
-            return v;
         }
     }
     v.agree = true;
     v
+}
+
+/// The in-process replay: the core's detector and controller steps.
+struct CoreReplay {
+    rule: RuleModel,
+    controller: ControllerStep,
+}
+
+impl Replayed for CoreReplay {
+    fn detector<'a>(&'a mut self, f: &RecordedFile) -> Option<Decide<'a>> {
+        let rule = &self.rule;
+        let first_event = f.records.iter().find_map(|r| match (r.direction, r.message) {
+            (Direction::Sent, Wire::Event(e)) => Some(e.header.tick),
+            _ => None,
+        });
+        // A replacement detector evaluates from its first event on (see the module doc).
+        let first_tick = match (f.header.incarnation, first_event) {
+            (0, _) => 0,
+            (_, Some(tick)) => tick,
+            (_, None) => u64::MAX,
+        };
+        let mut det: Option<DetectorStep> =
+            (f.header.incarnation == 0).then(|| DetectorStep::new(rule.clone()));
+        Some(Box::new(move |s: &StateSample| {
+            if s.header.tick < first_tick {
+                return Decision::Skipped;
+            }
+            let det = det.get_or_insert_with(|| {
+                if s.applied_event != u64::MAX {
+                    DetectorStep::continuing(rule.clone(), s.applied_event + 1)
+                } else {
+                    DetectorStep::new(rule.clone())
+                }
+            });
+            let event = det.observe(s.header.tick, s.header.t, &unpack(&s.x, s.n));
+            Decision::Decided { event, verdict: Some(event.is_some()) }
+        }))
+    }
+
+    fn controller<'a>(&'a mut self, _: &RecordedFile) -> Option<Answer<'a>> {
+        let c = &self.controller;
+        Some(Box::new(move |e: &EventSample| Some(c.on_event(&unpack(&e.x, e.n)))))
+    }
 }
 
 type Check = Result<(), Box<Mismatch>>;
@@ -139,7 +240,7 @@ fn same_bits(a: &[f64], b: &[f64]) -> bool {
 }
 
 fn replay_detector(
-    rule: &etcosim_core::rule::RuleModel,
+    decide: &mut dyn FnMut(&StateSample) -> Decision,
     f: &RecordedFile,
     lockstep: bool,
     window: Window,
@@ -161,30 +262,24 @@ fn replay_detector(
             _ => None,
         })
         .collect();
-    // A replacement detector evaluates from its first event on (see the module doc).
-    let first_tick = match (f.header.incarnation, events.peek()) {
-        (0, _) => 0,
-        (_, Some(Wire::Event(e))) => e.header.tick,
-        (_, _) => u64::MAX,
-    };
-    let mut det: Option<DetectorStep> = (f.header.incarnation == 0).then(|| DetectorStep::new(rule.clone()));
     let last = states.len().saturating_sub(1);
     for (i, s) in states.iter().enumerate() {
-        if s.header.tick < first_tick {
-            continue;
-        }
-        let det = det.get_or_insert_with(|| {
-            if s.applied_event != u64::MAX {
-                DetectorStep::continuing(rule.clone(), s.applied_event + 1)
-            } else {
-                DetectorStep::new(rule.clone())
-            }
-        });
-        v.states += 1;
         let (tick, t) = (s.header.tick, s.header.t);
-        let n = (s.n as usize).min(etcosim_core::MAX_STATE);
-        let event = det.observe(tick, t, &unpack(&s.x, s.n));
         let compare = window.contains(t);
+        let (event, verdict) = match decide(s) {
+            Decision::Skipped => continue,
+            Decision::Decided { event, verdict } => {
+                v.states += 1;
+                (event, verdict)
+            }
+            Decision::Lost if compare => {
+                let rec = "received".to_string();
+                return mismatch(f, "state", tick, t, "the state", rec, "never reached the detector".into());
+            }
+            // Outside the window: only the recorded messages of this tick are passed over.
+            Decision::Lost => (None, None),
+        };
+        let n = (s.n as usize).min(etcosim_core::MAX_STATE);
         match (event, events.peek().copied()) {
             (Some(e), Some(Wire::Event(r))) if r.header.tick == tick => {
                 events.next();
@@ -240,17 +335,13 @@ fn replay_detector(
             if compare {
                 v.verdicts += 1;
                 let rec_event = r.header.flags & FLAG_EVENT != 0;
-                if r.header.tick != tick || rec_event != event.is_some() {
+                if r.header.tick != tick || verdict != Some(rec_event) {
                     let rec = format!("tick {} event {rec_event}", r.header.tick);
-                    return mismatch(
-                        f,
-                        "verdict",
-                        tick,
-                        t,
-                        "verdict",
-                        rec,
-                        format!("tick {tick} event {}", event.is_some()),
-                    );
+                    let rep = match verdict {
+                        Some(e) => format!("tick {tick} event {e}"),
+                        None => "no verdict".into(),
+                    };
+                    return mismatch(f, "verdict", tick, t, "verdict", rec, rep);
                 }
             }
         }
@@ -270,7 +361,12 @@ fn replay_detector(
     Ok(())
 }
 
-fn replay_controller(c: &ControllerStep, f: &RecordedFile, window: Window, v: &mut ReplayVerdict) -> Check {
+fn replay_controller(
+    answer: &mut dyn FnMut(&EventSample) -> Option<Input>,
+    f: &RecordedFile,
+    window: Window,
+    v: &mut ReplayVerdict,
+) -> Check {
     let mut updates = f.records.iter().filter_map(|r| match (r.direction, r.message) {
         (Direction::Sent, Wire::Control(u)) => Some(u),
         _ => None,
@@ -285,7 +381,7 @@ fn replay_controller(c: &ControllerStep, f: &RecordedFile, window: Window, v: &m
         .collect();
     let last = events.len().saturating_sub(1);
     for (i, e) in events.iter().enumerate() {
-        let u = c.on_event(&unpack(&e.x, e.n));
+        let u = answer(e);
         let (tick, t) = (e.header.tick, e.header.t);
         let Some(r) = updates.next() else {
             if i == last {
@@ -318,6 +414,10 @@ fn replay_controller(c: &ControllerStep, f: &RecordedFile, window: Window, v: &m
                 format!("event {} tick {tick}", e.event_index),
             );
         }
+        let Some(u) = u else {
+            let rec = format!("event {}", r.event_index);
+            return mismatch(f, "control", tick, t, "an update", rec, "none".into());
+        };
         if !same_bits(&r.u[..m], &u.as_slice()[..m]) {
             return mismatch(f, "control", tick, t, "u", bits(&r.u[..m]), bits(&u.as_slice()[..m]));
         }
