@@ -116,3 +116,83 @@ fn a_changed_decision_is_the_first_difference_replay_prints() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("no recording here (run with --record)"));
 }
+
+/// `etcosim replay --at-recorded-speed --json` on a run folder: exit code and verdict.
+fn replay_live_json(run: &Run, extra: &[&str]) -> (Option<i32>, Value) {
+    replay_json(run, &[&["--at-recorded-speed"], extra].concat())
+}
+
+/// The replay's shared memory: nothing of its run id may remain.
+fn replay_leftovers(v: &Value) -> Vec<std::path::PathBuf> {
+    let id = etcosim_ipc::RunId::new(v["replay_run_id"].as_str().expect("replay_run_id")).unwrap();
+    let mut left = etcosim_ipc::cleanup::leftover_files(Some(&id));
+    left.extend(etcosim_ipc::cleanup::run_nodes(&id).unwrap().into_iter().map(|n| n.name.into()));
+    left
+}
+
+#[test]
+fn a_realtime_recording_replayed_at_recorded_speed_agrees_and_shows_both_latencies() {
+    let run = Run::new("recs");
+    assert_success(&run.etcosim(&["run", "example1-static", "--duration", "1500ms", "--record"]), "run");
+    let r = run.report();
+    let m = |ch: &str, k: &str| r["messages"][ch][k].as_u64().unwrap();
+    let (code, v) = replay_live_json(&run, &[]);
+    assert_eq!(code, Some(0), "{v:#}");
+    assert_eq!(v["agree"], true, "{v:#}");
+    assert_eq!(v["states"].as_u64(), Some(m("state", "received")), "{v:#}");
+    assert_eq!(v["events"].as_u64(), Some(m("event", "sent")), "{v:#}");
+    assert_eq!(v["updates"].as_u64(), Some(m("control", "sent")), "{v:#}");
+    assert!(m("event", "sent") > 1, "{r}");
+    assert_eq!(v["schedule"]["states"].as_u64(), Some(m("state", "sent")), "{v:#}");
+    assert_eq!((v["transport"].as_str(), v["wait"].as_str()), (Some("iceoryx2"), Some("block")), "{v:#}");
+    // The recorded side's latency is the run's own (same stamps, same hops);
+    // the replay's is measured on what the real processes did this time.
+    let hops = v["latency_ns"].as_array().unwrap();
+    assert_eq!(hops.len(), 4, "{v:#}");
+    for h in hops {
+        let name = h["hop"].as_str().unwrap();
+        assert_eq!(h["recorded"]["count"], r["latency_ns"][name]["count"], "{name}: {v:#}");
+        assert_eq!(h["recorded"]["p50"], r["latency_ns"][name]["p50"], "{name}: {v:#}");
+        assert!(h["replayed"]["count"].as_u64().unwrap() > 0, "{name}: {v:#}");
+        assert!(h["replayed"]["p50"].as_u64().unwrap() > 0, "{name}: {v:#}");
+    }
+    let dir = std::path::PathBuf::from(v["replay_dir"].as_str().unwrap());
+    assert!(dir.starts_with(run.dir()) && dir.join("replay.json").exists(), "{v:#}");
+    assert!(replay_leftovers(&v).is_empty(), "leftovers {:?}", replay_leftovers(&v));
+    // Text: a window, the latency table beside the recorded run's, and the verdict.
+    let out = etcosim()
+        .arg("replay")
+        .arg(run.dir())
+        .args(["--at-recorded-speed", "--from", "0.2", "--to", "0.7"])
+        .output()
+        .unwrap();
+    assert_success(&out, "replay --at-recorded-speed --from --to");
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("replayed at recorded speed into the real detector and controller"), "{text}");
+    assert!(text.lines().any(|l| l.starts_with("loop ") && l.split_whitespace().count() == 5), "{text}");
+    assert!(text.contains("all agree bit for bit"), "{text}");
+    assert!(run.dir().join("replay-2").is_dir(), "each replay gets its own folder");
+    assert!(run.leftovers().is_empty(), "leftovers {:?}", run.leftovers());
+}
+
+#[test]
+fn a_corrupted_recording_is_refused_at_recorded_speed_as_in_process() {
+    let run = Run::new("recc");
+    assert_success(&run.etcosim(&["run", "example1-static", "--duration", "1s", "--record"]), "run");
+    // One flipped byte in the middle of the detector's recording (a kill
+    // only ever tears the last frame).
+    let path = run.dir().join("record/detector-0.rec");
+    let mut bytes = std::fs::read(&path).unwrap();
+    let at = bytes.len() / 2;
+    bytes[at] ^= 0x40;
+    std::fs::write(&path, &bytes).unwrap();
+    let in_process = etcosim().arg("replay").arg(run.dir()).output().unwrap();
+    let live = etcosim().arg("replay").arg(run.dir()).arg("--at-recorded-speed").output().unwrap();
+    let err = String::from_utf8_lossy(&in_process.stderr).to_string();
+    assert_eq!(in_process.status.code(), Some(2), "{err}");
+    assert!(err.contains("detector-0.rec: record ") && err.contains("is corrupt"), "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert_eq!((live.status.code(), String::from_utf8_lossy(&live.stderr).to_string()), (Some(2), err));
+    assert!(!run.dir().join("replay-1").exists(), "refused before any process started");
+    assert!(run.leftovers().is_empty(), "leftovers {:?}", run.leftovers());
+}

@@ -15,6 +15,7 @@ pub mod merge;
 pub mod output;
 pub mod plots;
 pub mod replay;
+pub mod replay_live;
 pub mod report;
 pub mod role;
 pub mod run;

@@ -154,6 +154,11 @@ pub fn launch(args: &RunArgs, on_poll: &mut dyn FnMut(&mut Supervisor)) -> Resul
 /// back from their typed values. `--idle-poll` stays with the launcher, which
 /// holds the request for the whole run itself.
 fn child_args(args: &RunArgs, scenario_file: &Path, run_id: &RunId, dir: &Path) -> Vec<String> {
+    child_argv(&args.flags, scenario_file, run_id, dir)
+}
+
+/// [`child_args`] from the loop flags alone (a replay at recorded speed starts children too).
+pub(crate) fn child_argv(flags: &LoopFlags, scenario_file: &Path, run_id: &RunId, dir: &Path) -> Vec<String> {
     let mut v = vec![
         "--scenario".to_string(),
         scenario_file.display().to_string(),
@@ -162,11 +167,11 @@ fn child_args(args: &RunArgs, scenario_file: &Path, run_id: &RunId, dir: &Path) 
         "--out".into(),
         dir.display().to_string(),
     ];
-    v.extend(LoopFlags { realtime_factor: None, idle_poll: false, ..args.flags.clone() }.to_args());
+    v.extend(LoopFlags { realtime_factor: None, idle_poll: false, ..flags.clone() }.to_args());
     v
 }
 
-fn validate_child_args(common: &[String]) -> Result<(), Failure> {
+pub(crate) fn validate_child_args(common: &[String]) -> Result<(), Failure> {
     use clap::Parser;
     #[derive(clap::Parser)]
     struct Probe {

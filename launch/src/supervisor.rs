@@ -89,8 +89,14 @@ pub struct Supervisor {
 impl Supervisor {
     /// Starts controller, detector and plant (in that order: the plant waits for the others).
     pub fn start(spec: ChildSpec, restart: RestartPolicy) -> Result<Self> {
+        Self::start_roles(spec, restart, &[Role::Controller, Role::Detector, Role::Plant])
+    }
+
+    /// Starts only `roles`, in that order (a replay at recorded speed starts
+    /// the detector and the controller and stands in for the plant itself).
+    pub fn start_roles(spec: ChildSpec, restart: RestartPolicy, roles: &[Role]) -> Result<Self> {
         let mut s = Supervisor { spec, children: Vec::new(), gaps: Vec::new(), pids: Vec::new(), restart };
-        for role in [Role::Controller, Role::Detector, Role::Plant] {
+        for &role in roles {
             let child = s.spawn(role, 0)?;
             s.children.push((role, child, 0));
         }
@@ -245,6 +251,17 @@ impl Supervisor {
         self.children
             .iter_mut()
             .filter_map(|(r, c, inc)| matches!(c.try_wait(), Ok(None)).then(|| (*r, c.id(), *inc)))
+            .collect()
+    }
+
+    /// The children that have exited: role, pid, whether successfully, and how.
+    pub fn exited(&mut self) -> Vec<(Role, u32, bool, String)> {
+        self.children
+            .iter_mut()
+            .filter_map(|(r, c, _)| match c.try_wait() {
+                Ok(Some(status)) => Some((*r, c.id(), status.success(), describe(status))),
+                _ => None,
+            })
             .collect()
     }
 

@@ -65,14 +65,21 @@ impl Pacer {
     /// same core takes what is queued before the loop catches up.
     #[inline]
     pub fn wait_for_tick(&mut self, k: u64) {
-        let dk = self.grid.deadline(k);
+        self.wait_until(self.grid.deadline(k), self.grid.deadline(k + 1));
+    }
+
+    /// The same for a schedule that is not a grid (a replay at recorded
+    /// speed): sleeps until `due_ns`, records the lateness, and counts an
+    /// overrun when the wake-up came after `next_due_ns`.
+    #[inline]
+    pub fn wait_until(&mut self, due_ns: u64, next_due_ns: u64) {
         let mut woke = now_ns();
-        if woke < dk {
-            let _ = sleep_until_ns(dk);
+        if woke < due_ns {
+            let _ = sleep_until_ns(due_ns);
             woke = now_ns();
         }
-        self.lateness.record(woke.saturating_sub(dk).max(1));
-        if woke > self.grid.deadline(k + 1) {
+        self.lateness.record(woke.saturating_sub(due_ns).max(1));
+        if woke > next_due_ns {
             self.overruns += 1;
             etcosim_ipc::rt::yield_cpu();
         }

@@ -355,12 +355,16 @@ pub struct RecordedFile {
     pub records: Vec<Record>,
     /// Whether the file ended in a torn frame (a process killed mid-write).
     pub torn: bool,
+    /// A whole frame that fails its check (or does not decode) with more of
+    /// the file after it: damage, not a kill (which only tears the last
+    /// frame). Says which record and where; the records after it are not read.
+    pub corrupt: Option<String>,
 }
 
 /// Reads one recording file; stops cleanly at a torn tail.
 pub fn read_file(path: &Path) -> io::Result<RecordedFile> {
     let bytes = std::fs::read(path)?;
-    let mut frames = Frames { rest: &bytes, torn: false };
+    let mut frames = Frames { rest: &bytes, torn: false, bad_whole_frame: false };
     let bad = |what: &str| io::Error::new(io::ErrorKind::InvalidData, format!("{}: {what}", path.display()));
     let first = frames.next().ok_or_else(|| bad("no header frame (not a recording)"))?;
     let header: FileHeader = postcard::from_bytes(first).map_err(|_| bad("unreadable header frame"))?;
@@ -379,7 +383,11 @@ pub fn read_file(path: &Path) -> io::Result<RecordedFile> {
         }
     }
     let torn = frames.torn || unreadable;
-    Ok(RecordedFile { path: path.to_path_buf(), header, records, torn })
+    let at = bytes.len() - frames.rest.len();
+    let corrupt = (frames.bad_whole_frame || unreadable && !frames.rest.is_empty()).then(|| {
+        format!("record {} (byte {at}) is corrupt and the file goes on after it", records.len() + 1)
+    });
+    Ok(RecordedFile { path: path.to_path_buf(), header, records, torn, corrupt })
 }
 
 /// Reads every recording file of a run folder, sorted by role and incarnation.
@@ -405,6 +413,8 @@ pub fn read_run(run_dir: &Path) -> io::Result<Vec<RecordedFile>> {
 struct Frames<'a> {
     rest: &'a [u8],
     torn: bool,
+    /// The frame it stopped at was whole, failed its check, and more follows.
+    bad_whole_frame: bool,
 }
 
 impl<'a> Iterator for Frames<'a> {
@@ -425,6 +435,7 @@ impl<'a> Iterator for Frames<'a> {
         };
         if fnv1a(body) as u32 != check {
             self.torn = true;
+            self.bad_whole_frame = self.rest.len() > 8 + len;
             return None;
         }
         self.rest = &self.rest[8 + len..];
@@ -497,6 +508,28 @@ mod tests {
         std::fs::write(&path, &flipped).unwrap();
         let f = read_file(&path).unwrap();
         assert_eq!((f.records.len(), f.torn), (2, true));
+        assert_eq!(f.corrupt, None, "the last frame: a torn tail");
+    }
+
+    #[test]
+    fn a_damaged_record_inside_the_file_is_corrupt_not_torn() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut r = Recorder::create(dir.path(), "plant", 0, "t").unwrap();
+        for i in 0..3 {
+            r.push(Direction::Sent, i, state(i).wire());
+        }
+        let path = r.path().to_path_buf();
+        r.finish().unwrap();
+        let mut bytes = std::fs::read(&path).unwrap();
+        // The second record's last byte: whole frames follow it.
+        let third = postcard::to_stdvec(&read_file(&path).unwrap().records[2]).unwrap().len() + 8;
+        let at = bytes.len() - third - 1;
+        bytes[at] ^= 0x40;
+        std::fs::write(&path, &bytes).unwrap();
+        let f = read_file(&path).unwrap();
+        assert_eq!(f.records.len(), 1);
+        let why = f.corrupt.expect("a damaged record in the middle is corrupt");
+        assert!(why.starts_with("record 2 (byte "), "{why}");
     }
 
     #[test]
