@@ -195,4 +195,10 @@ fn a_corrupted_recording_is_refused_at_recorded_speed_as_in_process() {
     assert_eq!((live.status.code(), String::from_utf8_lossy(&live.stderr).to_string()), (Some(2), err));
     assert!(!run.dir().join("replay-1").exists(), "refused before any process started");
     assert!(run.leftovers().is_empty(), "leftovers {:?}", run.leftovers());
+    // No recording at all: one line, exit 2, as in-process.
+    std::fs::remove_dir_all(run.dir().join("record")).unwrap();
+    let out = etcosim().arg("replay").arg(run.dir()).arg("--at-recorded-speed").output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("no recording here (run with --record)") && err.lines().count() == 1, "{err}");
 }

@@ -84,6 +84,10 @@ pub struct Schedule {
     pub overruns: u64,
     /// Wake-up lateness (woke − due), ns.
     pub lateness_ns: LatencySummary,
+    /// The recorded plant's overruns (its report.json), for comparison.
+    pub recorded_overruns: Option<u64>,
+    /// The recorded plant's wake-up lateness, ns.
+    pub recorded_lateness_ns: Option<LatencySummary>,
 }
 
 /// What a replay at recorded speed found: the comparison and the latency.
@@ -135,7 +139,8 @@ pub fn replay_live(
         )));
     }
     let lockstep = files.iter().any(|f| f.records.iter().any(|r| matches!(r.message, Wire::Verdict(_))));
-    let flags = loop_flags(run_dir, lockstep, options)?;
+    let recorded = recorded_report(run_dir);
+    let flags = loop_flags(run_dir, recorded.as_ref(), lockstep, options)?;
     let recorded_id = files.first().map_or("run", |f| f.header.run_id.as_str());
     let (run_id, dir) = replay_folder(run_dir, recorded_id)?;
     let scenario_file = run_dir.join("scenario.toml");
@@ -187,7 +192,11 @@ pub fn replay_live(
     let schedule = match (failure, stand_in) {
         (Some(e), _) => return Err(Failure::RunFailed(anyhow!("{e} during the replay"))),
         (None, Err(e)) => return Err(Failure::RunFailed(anyhow!("the stand-in plant: {e}"))),
-        (None, Ok(s)) => s,
+        (None, Ok(s)) => Schedule {
+            recorded_overruns: recorded.as_ref().map(|r| r.overruns),
+            recorded_lateness_ns: recorded.and_then(|r| r.timer_lateness_ns),
+            ..s
+        },
     };
 
     let replayed =
@@ -234,13 +243,14 @@ impl Drop for RemoveRun {
 
 /// The children's loop flags: the recorded run's transport, wait, pinning and
 /// priority (its report.json `setup`) unless given, always `--record`.
-fn loop_flags(run_dir: &Path, lockstep: bool, options: &LiveOptions) -> Result<LoopFlags, Failure> {
+fn loop_flags(
+    run_dir: &Path,
+    recorded: Option<&Report>,
+    lockstep: bool,
+    options: &LiveOptions,
+) -> Result<LoopFlags, Failure> {
     let report_file = run_dir.join("report.json");
-    let setup = std::fs::read_to_string(&report_file)
-        .ok()
-        .and_then(|text| serde_json::from_str::<Report>(&text).ok())
-        .and_then(|r| r.setup);
-    let setup = match setup {
+    let setup = match recorded.and_then(|r| r.setup.clone()) {
         Some(Setup::Launcher(s)) => Some(s),
         _ => None,
     };
@@ -282,6 +292,13 @@ fn loop_flags(run_dir: &Path, lockstep: bool, options: &LiveOptions) -> Result<L
         hlog_interval: None,
         record: true,
     })
+}
+
+/// The recorded run's report.json, if it wrote a readable one (a run whose
+/// launcher was killed did not: the replay then uses the default set-up).
+fn recorded_report(run_dir: &Path) -> Option<Report> {
+    let text = std::fs::read_to_string(run_dir.join("report.json")).ok()?;
+    serde_json::from_str(&text).ok()
 }
 
 /// Makes `run_dir/replay-<n>` (the first free `n`) and the run id
@@ -476,6 +493,7 @@ impl StandIn<'_> {
             states: states.len() as u64,
             overruns: pacer.overruns(),
             lateness_ns: pacer.lateness().summary(),
+            ..Schedule::default()
         })
     }
 

@@ -100,10 +100,11 @@ fn print_live(live: &LiveVerdict) {
         println!("{note}");
     }
     let us = |ns: u64| ns as f64 / 1e3;
-    println!("{:<24} {:>9} {:>9}   {:>9} {:>9}", "latency (µs)", "rec p50", "rec p99", "replay p50", "p99");
+    let head = ["recorded p50", "p99", "replay p50", "p99"];
+    println!("{:<24} {:>12} {:>9}   {:>10} {:>9}", "latency (µs)", head[0], head[1], head[2], head[3]);
     for h in &live.latency_ns {
         println!(
-            "{:<24} {:>9.1} {:>9.1}   {:>9.1} {:>9.1}",
+            "{:<24} {:>12.1} {:>9.1}   {:>10.1} {:>9.1}",
             h.hop,
             us(h.recorded.p50),
             us(h.recorded.p99),
@@ -119,6 +120,13 @@ fn print_live(live: &LiveVerdict) {
         us(s.lateness_ns.p99),
         s.overruns
     );
+    if let (Some(l), Some(o)) = (&s.recorded_lateness_ns, s.recorded_overruns) {
+        println!(
+            "  (the recorded plant: wake-up lateness p50 {:.1} µs, p99 {:.1} µs, {o} overruns)",
+            us(l.p50),
+            us(l.p99)
+        );
+    }
 }
 
 /// Exit 0 when everything agrees; the first difference otherwise (exit 1).
