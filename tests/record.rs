@@ -202,3 +202,48 @@ fn a_corrupted_recording_is_refused_at_recorded_speed_as_in_process() {
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(err.contains("no recording here (run with --record)") && err.lines().count() == 1, "{err}");
 }
+
+#[test]
+fn a_process_that_dies_during_a_replay_at_recorded_speed_is_named_and_leaves_nothing() {
+    use std::time::{Duration, Instant};
+    let run = Run::new("recd");
+    assert_success(&run.etcosim(&["run", "example1-static", "--duration", "3s", "--record"]), "run");
+    let replay = etcosim()
+        .arg("replay")
+        .arg(run.dir())
+        .arg("--at-recorded-speed")
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // The replay's detector, once its loop runs (its live counters exist).
+    let launcher = replay.id();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let detector = loop {
+        let children =
+            std::fs::read_to_string(format!("/proc/{launcher}/task/{launcher}/children")).unwrap_or_default();
+        let found = children.split_whitespace().find(|pid| {
+            let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+            cmd.split(|b| *b == 0).collect::<Vec<_>>().windows(2).any(|w| w == [&b"__role"[..], b"detector"])
+        });
+        if let Some(pid) = found.filter(|_| run.dir().join("replay-1/detector-0.live").exists()) {
+            break pid.parse::<i32>().unwrap();
+        }
+        assert!(Instant::now() < deadline, "no running detector under the replay");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    // SAFETY: a pid we found among the replay's children.
+    unsafe {
+        libc::kill(detector, libc::SIGKILL);
+    }
+    let out = replay.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    let line = format!(
+        "error: the detector process (pid {detector}) killed by signal 9 (SIGKILL) during the replay"
+    );
+    assert_eq!(err.trim_end(), line, "{err}");
+    let id = etcosim_ipc::RunId::new(&format!("{}-replay-1", run.id)).unwrap();
+    assert!(etcosim_ipc::cleanup::leftover_files(Some(&id)).is_empty(), "leftovers of {id}");
+    assert!(etcosim_ipc::cleanup::run_nodes(&id).unwrap().is_empty(), "nodes of {id} remain");
+}
