@@ -6,6 +6,9 @@
 //! joins their parts and records into `report.json`, `events.csv` and the
 //! `.hgrm` files; [`output`] writes every file atomically. [`run::launch`] is
 //! the whole of it, used by `etcosim run`/`soak` and by the loop benchmark.
+//! [`replay`] checks a recording against the core code in-process, and
+//! [`replay_live`] against the real detector and controller processes at
+//! recorded speed, with one comparison.
 
 // Doc comments on clap arguments are also their --help text, where `<scenario>`
 // and `[:ns]` are placeholders, not HTML or links.

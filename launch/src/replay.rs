@@ -9,6 +9,10 @@
 //! update the plant held (`applied_event`); the states it took while
 //! starting up and did not evaluate are the ones before its first event (a
 //! replacement's first evaluated sample is always an event).
+//!
+//! The comparison itself ([`compare`]) takes the replayed decisions from a
+//! [`Replayed`]: the core steps here, the real processes in
+//! [`crate::replay_live`], so both replays hold the recording to the same rules.
 
 use etcosim_core::Input;
 use etcosim_core::closed_loop::{ControllerStep, DetectorStep, Event};
