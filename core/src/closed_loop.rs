@@ -560,12 +560,35 @@ pub const MIN_EVENT_SEPARATION_S: f64 = 1e-9;
 /// norm changes no bit, so the results are the same as on the padded
 /// vector: only the arithmetic on the zeros is gone.
 pub fn simulate_adaptive(model: &LoopModel, x0: State, opts: &AdaptiveOptions) -> AdaptiveOutcome {
+    let mut outs = simulate_adaptive_rules(model, std::slice::from_ref(&model.rule), x0, opts);
+    outs.pop().expect("one outcome per rule")
+}
+
+/// [`simulate_adaptive`] of `model` with each of `rules` in place of
+/// `model.rule`, all from `x0`: one outcome per rule, in order, each the
+/// same bits as its own [`simulate_adaptive`] run.
+///
+/// The runs share their integration for as long as they coincide: until
+/// the rules' deadlines differ, or one rule's state condition holds in a
+/// step where another's does not. From then on each goes on alone from
+/// the state it had. Rules that differ only where they never decide (the
+/// discrete rule of Table 4's λ sweep, whose state condition does not fire
+/// and whose `Δ` does not depend on λ) thus cost one run between them.
+pub fn simulate_adaptive_rules(
+    model: &LoopModel,
+    rules: &[RuleModel],
+    x0: State,
+    opts: &AdaptiveOptions,
+) -> Vec<AdaptiveOutcome> {
+    if rules.is_empty() {
+        return Vec::new();
+    }
     match model.plant.dims().n {
-        1 => adaptive_in::<1>(model, x0, opts),
-        2 => adaptive_in::<2>(model, x0, opts),
-        3 => adaptive_in::<3>(model, x0, opts),
-        4 => adaptive_in::<4>(model, x0, opts),
-        _ => adaptive_in::<{ crate::MAX_STATE }>(model, x0, opts),
+        1 => adaptive_in::<1>(model, rules, x0, opts),
+        2 => adaptive_in::<2>(model, rules, x0, opts),
+        3 => adaptive_in::<3>(model, rules, x0, opts),
+        4 => adaptive_in::<4>(model, rules, x0, opts),
+        _ => adaptive_in::<{ crate::MAX_STATE }>(model, rules, x0, opts),
     }
 }
 
@@ -588,6 +611,7 @@ fn padded<const N: usize>(y: &SVector<f64, N>) -> State {
 /// `w = amplitude·γ3(|x|)·cos(ωt + φ)` (`bound-sin`: `sin`), whose `cos` it
 /// takes from a [`Wave`] instead of calling the library's `cos` in every stage.
 /// The two agree to a few units in the last place (see the tests).
+#[derive(Clone)]
 struct StageDisturbance<'a> {
     disturbance: &'a Disturbance,
     wave: Option<(f64, Wave)>,
@@ -606,7 +630,7 @@ impl<'a> StageDisturbance<'a> {
         Self { disturbance, wave, direction: plant.disturbance_direction() }
     }
 
-    #[inline]
+    #[inline(always)]
     fn eval(&self, plant: &PlantModel, t: f64, x: &State) -> Dist {
         match &self.wave {
             Some((amplitude, wave)) => {
@@ -622,6 +646,7 @@ impl<'a> StageDisturbance<'a> {
 /// with Taylor polynomials of `cos δ` and `sin δ` for `δ = ω(t − t_a)`,
 /// re-anchoring once `|δ|` exceeds [`Wave::MAX_OFFSET`]. There the first
 /// terms left out (`δ¹⁴/14!`, `δ¹⁵/15!`) are below 1e-18.
+#[derive(Clone)]
 struct Wave {
     omega: f64,
     phase: f64,
@@ -674,6 +699,7 @@ fn held_rate_in<'a, const N: usize>(
     u: Input,
     energies: bool,
 ) -> impl Fn(f64, &SVector<f64, N>) -> Rate<N, 2> + 'a {
+    #[inline(always)]
     move |t, y| {
         let x = padded(y);
         let w = disturbance.eval(plant, t, &x);
@@ -682,87 +708,188 @@ fn held_rate_in<'a, const N: usize>(
     }
 }
 
-fn adaptive_in<const N: usize>(model: &LoopModel, x0: State, opts: &AdaptiveOptions) -> AdaptiveOutcome {
-    let tol = Tolerance { rtol: opts.rtol, atol: 1e-300, h_max: opts.h_max };
-    let controller = ControllerStep::new(model.controller.clone());
-    let mut out = AdaptiveOutcome::default();
-    let mut last = LastEvent { t: 0.0, x: x0, index: 0 };
-    out.event_times.push(0.0);
-    let mut u = controller.on_event(&x0);
-    let (mut t, mut x) = (0.0_f64, head::<N>(&x0));
-    let mut h = opts.h_max.min(1e-3);
-    let disturbance = StageDisturbance::new(&model.plant, &model.disturbance);
-    let kinks = scales_with_bound(&model.disturbance) && model.plant.disturbance_bound_switch(&x0).is_some();
+/// One trajectory of [`adaptive_in`], shared by the rules (`members`,
+/// indices into its `rules`) whose runs have coincided so far: the same
+/// events at the same instants, so the same steps bit for bit.
+struct Lane<'a, const N: usize> {
+    members: Vec<usize>,
+    t: f64,
+    x: SVector<f64, N>,
+    h: f64,
+    last: LastEvent,
+    u: Input,
+    /// The lane's own copy: its [`Wave`] anchor moves with the stage times
+    /// the lane has evaluated, and a run alone would have evaluated those.
+    disturbance: StageDisturbance<'a>,
+}
 
+/// What every lane of one [`adaptive_in`] call shares.
+struct LaneContext<'m, const N: usize> {
+    model: &'m LoopModel,
+    rules: &'m [RuleModel],
+    controller: ControllerStep,
+    tol: Tolerance,
+    opts: &'m AdaptiveOptions,
+    kinks: bool,
+}
+
+fn adaptive_in<const N: usize>(
+    model: &LoopModel,
+    rules: &[RuleModel],
+    x0: State,
+    opts: &AdaptiveOptions,
+) -> Vec<AdaptiveOutcome> {
+    let cx = LaneContext::<N> {
+        model,
+        rules,
+        controller: ControllerStep::new(model.controller.clone()),
+        tol: Tolerance { rtol: opts.rtol, atol: 1e-300, h_max: opts.h_max },
+        opts,
+        kinks: scales_with_bound(&model.disturbance) && model.plant.disturbance_bound_switch(&x0).is_some(),
+    };
+    let mut outs: Vec<AdaptiveOutcome> =
+        rules.iter().map(|_| AdaptiveOutcome { event_times: vec![0.0], ..Default::default() }).collect();
+    let mut lanes = vec![Lane {
+        members: (0..rules.len()).collect(),
+        t: 0.0,
+        x: head::<N>(&x0),
+        h: opts.h_max.min(1e-3),
+        last: LastEvent { t: 0.0, x: x0, index: 0 },
+        u: cx.controller.on_event(&x0),
+        disturbance: StageDisturbance::new(&model.plant, &model.disturbance),
+    }];
+    while let Some(lane) = lanes.pop() {
+        run_lane(&cx, lane, &mut lanes, &mut outs);
+    }
+    outs
+}
+
+/// Runs one lane until its members' runs end, or until they part: rules
+/// that have different deadlines or find a crossing in a step the others do
+/// not go on in lanes of their own, pushed onto `lanes`.
+fn run_lane<'a, const N: usize>(
+    cx: &LaneContext<'_, N>,
+    lane: Lane<'a, N>,
+    lanes: &mut Vec<Lane<'a, N>>,
+    outs: &mut [AdaptiveOutcome],
+) {
+    let (model, opts, tol) = (cx.model, cx.opts, &cx.tol);
+    let Lane { mut members, mut t, mut x, mut h, mut last, mut u, disturbance } = lane;
     'events: while t < opts.horizon {
+        let deadline_of =
+            |m: usize| cx.rules[m].deadline(&last).unwrap_or(f64::INFINITY).min(opts.horizon).to_bits();
+        let first = deadline_of(members[0]);
+        if members.iter().any(|&m| deadline_of(m) != first) {
+            // Different deadlines, different landings: one lane per deadline.
+            let mut rest = members;
+            while let Some(&m0) = rest.first() {
+                let d = deadline_of(m0);
+                let (same, other): (Vec<usize>, Vec<usize>) =
+                    rest.into_iter().partition(|&m| deadline_of(m) == d);
+                lanes.push(Lane { members: same, t, x, h, last, u, disturbance: disturbance.clone() });
+                rest = other;
+            }
+            return;
+        }
+        let deadline = f64::from_bits(first);
         let f = held_rate_in::<N>(&model.plant, &disturbance, u, opts.energies);
         let mut k = f(t, &x);
-        let deadline = model.rule.deadline(&last).unwrap_or(f64::INFINITY).min(opts.horizon);
         loop {
             let to_deadline = deadline - t;
             let mut landing = h >= to_deadline * (1.0 - 1e-12);
             let mut step = if landing { to_deadline } else { h };
-            let mut a = dopri5::attempt(&f, t, &x, &k, step, &tol);
+            let mut a = dopri5::attempt(&f, t, &x, &k, step, tol);
             let mut at_kink = false;
             // A kink of the disturbance bound inside the step: end the step on
             // it (the attempt's dense output places it) rather than let the
             // step control shrink the step around it.
-            if kinks && let Some(t_kink) = find_kink(model, &x, &a.dense, t, t + step) {
+            if cx.kinks
+                && let Some(t_kink) = find_kink(model, &x, &a.dense, t, t + step)
+            {
                 landing = false;
                 at_kink = true;
                 step = t_kink - t;
-                a = dopri5::attempt(&f, t, &x, &k, step, &tol);
+                a = dopri5::attempt(&f, t, &x, &k, step, tol);
             }
             if !(a.err <= 1.0) {
                 if step < 1e-14 * t.abs().max(1.0) {
-                    out.diverged = true;
-                    break 'events;
+                    members.iter().for_each(|&m| outs[m].diverged = true);
+                    return;
                 }
                 h = if a.err.is_finite() { step * tol.factor(a.err).min(1.0) } else { step * 0.2 };
                 continue;
             }
-            out.steps += 1;
-            if out.steps >= opts.max_steps {
-                out.step_limit = true;
-                break 'events;
+            // Members share their whole history, so their counts are equal.
+            let mut limit = false;
+            for &m in &members {
+                outs[m].steps += 1;
+                if outs[m].steps >= opts.max_steps {
+                    outs[m].step_limit = true;
+                    limit = true;
+                }
+            }
+            if limit {
+                return;
             }
             let t_new = if landing { deadline } else { t + step };
             // A crossing of the state condition inside this step? The margin is
             // scanned at interior points of the dense output too: thresholds
             // like |x|/3 dip to zero when a component passes through zero, and
             // a crossing that opens and closes within one step must not be missed.
-            if let Some((lo, hi)) = scan_for_crossing(model, &last, &a.dense, t, t_new) {
-                let (t_star, x_star, dq) = locate_crossing(
-                    &f,
-                    model,
-                    &last,
-                    (t, &x, &k),
-                    &a,
-                    (lo, hi),
-                    &tol,
-                    opts.time_tol,
-                    opts.energies,
-                );
-                out.z_energy += dq[0];
-                out.w_energy += dq[1];
-                if t_star - last.t < MIN_EVENT_SEPARATION_S {
-                    out.zeno = true;
-                    break 'events;
+            let crossing: Vec<(usize, (f64, f64))> = members
+                .iter()
+                .filter_map(|&m| scan_for_crossing(&cx.rules[m], &last, &a.dense, t, t_new).map(|b| (m, b)))
+                .collect();
+            if !crossing.is_empty() {
+                for &(m, bracket) in &crossing {
+                    // Each crossing rule goes on alone from its event, with the
+                    // disturbance as it stands after this step.
+                    let own = disturbance.clone();
+                    let (t_star, x_star, dq) = {
+                        let fm = held_rate_in::<N>(&model.plant, &own, u, opts.energies);
+                        locate_crossing(
+                            &fm,
+                            &cx.rules[m],
+                            &last,
+                            (t, &x, &k),
+                            &a,
+                            bracket,
+                            tol,
+                            opts.time_tol,
+                            opts.energies,
+                        )
+                    };
+                    let out = &mut outs[m];
+                    out.z_energy += dq[0];
+                    out.w_energy += dq[1];
+                    if t_star - last.t < MIN_EVENT_SEPARATION_S {
+                        out.zeno = true;
+                        continue;
+                    }
+                    if t_star >= opts.horizon {
+                        continue;
+                    }
+                    let xp = padded(&x_star);
+                    out.event_times.push(t_star);
+                    lanes.push(Lane {
+                        members: vec![m],
+                        t: t_star,
+                        x: x_star,
+                        h: h.max(1e-6),
+                        last: LastEvent { t: t_star, x: xp, index: last.index + 1 },
+                        u: cx.controller.on_event(&xp),
+                        disturbance: own,
+                    });
                 }
-                t = t_star;
-                x = x_star;
-                if t >= opts.horizon {
-                    break 'events;
+                members.retain(|m| crossing.iter().all(|(c, _)| c != m));
+                if members.is_empty() {
+                    return;
                 }
-                let xp = padded(&x);
-                last = LastEvent { t, x: xp, index: last.index + 1 };
-                out.event_times.push(t);
-                u = controller.on_event(&xp);
-                h = h.max(1e-6);
-                continue 'events;
             }
-            out.z_energy += a.dq[0];
-            out.w_energy += a.dq[1];
+            for &m in &members {
+                outs[m].z_energy += a.dq[0];
+                outs[m].w_energy += a.dq[1];
+            }
             t = t_new;
             x = a.y;
             k = a.k_end;
@@ -771,24 +898,23 @@ fn adaptive_in<const N: usize>(model: &LoopModel, x0: State, opts: &AdaptiveOpti
             let tried = if at_kink { h } else { 0.0 };
             h = (step * tol.factor(a.err)).min(opts.h_max).max(tried);
             if !x.iter().all(|v| v.is_finite()) {
-                out.diverged = true;
-                break 'events;
+                members.iter().for_each(|&m| outs[m].diverged = true);
+                return;
             }
             if landing {
                 if deadline >= opts.horizon && t >= opts.horizon {
-                    break 'events;
+                    return;
                 }
                 if deadline_reached(t, deadline) {
                     let xp = padded(&x);
                     last = LastEvent { t, x: xp, index: last.index + 1 };
-                    out.event_times.push(t);
-                    u = controller.on_event(&xp);
+                    members.iter().for_each(|&m| outs[m].event_times.push(t));
+                    u = cx.controller.on_event(&xp);
                     continue 'events;
                 }
             }
         }
     }
-    out
 }
 
 /// Whether `w` is scaled by the plant's disturbance bound (and so inherits its kinks).
@@ -844,7 +970,7 @@ const SCAN_POINTS: u32 = 4;
 /// The first sub-interval `[lo, hi]` of the step `[t0, t1]` at whose right end
 /// the rule's state condition holds, if any.
 fn scan_for_crossing<const N: usize>(
-    model: &LoopModel,
+    rule: &RuleModel,
     last: &LastEvent,
     dense: &dopri5::Dense<N>,
     t0: f64,
@@ -854,7 +980,7 @@ fn scan_for_crossing<const N: usize>(
     for j in 1..=SCAN_POINTS {
         let tj = if j == SCAN_POINTS { t1 } else { t0 + (t1 - t0) * (j as f64 / SCAN_POINTS as f64) };
         if tj > last.t {
-            let m = model.rule.margin(tj, &padded(&dense.eval(tj)), last)?;
+            let m = rule.margin(tj, &padded(&dense.eval(tj)), last)?;
             if m >= 0.0 {
                 return Some((lo, tj));
             }
@@ -870,7 +996,7 @@ fn scan_for_crossing<const N: usize>(
 #[allow(clippy::too_many_arguments)]
 fn locate_crossing<const N: usize, F>(
     f: &F,
-    model: &LoopModel,
+    rule: &RuleModel,
     last: &LastEvent,
     (t0, x0, k0): (f64, &SVector<f64, N>, &Rate<N, 2>),
     step: &dopri5::Attempt<N, 2>,
@@ -884,7 +1010,7 @@ where
 {
     let margin = |t: f64| -> f64 {
         let x = padded(&step.dense.eval(t));
-        model.rule.margin(t, &x, last).unwrap_or(-1.0)
+        rule.margin(t, &x, last).unwrap_or(-1.0)
     };
     let (mut a, mut b) = (lo, hi);
     let (mut fa, mut fb) = (margin(a), margin(b));
@@ -1108,5 +1234,38 @@ mod tests {
         for (x, y) in a.event_times.iter().zip(&b.event_times) {
             assert!((x - y).abs() < 1e-6, "{x} vs {y}");
         }
+    }
+
+    #[test]
+    fn rules_run_together_give_each_rule_its_own_run_bit_for_bit() {
+        // Example 3's three rules at two λ from one initial state: the static
+        // and continuous runs part at their first events, the discrete ones
+        // (same Δ, a state condition that does not fire) stay together.
+        let x0 = crate::state_from(&[0.6, -0.3]);
+        let mut models = Vec::new();
+        for name in ["example3-static", "example3-continuous", "example3-discrete"] {
+            for lambda in [1e-3, 1.0] {
+                let mut s = Scenario::builtin(name).unwrap();
+                if let crate::scenario::RuleSpec::Paper { params, .. } = &mut s.rule {
+                    params.lambda = lambda;
+                }
+                models.push(s.loop_model());
+            }
+        }
+        let rules: Vec<RuleModel> = models.iter().map(|m| m.rule.clone()).collect();
+        for energies in [false, true] {
+            let opts = AdaptiveOptions { horizon: 10.0, rtol: 1e-8, energies, ..Default::default() };
+            let together = simulate_adaptive_rules(&models[0], &rules, x0, &opts);
+            assert_eq!(together.len(), rules.len());
+            for (m, out) in models.iter().zip(&together) {
+                let alone = simulate_adaptive(m, x0, &opts);
+                assert!(alone.event_times.len() > 5, "{:?}", alone.event_times);
+                assert_eq!(out, &alone, "{:?} energies {energies}", m.rule.kind());
+            }
+            // The discrete runs at the two λ are the same run.
+            assert_eq!(together[4], together[5]);
+            assert_ne!(together[0].event_times, together[1].event_times);
+        }
+        assert!(simulate_adaptive_rules(&models[0], &[], x0, &AdaptiveOptions::default()).is_empty());
     }
 }

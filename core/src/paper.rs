@@ -11,11 +11,12 @@
 //! 100 s row (3882, 75, 100). We therefore compare Table 4 at 10 s, and also
 //! report our 100 s values for it (with no paper numbers next to them).
 
-use crate::closed_loop::{AdaptiveOptions, simulate_adaptive};
+use crate::closed_loop::{AdaptiveOptions, AdaptiveOutcome, LoopModel, simulate_adaptive_rules};
 use crate::disturbance::Disturbance;
 use crate::metrics::interval_stats;
 use crate::montecarlo::{HorizonSummary, horizon_summary, par_map, uniform_ball};
 use crate::rule::PerturbationForm;
+use crate::rule::RuleModel;
 use crate::scenario::{Example, PaperKind, RuleSpec, Scenario};
 
 /// One cell pair of the paper: samples and minimum inter-event time.
@@ -334,9 +335,25 @@ pub fn reproduce_tables(
 
     let models: Vec<_> = batches.iter().map(|b| b.scenario.loop_model()).collect();
     let mut jobs = Vec::new();
+    // Runs of the same loop from the same initial state, whatever their
+    // rules, go into one group: `simulate_adaptive_rules` integrates them
+    // together while they coincide (indices into `jobs`).
+    let mut groups: Vec<Vec<usize>> = Vec::new();
+    let same_loop = |a: &LoopModel, b: &LoopModel| {
+        a.plant == b.plant && a.controller == b.controller && a.disturbance == b.disturbance
+    };
     for (bi, b) in batches.iter().enumerate() {
         let n = b.scenario.plant.n();
-        for x0 in uniform_ball(n, opts.initial_conditions, b.scenario.initial_conditions.radius, opts.seed) {
+        let x0s = uniform_ball(n, opts.initial_conditions, b.scenario.initial_conditions.radius, opts.seed);
+        for x0 in x0s {
+            let shared = groups.iter().position(|g| {
+                let (gb, gx) = &jobs[g[0]];
+                *gx == x0 && same_loop(&models[*gb], &models[bi])
+            });
+            match shared {
+                Some(g) => groups[g].push(jobs.len()),
+                None => groups.push(vec![jobs.len()]),
+            }
             jobs.push((bi, x0));
         }
     }
@@ -347,11 +364,19 @@ pub fn reproduce_tables(
         energies: false,
         ..AdaptiveOptions::default()
     };
-    let outcomes = par_map(&jobs, |(bi, x0)| {
-        let out = simulate_adaptive(&models[*bi], *x0, &adaptive);
-        progress();
-        out
+    let grouped = par_map(&groups, |g| {
+        let rules: Vec<RuleModel> = g.iter().map(|&j| models[jobs[j].0].rule.clone()).collect();
+        let (bi, x0) = &jobs[g[0]];
+        let outs = simulate_adaptive_rules(&models[*bi], &rules, *x0, &adaptive);
+        g.iter().for_each(|_| progress());
+        outs
     });
+    let mut outcomes = vec![AdaptiveOutcome::default(); jobs.len()];
+    for (g, outs) in groups.iter().zip(grouped) {
+        for (&j, out) in g.iter().zip(outs) {
+            outcomes[j] = out;
+        }
+    }
 
     let steps = outcomes.iter().map(|o| o.steps).sum();
     let mut work: Vec<BatchWork> = batches
