@@ -128,6 +128,7 @@ impl<T: Transport> Reactor<T> for DetectorStage<T> {
                 m.stamps.event_sent_ns = now_ns();
                 stamps = m.stamps;
             })?;
+            ctx.live.note_event(e.t);
             self.pending = Some((*e, s.header.seq, stamps, n));
         }
         if self.lockstep {

@@ -89,6 +89,19 @@ pub enum Counter {
     /// Histogram stores skipped because the histograms did not fit
     /// [`HISTOGRAM_BYTES`] (the previous store stays, with its own count).
     HistogramsTooBig,
+    /// The writing process's pid (set by [`LiveCounters::create`]).
+    Pid,
+    /// Events whose times the next four slots describe (detector; see
+    /// [`LiveCounters::note_event`]; stored after them).
+    EventsTimed,
+    /// Simulated time of this incarnation's first event, f64 bits (s).
+    FirstEventT,
+    /// Simulated time of its last event, f64 bits (s).
+    LastEventT,
+    /// Its last inter-event interval, f64 bits (s).
+    LastIntervalS,
+    /// Its shortest inter-event interval, f64 bits (s).
+    MinIntervalS,
 }
 
 const COUNTER_SLOTS: usize = 32;
@@ -124,7 +137,27 @@ impl LiveCounters {
     pub fn create(dir: &Path, role: &str, incarnation: u32) -> std::io::Result<Self> {
         let map = MappedSlots::open(&dir.join(Self::file_name(role, incarnation)), LIVE_SLOTS, true)?;
         map.slot(0).store(MAGIC, Ordering::Release);
+        map.slot(Counter::Pid as usize).store(std::process::id() as u64, Ordering::Relaxed);
         Ok(Self { map, stored: Cell::new(0) })
+    }
+
+    /// Notes an event at simulated time `t` (s): this incarnation's first
+    /// and last event times and its last and shortest inter-event interval,
+    /// for a live view (`etcosim top`). A few plain stores, no system call.
+    #[inline]
+    pub fn note_event(&self, t: f64) {
+        let get = |c: Counter| self.map.slot(c as usize).load(Ordering::Relaxed);
+        let n = get(Counter::EventsTimed);
+        if n == 0 {
+            self.set(Counter::FirstEventT, t.to_bits());
+        } else {
+            let dt = t - f64::from_bits(get(Counter::LastEventT));
+            let min = if n == 1 { dt } else { dt.min(f64::from_bits(get(Counter::MinIntervalS))) };
+            self.set(Counter::LastIntervalS, dt.to_bits());
+            self.set(Counter::MinIntervalS, min.to_bits());
+        }
+        self.set(Counter::LastEventT, t.to_bits());
+        self.map.slot(Counter::EventsTimed as usize).store(n + 1, Ordering::Release);
     }
 
     /// Stores `hists` (name, histogram) with `covered`, the count of received
@@ -253,6 +286,11 @@ impl LiveSnapshot {
     /// One counter.
     pub fn get(&self, c: Counter) -> u64 {
         self.slots.get(c as usize).copied().unwrap_or(0)
+    }
+
+    /// A counter that holds the bits of an `f64` (the event times).
+    pub fn get_f64(&self, c: Counter) -> f64 {
+        f64::from_bits(self.get(c))
     }
 
     /// The received messages the last complete histogram store covers
@@ -424,8 +462,24 @@ mod tests {
         assert_eq!(s.get(Counter::StateReceived), 1234);
         assert_eq!(s.get(Counter::EventSent), 5);
         assert_eq!(s.get(Counter::ControlSent), 0);
+        assert_eq!(s.get(Counter::Pid), std::process::id() as u64);
         std::fs::write(dir.path().join("junk.live"), b"short").unwrap();
         assert!(LiveCounters::read(&dir.path().join("junk.live")).is_none());
+    }
+
+    #[test]
+    fn noted_events_give_the_last_and_shortest_interval() {
+        let dir = tempfile::tempdir().unwrap();
+        let c = LiveCounters::create(dir.path(), "detector", 0).unwrap();
+        let read = || LiveCounters::read(&dir.path().join("detector-0.live")).unwrap();
+        assert_eq!(read().get(Counter::EventsTimed), 0);
+        for t in [0.0, 0.25, 0.375, 0.875] {
+            c.note_event(t);
+        }
+        let s = read();
+        assert_eq!(s.get(Counter::EventsTimed), 4);
+        assert_eq!((s.get_f64(Counter::FirstEventT), s.get_f64(Counter::LastEventT)), (0.0, 0.875));
+        assert_eq!((s.get_f64(Counter::LastIntervalS), s.get_f64(Counter::MinIntervalS)), (0.5, 0.125));
     }
 
     #[test]
