@@ -43,6 +43,8 @@ enum Command {
     Log(cmd::log::LogArgs),
     /// Replay a recording through the detector and controller code and check every decision bit for bit.
     Replay(cmd::replay::ReplayArgs),
+    /// Watch a running (or finished) run live, read-only: `q` quits; `--once --json` prints one snapshot.
+    Top(cmd::top::TopArgs),
     /// Validate a scenario file and exit (0 valid, 2 invalid).
     Check(cmd::check::CheckArgs),
     /// List the built-in scenarios, or print one as TOML (`scenarios show NAME`).
@@ -72,6 +74,7 @@ pub fn main_with(cli: Cli) -> ExitCode {
         Command::Check(a) => cmd::check::run(a),
         Command::Log(a) => cmd::log::run(a),
         Command::Replay(a) => cmd::replay::run(a),
+        Command::Top(a) => cmd::top::run(a),
         Command::Soak(a) => cmd::soak::run(a),
         Command::Report(a) => cmd::report::run(a),
         Command::Scenarios(a) => cmd::scenarios::run(a),

@@ -12,3 +12,5 @@ pub mod run;
 pub mod scenarios;
 pub mod sim;
 pub mod soak;
+/// `etcosim top` (its own crate, so ratatui is a dependency of the live view only).
+pub use etcosim_top as top;
