@@ -13,3 +13,4 @@ mod realtime;
 mod record;
 mod report_keys;
 mod soak;
+mod top;
