@@ -87,7 +87,8 @@ fn once_json_has_every_key_and_the_events_grow_while_the_run_goes_on() {
     for p in a["processes"].as_array().unwrap() {
         assert_eq!((p["status"].as_str(), p["incarnation"].as_u64()), (Some("running"), Some(0)), "{p}");
         assert!(p["pid"].as_u64().unwrap() > 0 && p["rss_kib"].as_u64().unwrap() > 0, "{p}");
-        for key in ["cpu_percent", "updated_s_ago", "restarts"] {
+        assert!(p.get("cpu_percent").is_some(), "{p}");
+        for key in ["updated_s_ago", "restarts"] {
             assert!(p[key].is_number(), "processes[].{key}: {p}");
         }
     }
@@ -130,6 +131,8 @@ fn once_json_has_every_key_and_the_events_grow_while_the_run_goes_on() {
     assert_eq!(end["messages"]["state"]["sent"], report["messages"]["state"]["sent"]);
     for p in end["processes"].as_array().unwrap() {
         assert_eq!(p["status"], "exited", "{p}");
+        let cpu = p["cpu_percent"].as_f64().unwrap();
+        assert!(cpu > 0.0 && cpu < 200.0, "{p}");
     }
 }
 
@@ -195,9 +198,11 @@ fn top_in_a_real_terminal_follows_the_run_through_a_detector_restart_and_quits_o
         events_on(&tmux.screen()).is_some_and(|n| n > first)
     });
     let screen = tmux.screen();
-    for want in ["processes", "detector", "running", "loop", "latency", "messages", "ideal (sim)"] {
+    for want in ["processes", "detector", "running", "loop", "latency", "messages"] {
         assert!(screen.contains(want), "{want} not on the screen:\n{screen}");
     }
+    // The ideal is simulated in the background, then shown.
+    wait_until(Duration::from_secs(20), "the ideal never came up", || tmux.screen().contains("ideal (sim)"));
 
     let s = snapshot(&dir);
     let detector = s["processes"].as_array().unwrap().iter().find(|p| p["role"] == "detector").unwrap();

@@ -117,8 +117,9 @@ pub struct ProcessView {
     /// `running`, `exited`, `killed` or, for a file without a pid,
     /// `running` / `silent` by the age of its last update (3 s).
     pub status: String,
-    /// CPU time over the incarnation's life so far, % of one core.
-    pub cpu_percent: f64,
+    /// CPU time over the incarnation's life so far, % of one core (none in
+    /// its first second, when start-up would dominate it).
+    pub cpu_percent: Option<f64>,
     /// Resident memory at its last sample, KiB.
     pub rss_kib: u64,
     /// Seconds since it last updated its counters.
@@ -367,7 +368,7 @@ fn process_view(f: &FileReading, incarnations: usize, now: u64) -> ProcessView {
     };
     let life_ns = updated.saturating_sub(s.get(Counter::StartedNs));
     let cpu_us = s.get(Counter::CpuUserUs) + s.get(Counter::CpuSystemUs);
-    let cpu_percent = if life_ns == 0 { 0.0 } else { cpu_us as f64 * 1e3 / life_ns as f64 * 100.0 };
+    let cpu_percent = (life_ns >= 1_000_000_000).then(|| cpu_us as f64 * 1e3 / life_ns as f64 * 100.0);
     ProcessView {
         role: f.role.clone(),
         incarnation: f.incarnation,
@@ -469,7 +470,8 @@ mod tests {
             [("plant", 0, "running", 0), ("detector", 1, "running", 1), ("controller", 0, "running", 0)]
         );
         assert_eq!(s.processes[0].pid, std::process::id() as u64);
-        assert!((s.processes[0].cpu_percent - 5.0).abs() < 1e-9, "100 ms in 2 s");
+        assert!(s.processes[0].cpu_percent.is_some_and(|c| (c - 5.0).abs() < 1e-9), "100 ms in 2 s");
+        assert_eq!(s.processes[1].cpu_percent, None, "no life yet");
         assert_eq!(s.restarts, 1);
         let dead: Vec<(&str, u32, &str)> =
             s.incarnations.iter().map(|i| (i.role.as_str(), i.incarnation, i.status.as_str())).collect();
