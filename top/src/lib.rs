@@ -107,14 +107,14 @@ fn live(dir: &Path) -> Result<(), Failure> {
                 next = Instant::now() + REFRESH;
             }
             let wait = next.saturating_duration_since(Instant::now());
-            if event::poll(wait)? {
-                if let Event::Key(k) = event::read()? {
-                    let ctrl_c = k.code == KeyCode::Char('c') && k.modifiers.contains(KeyModifiers::CONTROL);
-                    if k.kind == KeyEventKind::Press
-                        && (ctrl_c || matches!(k.code, KeyCode::Char('q') | KeyCode::Esc))
-                    {
-                        return Ok(());
-                    }
+            if event::poll(wait)?
+                && let Event::Key(k) = event::read()?
+            {
+                let ctrl_c = k.code == KeyCode::Char('c') && k.modifiers.contains(KeyModifiers::CONTROL);
+                if k.kind == KeyEventKind::Press
+                    && (ctrl_c || matches!(k.code, KeyCode::Char('q') | KeyCode::Esc))
+                {
+                    return Ok(());
                 }
             }
         }

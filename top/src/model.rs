@@ -214,12 +214,15 @@ pub struct RunFacts {
     pub ideal: Option<Ideal>,
 }
 
+/// One histogram at top's recent readings: (reading time, histogram), oldest first.
+type Seen = VecDeque<(u64, Histogram<u64>)>;
+
 /// Turns readings into snapshots, keeping what "the last second" needs:
 /// each histogram as it was at the readings of the last two seconds.
 #[derive(Default)]
 pub struct Tracker {
     /// (role, incarnation, hop) → (reading time, histogram), oldest first.
-    history: BTreeMap<(String, u32, String), VecDeque<(u64, Histogram<u64>)>>,
+    history: BTreeMap<(String, u32, String), Seen>,
 }
 
 impl Tracker {
@@ -238,7 +241,7 @@ impl Tracker {
 
         let processes: Vec<ProcessView> = ROLES
             .iter()
-            .filter_map(|&role| of(role).last().map(|f| process_view(f, of(role).count(), now)))
+            .filter_map(|&role| of(role).next_back().map(|f| process_view(f, of(role).count(), now)))
             .collect();
         let restarts = processes.iter().map(|p| p.restarts).sum();
         let alive = processes.iter().any(|p| p.status == "running");
