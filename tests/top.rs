@@ -129,6 +129,11 @@ fn once_json_has_every_key_and_the_events_grow_while_the_run_goes_on() {
     let report = run.report();
     assert_eq!(end["events"]["count"], report["events"]["count"], "{end:#}");
     assert_eq!(end["messages"]["state"]["sent"], report["messages"]["state"]["sent"]);
+    // Without --json: the screen as text.
+    let text = etcosim().args(["top", &dir, "--once"]).output().unwrap();
+    let text = String::from_utf8_lossy(&text.stdout);
+    assert_eq!(events_on(&text), end["events"]["count"].as_u64(), "{text}");
+    assert!(text.contains("the run has finished"), "{text}");
     for p in end["processes"].as_array().unwrap() {
         assert_eq!(p["status"], "exited", "{p}");
         let cpu = p["cpu_percent"].as_f64().unwrap();
