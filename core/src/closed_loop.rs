@@ -16,6 +16,7 @@
 
 use crate::controller::{Controller, ControllerModel};
 use crate::disturbance::Disturbance;
+use crate::impair::{EventPath, HeldUpdates, Impairment};
 use crate::ode::dopri5::{self, Tolerance};
 use crate::ode::rk4::{self, Rate};
 use crate::plant::{Plant, PlantModel};
@@ -384,6 +385,25 @@ pub struct SimOutcome {
 /// in `(t_{k−1}, t_k]` where the rule first holds (bisection to 1e-12 of a
 /// tick, re-integrating from `t_{k−1}`), and the new `u` is applied from there.
 pub fn simulate_grid(model: &LoopModel, x0: State, opts: &GridOptions) -> SimOutcome {
+    simulate_grid_impaired(model, x0, opts, &Impairment::NONE)
+}
+
+/// [`simulate_grid`] with delay and loss on purpose, counted in ticks as the
+/// lockstep processes count them ([`crate::impair`]): a dropped state sample
+/// is not seen by the detector; an event's update acts from its due tick, or
+/// never when its event or its update is dropped. Events are still recorded
+/// as the detector raised them. Localisation applies only without an
+/// active impairment (a late update has no instant inside the event's tick).
+pub fn simulate_grid_impaired(
+    model: &LoopModel,
+    x0: State,
+    opts: &GridOptions,
+    impairment: &Impairment,
+) -> SimOutcome {
+    let impaired = impairment.is_active();
+    let opts = &GridOptions { localize: opts.localize && !impaired, ..*opts };
+    let mut path = EventPath::new(*impairment, opts.h);
+    let mut held = HeldUpdates::default();
     let mut plant = PlantStep::new(model.plant.clone(), model.disturbance.clone(), x0, opts.h, opts.substeps);
     let mut detector = DetectorStep::new(model.rule.clone());
     let controller = ControllerStep::new(model.controller.clone());
@@ -398,7 +418,10 @@ pub fn simulate_grid(model: &LoopModel, x0: State, opts: &GridOptions) -> SimOut
             out.diverged_at = Some(k);
             break;
         }
-        if detector.would_fire(t, &x) {
+        if impaired {
+            held.take_due(k, |u| plant.apply(u));
+        }
+        if !(impaired && path.state_dropped(k)) && detector.would_fire(t, &x) {
             let event = match (opts.localize, prev, detector.last().copied()) {
                 (true, Some((x_prev, u_prev, ze, we)), Some(last)) => {
                     // Move the event back to where the rule first held inside the
@@ -422,7 +445,11 @@ pub fn simulate_grid(model: &LoopModel, x0: State, opts: &GridOptions) -> SimOut
                 _ => detector.record(k, t, x),
             };
             let u = controller.on_event(&event.x);
-            plant.apply(u);
+            match if impaired { path.next_event() } else { Some(0) } {
+                Some(0) => plant.apply(u),
+                Some(ticks) => held.hold(k + ticks, event.index, u),
+                None => {}
+            }
             out.events.push(EventRecord { event, u });
         }
         if opts.trajectory_every > 0 && k % opts.trajectory_every == 0 {

@@ -16,6 +16,7 @@
 //! - [`plant`]: the `Plant` trait, the paper's Examples 1–3 and a linear plant;
 //! - [`controller`]: the state feedback laws `u = k(x)`;
 //! - [`disturbance`]: `w(t, x)`;
+//! - [`impair`]: delay, jitter and loss on purpose (`--impair`), seeded;
 //! - [`rule`]: triggering rules (periodic, relative, and the paper's rules);
 //! - [`ode`]: fixed-step RK4 and an adaptive Dormand–Prince pair with dense output;
 //! - [`closed_loop`]: the step functions and the simulators (tick grid and adaptive);
@@ -29,6 +30,7 @@
 pub mod closed_loop;
 pub mod controller;
 pub mod disturbance;
+pub mod impair;
 pub mod metrics;
 pub mod montecarlo;
 pub mod ode;
