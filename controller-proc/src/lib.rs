@@ -90,6 +90,10 @@ impl<T: Transport> Reactor<T> for ControllerStage<T> {
         self.control.refresh_connections();
     }
 
+    fn pump(&mut self, now_ns: u64) -> Result<Option<u64>, etcosim_ipc::IpcError> {
+        self.control.pump(now_ns)
+    }
+
     fn stop(&mut self, ctx: &StageContext<'_>) -> Result<(), StageError> {
         // The end marker goes back to the plant: everything before it has been answered.
         self.control.send_end(ctx.run_hash);

@@ -301,6 +301,24 @@ pub struct LauncherSetup {
     pub transport: String,
     /// `--wait`.
     pub wait: String,
+    /// `--impair`, with what was dropped and delayed on purpose (runs with an impairment).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub impair: Option<ImpairSetup>,
+}
+
+/// `setup.impair`: delay and loss on purpose, as given and as done. What was
+/// dropped on purpose is not lost: `messages.*.lost` and `sequence_gaps`
+/// count only real losses.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ImpairSetup {
+    /// The `--impair` values, one per channel, rendered back (`control=delay:0.002s,jitter:0s,loss:1%`).
+    pub spec: Vec<String>,
+    /// The seed of the channels that name none (the scenario's).
+    pub seed: u64,
+    /// Per channel: messages the sender dropped on purpose (never sent).
+    pub dropped_on_purpose: PerChannel<u64>,
+    /// Per channel: messages the sender held back before sending them (realtime).
+    pub delayed_on_purpose: PerChannel<u64>,
 }
 
 /// How a process run was set up.

@@ -155,6 +155,10 @@ impl<T: Transport> Reactor<T> for DetectorStage<T> {
         self.event.refresh_connections();
     }
 
+    fn pump(&mut self, now_ns: u64) -> Result<Option<u64>, etcosim_ipc::IpcError> {
+        self.event.pump(now_ns)
+    }
+
     fn stop(&mut self, ctx: &StageContext<'_>) -> Result<(), StageError> {
         if let Some((e, seq, st, n)) = self.pending.take() {
             write_event_record(&mut self.records, &e, seq, &st, n)?;
@@ -218,6 +222,7 @@ mod tests {
             connect_timeout: Duration::from_secs(10),
             hlog_interval: None,
             record: false,
+            impair: etcosim_core::impair::Impairment::NONE,
             incarnation,
             parent_pid: None,
         }

@@ -129,8 +129,11 @@ fn part_from_live(role: Role, incarnation: u32, snap: &LiveSnapshot) -> ProcessP
             .unwrap_or_default()
     };
     let sent = |c: Counter| ChannelCounts { sent: snap.get(c), ..ChannelCounts::default() };
-    let received =
-        |c: Counter| ChannelCounts { received: snap.get(c), gaps: snap.get(Counter::SequenceGaps), sent: 0 };
+    let received = |c: Counter| ChannelCounts {
+        received: snap.get(c),
+        gaps: snap.get(Counter::SequenceGaps),
+        ..ChannelCounts::default()
+    };
     p.figures = match role {
         Role::Plant => RoleFigures::Plant(PlantFigures {
             ticks: snap.get(Counter::Ticks),

@@ -11,7 +11,7 @@ use crate::{Failure, bad_input};
 use anyhow::{Context, anyhow};
 use clap::Args;
 use etcosim_core::metrics::interval_stats;
-use etcosim_core::report::{Ideal, LauncherSetup, Report, Setup};
+use etcosim_core::report::{Ideal, ImpairSetup, LauncherSetup, PerChannel, Report, Setup};
 use etcosim_core::scenario::Scenario;
 use etcosim_ipc::RunId;
 use etcosim_runtime::config::ProcessArgs;
@@ -143,6 +143,7 @@ pub fn launch(args: &RunArgs, on_poll: &mut dyn FnMut(&mut Supervisor)) -> Resul
         rt_priority: flags.rt_priority,
         restart: format!("{:?}", args.restart).to_lowercase(),
         cpus: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
+        impair: impair_setup(flags, &scenario),
     });
     let how = Assembly { mode: flags.mode.name(), plots: !args.no_plots, setup, wall_s };
     let report = assemble(&scenario, &how, &run_id, &dir, &ending, &sup.gaps)?;
@@ -164,6 +165,30 @@ fn child_args(args: &RunArgs, scenario_file: &Path, run_id: &RunId, dir: &Path) 
     ];
     v.extend(LoopFlags { realtime_factor: None, idle_poll: false, ..args.flags.clone() }.to_args());
     v
+}
+
+/// `setup.impair` as given (counts filled in by [`count_impaired`]); `None` without `--impair`.
+fn impair_setup(flags: &LoopFlags, scenario: &Scenario) -> Option<ImpairSetup> {
+    let imp = flags.impairment(scenario, flags.mode).ok().filter(|i| i.is_active())?;
+    Some(ImpairSetup {
+        spec: imp.specs().iter().map(|s| s.to_string()).collect(),
+        seed: imp.seed,
+        ..ImpairSetup::default()
+    })
+}
+
+/// What the senders dropped and delayed on purpose, summed over incarnations.
+fn count_impaired(imp: &mut ImpairSetup, parts: &Parts) {
+    let sum = |counts: Vec<&etcosim_runtime::part::ChannelCounts>| {
+        (counts.iter().map(|c| c.dropped_on_purpose).sum(), counts.iter().map(|c| c.delayed_on_purpose).sum())
+    };
+    let (s, e, c) = (
+        sum(parts.plants().map(|p| &p.state).collect()),
+        sum(parts.detectors().map(|d| &d.event).collect()),
+        sum(parts.controllers().map(|c| &c.control).collect()),
+    );
+    imp.dropped_on_purpose = PerChannel { state: s.0, event: e.0, control: c.0 };
+    imp.delayed_on_purpose = PerChannel { state: s.1, event: e.1, control: c.1 };
 }
 
 fn validate_child_args(common: &[String]) -> Result<(), Failure> {
@@ -227,6 +252,9 @@ pub fn assemble(
     let ideal_times: Vec<f64> = ideal.events.iter().map(|e| e.event.t).collect();
     report.ideal = Some(Ideal { events: interval_stats(&ideal_times, f64::MAX).into() });
     report.setup = Some(how.setup.clone());
+    if let Some(Setup::Launcher(LauncherSetup { impair: Some(imp), .. })) = &mut report.setup {
+        count_impaired(imp, &parts);
+    }
 
     let error = match ending {
         Ending::Completed => parts.plant().filter(|p| p.status != "ok").and_then(|p| p.error.clone()),

@@ -31,6 +31,7 @@
 
 use crate::config::{Mode, ProcessConfig, Role};
 use crate::exit::ProcessRun;
+use crate::impair;
 use crate::interval_log::IntervalLog;
 use crate::latency::{LatencyHistogram, SmallCounts};
 use crate::live::{Checkpoint, Counter, LiveCounters, PlantCheckpoint};
@@ -41,6 +42,7 @@ use crate::records::{PLANT_CONTROLS_HEADER, RecordWriter, write_vector};
 use crate::session::{Inbox, await_greeting, counts, record_since, stopping};
 use crate::stage::{Port, StageError};
 use crate::usage;
+use etcosim_core::impair::{EventPath, HeldUpdates};
 use etcosim_core::report::Divergence;
 use etcosim_core::wire::{ControlUpdate, FLAG_EVENT, FLAG_HELLO, FLAG_LAST, Message, StateSample, Verdict};
 use etcosim_core::{Input, MAX_INPUT};
@@ -95,6 +97,7 @@ pub fn run_clocked<T: Transport, C: Clocked>(
     ProcessRun::complete(Role::Plant, config.incarnation, |part| {
         part.run_id = config.run_id.as_str().to_string();
         part.mode = config.mode.name().to_string();
+        let _impair = impair::scope(config);
         let mut clock = Clock::<T, C>::new(config, transport, part)?;
         let _recording = recorder::start(config, Role::Plant)?;
         let result = clock.run();
@@ -131,6 +134,10 @@ struct Clock<'c, 'p, T: Transport, C> {
     checkpoint: Checkpoint,
     /// CLOCK_MONOTONIC ns of tick 0's deadline.
     start_ns: u64,
+    /// Lockstep with `--impair`: which updates come and in how many ticks,
+    /// and those on their way.
+    path: Option<EventPath>,
+    held: HeldUpdates<Input>,
 }
 
 impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
@@ -174,6 +181,9 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
             live: LiveCounters::create(&config.out_dir, Role::Plant.name(), config.incarnation)?,
             checkpoint: Checkpoint::open(&config.out_dir)?,
             start_ns: 0,
+            path: (config.mode == Mode::Lockstep && config.impair.is_active())
+                .then(|| EventPath::new(config.impair, s.timing.h())),
+            held: HeldUpdates::default(),
         })
     }
 
@@ -268,7 +278,7 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
             let reached = self.publish_state(k)?;
             // The loop is broken while the detector or the controller is down:
             // the plant holds u and counts the tick as stale.
-            if reached == 0 || controller_gone {
+            if (reached == 0 && !self.state.dropped_last()) || controller_gone {
                 self.stale_ticks += 1;
             }
             if realtime {
@@ -378,8 +388,11 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
         let until = grid.deadline(k + 1);
         loop {
             self.drain_controls(k, |recv| grid.fraction_of_tick(k, recv))?;
-            match self.control_rx.wait(Some(until), self.config.wait)? {
+            // States held back by `--impair` leave when due: the wait ends then.
+            let wake = self.state.pump(now_ns())?.map_or(until, |due| due.min(until));
+            match self.control_rx.wait(Some(wake), self.config.wait)? {
                 WaitResult::Ready => continue,
+                WaitResult::DeadlinePassed if wake < until => continue,
                 WaitResult::DeadlinePassed | WaitResult::Shutdown => return Ok(()),
             }
         }
@@ -390,6 +403,15 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
         let timeout = LOCKSTEP_PEER_TIMEOUT;
         let deadline = now_ns() + timeout.as_nanos() as u64;
         let silent = |what| StageError::PeerSilent { what, tick: k, secs: timeout.as_secs() };
+        if self.path.is_some() {
+            // `--impair`: updates due now act from this tick, older events first;
+            // a state dropped on purpose gets no verdict.
+            let switches = &mut self.switches;
+            self.held.take_due(k, |u| switches.push((0.0, u)));
+            if self.state.dropped_last() {
+                return Ok(());
+            }
+        }
         let event = loop {
             match self.verdict_rx.try_receive()? {
                 Some(v) if v.header.run_id == self.run_hash && v.is_data() => {
@@ -410,10 +432,22 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
         if !event {
             return Ok(());
         }
+        // `--impair`: no update comes when its event or itself was dropped; else it acts `ticks` on.
+        let ticks = match self.path.as_mut().map(EventPath::next_event) {
+            Some(None) => return Ok(()),
+            Some(Some(ticks)) => ticks,
+            None => 0,
+        };
         let before = self.control_in.received();
+        let pending = self.switches.len();
         loop {
             self.drain_controls(k, |_| 0.0)?;
             if self.control_in.received() > before {
+                if ticks > 0 {
+                    for (_, u) in self.switches.drain(pending..) {
+                        self.held.hold(k + ticks, self.held_event, u);
+                    }
+                }
                 return Ok(());
             }
             match self.control_rx.wait(Some(deadline), self.config.wait)? {

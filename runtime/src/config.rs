@@ -85,6 +85,8 @@ pub struct ProcessConfig {
     pub hlog_interval: Option<Duration>,
     /// Record every message received and sent.
     pub record: bool,
+    /// Delay, jitter and loss on purpose (`--impair`; none by default).
+    pub impair: etcosim_core::impair::Impairment,
     /// Restart count.
     pub incarnation: u32,
     /// The launcher's pid.
@@ -113,6 +115,7 @@ impl ProcessArgs {
             scenario.set_realtime_factor(f)?;
         }
         scenario.validate()?;
+        let impair = flags.impairment(&scenario, flags.mode).map_err(ConfigError::Argument)?;
         let pin = flags.pin;
         if let (Some(plan), Ok(allowed)) = (&pin, rt::current_affinity()) {
             plan.check_available(&allowed).map_err(ConfigError::Argument)?;
@@ -131,6 +134,7 @@ impl ProcessArgs {
             connect_timeout: Duration::from_secs_f64(flags.connect_timeout.0),
             hlog_interval: flags.hlog_interval.map(|s| Duration::from_secs_f64(s.0)),
             record: flags.record,
+            impair,
             incarnation: self.incarnation,
             parent_pid: self.parent_pid,
         })

@@ -12,6 +12,7 @@ use crate::config::{Mode, PinPlan};
 use crate::duration::{Seconds, parse_duration};
 use clap::builder::TypedValueParser;
 use clap::error::ErrorKind;
+use etcosim_core::impair::{ImpairSpec, Impairment};
 use etcosim_core::scenario::{Scenario, ScenarioError};
 use etcosim_ipc::{TransportKind, WaitStrategy};
 use std::ffi::OsStr;
@@ -97,6 +98,14 @@ pub struct LoopFlags {
     /// run folder; read it with `etcosim log`, check it with `etcosim replay`).
     #[arg(long)]
     pub record: bool,
+    /// Delay, jitter and loss on purpose on one channel (state, event or
+    /// control): CHANNEL=delay:2ms,jitter:0.5ms,loss:1%[,seed:N], any subset
+    /// of the fields. Repeat the flag, or separate channels with ';'. Seeded
+    /// (default: the scenario's initial_conditions seed), so a run repeats.
+    /// In lockstep delays count in whole ticks, rounded up, and a state delay
+    /// is refused.
+    #[arg(long, value_delimiter = ';', value_parser = NamedFlag::<ImpairSpec>::new())]
+    pub impair: Vec<ImpairSpec>,
 }
 
 impl LoopFlags {
@@ -125,7 +134,22 @@ impl LoopFlags {
         if self.record {
             v.push("--record".into());
         }
+        for spec in &self.impair {
+            v.extend(["--impair".into(), spec.to_string()]);
+        }
         v
+    }
+
+    /// The run's impairment from `--impair`, seeded by the scenario where a
+    /// channel names no seed: one line naming the flag when a channel is
+    /// given twice, or when `mode` has no clock and a state delay is asked.
+    pub fn impairment(&self, scenario: &Scenario, mode: Mode) -> Result<Impairment, String> {
+        let imp = Impairment::from_specs(&self.impair, scenario.initial_conditions.seed)
+            .map_err(|e| format!("--impair: {e}"))?;
+        if mode == Mode::Lockstep {
+            imp.check_clockless().map_err(|e| format!("--impair: {e}"))?;
+        }
+        Ok(imp)
     }
 }
 
@@ -219,6 +243,28 @@ mod tests {
         assert_eq!(p.flags.connect_timeout, Seconds(10.0));
         assert!(!p.flags.idle_poll);
         assert_eq!((p.flags.pin, p.flags.rt_priority, p.flags.hlog_interval), (None, None, None));
+        assert!(p.flags.impair.is_empty());
+    }
+
+    #[test]
+    fn the_impairment_is_seeded_by_the_scenario_and_checked_against_the_mode() {
+        let s = Scenario::load("example1-static").unwrap();
+        let flags = |args: &[&str]| parse(&strings(args)).unwrap().flags;
+        let imp = flags(&["--impair", "control=loss:1%"]).impairment(&s, Mode::Realtime).unwrap();
+        assert_eq!(imp.seed, s.initial_conditions.seed);
+        assert!(imp.is_active());
+        let twice = flags(&["--impair", "event=loss:1%", "--impair", "event=delay:1ms"]);
+        assert_eq!(
+            twice.impairment(&s, Mode::Realtime).unwrap_err(),
+            "--impair: invalid impairment \"event=delay:0.001s,jitter:0s,loss:0%\": channel event is impaired twice"
+        );
+        let state_delay = flags(&["--impair", "state=delay:1ms"]);
+        assert!(state_delay.impairment(&s, Mode::Realtime).is_ok());
+        let e = state_delay.impairment(&s, Mode::Lockstep).unwrap_err();
+        assert!(
+            e.starts_with("--impair: invalid impairment") && e.contains("needs the realtime mode"),
+            "{e}"
+        );
     }
 
     #[test]
@@ -242,6 +288,8 @@ mod tests {
                 "0.1s",
             ],
             &["--duration", "1h", "--rate", "0.1", "--connect-timeout", "250us", "--hlog-interval", "7ms"],
+            &["--impair", "control=delay:2ms,jitter:0.5ms,loss:1%"],
+            &["--impair", "control=delay:0.3ms;event=loss:33.3%,seed:9", "--impair", "state=loss:0.1%"],
         ];
         for case in cases {
             let first = parse(&strings(case)).unwrap();
@@ -273,6 +321,14 @@ mod tests {
             (&["--transport", "tcp"], "error: --transport: invalid transport \"tcp\""),
             (&["--pin", "banana"], "error: invalid --pin value \"banana\""),
             (&["--pin", "plant=0,pump=1"], "error: invalid --pin value \"plant=0,pump=1\""),
+            (
+                &["--impair", "control=loss:200%"],
+                "error: --impair: invalid impairment \"control=loss:200%\": loss: 200% is out of range (0% to 100%)\n",
+            ),
+            (
+                &["--impair", "control=delay:1ms;pump=loss:1%"],
+                "error: --impair: invalid impairment \"pump=loss:1%\": channel \"pump\" is not state, event or control\n",
+            ),
         ];
         for (args, start) in cases {
             let e = parse(&strings(args)).unwrap_err();

@@ -36,6 +36,7 @@ pub mod config;
 pub mod duration;
 pub mod exit;
 pub mod flags;
+pub mod impair;
 pub mod interval_log;
 pub mod latency;
 pub mod live;

@@ -26,6 +26,10 @@ pub struct ChannelCounts {
     pub received: u64,
     /// Gaps in the sequence numbers this process saw.
     pub gaps: u64,
+    /// Messages this process dropped on purpose (`--impair`; not in `sent`, never a gap).
+    pub dropped_on_purpose: u64,
+    /// Messages this process held back on purpose before sending them (`--impair`).
+    pub delayed_on_purpose: u64,
 }
 
 /// The latency histograms of a run, each measured by one role.

@@ -97,6 +97,7 @@ pub fn counts(outbox: Option<&Outbox>, inbox: Option<&Inbox>) -> ChannelCounts {
         sent: outbox.map_or(0, Outbox::sent),
         received: inbox.map_or(0, Inbox::received),
         gaps: inbox.map_or(0, Inbox::gaps),
+        ..ChannelCounts::default()
     }
 }
 

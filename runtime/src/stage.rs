@@ -31,6 +31,7 @@
 
 use crate::config::{ProcessConfig, Role};
 use crate::exit::ProcessRun;
+use crate::impair::{self, ImpairedSender};
 use crate::latency::LatencyHistogram;
 use crate::live::{Counter, LiveCounters};
 use crate::part::{ChannelCounts, Histogram, ProcessPart, RoleFigures, StoredHistogram};
@@ -99,7 +100,8 @@ pub struct StageContext<'c> {
 /// A sender owned by the runtime: numbers the data messages, counts those
 /// that reached no receiver and keeps the live `sent` counter.
 pub struct Port<T: Transport, M: Payload + Message + Recordable> {
-    tx: T::Sender<M>,
+    /// The transport's sender, behind `--impair` (a pass-through without it).
+    tx: ImpairedSender<M, T::Sender<M>>,
     out: Outbox,
     counter: Counter,
 }
@@ -107,7 +109,8 @@ pub struct Port<T: Transport, M: Payload + Message + Recordable> {
 impl<T: Transport, M: Payload + Message + Recordable> Port<T, M> {
     /// Opens a sender on `channel`; `counter` is its live `sent` counter.
     pub fn open(transport: &T, channel: Channel, counter: Counter) -> Result<Self, IpcError> {
-        Ok(Port { tx: transport.sender(channel.name())?, out: Outbox::default(), counter })
+        let tx = ImpairedSender::for_thread(transport.sender(channel.name())?, channel);
+        Ok(Port { tx, out: Outbox::default(), counter })
     }
 
     /// Waits until `n` receivers are connected.
@@ -117,7 +120,7 @@ impl<T: Transport, M: Payload + Message + Recordable> Port<T, M> {
 
     /// Sends the start-up greeting once a receiver is connected.
     pub fn greet(&mut self, run_hash: u64, timeout: Duration) -> Result<(), IpcError> {
-        greet(&mut self.tx, run_hash, timeout)
+        greet(self.tx.inner_mut(), run_hash, timeout)
     }
 
     /// Publishes one data message; `fill` gets the message and its sequence
@@ -128,12 +131,13 @@ impl<T: Transport, M: Payload + Message + Recordable> Port<T, M> {
         live: &LiveCounters,
         fill: impl FnOnce(&mut M, u64),
     ) -> Result<usize, IpcError> {
-        let seq = self.out.next_seq();
+        let out = &mut self.out;
+        // The number is taken inside: a message dropped on purpose gets none.
         let reached = self.tx.send_with(|m| {
-            fill(m, seq);
+            fill(m, out.next_seq());
             recorder::record_sent(m);
         })?;
-        if reached == 0 {
+        if reached == 0 && !self.tx.dropped_last() {
             self.out.missed();
         }
         live.set(self.counter, self.out.sent());
@@ -153,7 +157,20 @@ impl<T: Transport, M: Payload + Message + Recordable> Port<T, M> {
 
     /// Sends the end-of-run marker stamped with the last tick (best effort).
     pub fn send_end_at(&mut self, run_hash: u64, tick: u64) {
-        let _ = send_end(&mut self.tx, run_hash, tick);
+        // What `--impair` still holds goes first, so the marker stays last.
+        let _ = self.tx.flush_all();
+        let _ = send_end(self.tx.inner_mut(), run_hash, tick);
+    }
+
+    /// Sends the messages `--impair` held back that are due at `now_ns`;
+    /// returns when the next one is due (the owner's waits end by then).
+    pub fn pump(&mut self, now_ns: u64) -> Result<Option<u64>, IpcError> {
+        self.tx.pump(now_ns)
+    }
+
+    /// Whether the last data message was dropped on purpose (`--impair`).
+    pub fn dropped_last(&self) -> bool {
+        self.tx.dropped_last()
     }
 
     /// Data messages sent.
@@ -163,12 +180,17 @@ impl<T: Transport, M: Payload + Message + Recordable> Port<T, M> {
 
     /// Data messages that found no receiver.
     pub fn unreceived(&self) -> u64 {
-        self.out.unreceived()
+        self.out.unreceived() + self.tx.counts().unreceived_when_due
     }
 
     /// The channel counts of the sending end.
     pub fn counts(&self) -> ChannelCounts {
-        counts(Some(&self.out), None)
+        let on_purpose = self.tx.counts();
+        ChannelCounts {
+            dropped_on_purpose: on_purpose.dropped,
+            delayed_on_purpose: on_purpose.delayed,
+            ..counts(Some(&self.out), None)
+        }
     }
 }
 
@@ -221,6 +243,14 @@ pub trait Reactor<T: Transport>: Sized {
     /// Once a second, between messages, after the runtime's usage sample.
     fn idle(&mut self) {}
 
+    /// Sends what its ports hold back on purpose (`--impair`) and is due at
+    /// `now_ns` ([`Port::pump`]); returns when the next is due. The runtime
+    /// calls it before every wait and ends the wait by then. A role with
+    /// ports pumps each of them.
+    fn pump(&mut self, _now_ns: u64) -> Result<Option<u64>, IpcError> {
+        Ok(None)
+    }
+
     /// After the loop (end marker or stop): passes the end marker on and flushes.
     fn stop(&mut self, ctx: &StageContext<'_>) -> Result<(), StageError>;
 
@@ -255,6 +285,7 @@ fn react<T: Transport, R: Reactor<T>>(
 ) -> Result<(), StageError> {
     let run_hash = run_id_hash(config.run_id.as_str());
     let mut rx = transport.receiver::<R::In>(R::INPUT.name())?;
+    let _impair = impair::scope(config);
     let mut stage = R::new(config, transport)?;
     rx.wait_connected(1, config.connect_timeout)?;
     stage.start(config, run_hash)?;
@@ -298,7 +329,8 @@ fn react<T: Transport, R: Reactor<T>>(
         if stopping() {
             break;
         }
-        match rx.wait(Some(now_ns() + SILENCE_SLICE_NS), config.wait)? {
+        let due = stage.pump(now_ns())?.unwrap_or(u64::MAX);
+        match rx.wait(Some((now_ns() + SILENCE_SLICE_NS).min(due)), config.wait)? {
             WaitResult::Ready | WaitResult::DeadlinePassed => {}
             WaitResult::Shutdown => break,
         }

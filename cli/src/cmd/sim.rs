@@ -4,14 +4,15 @@ use crate::output::{self, fmt_s, progress};
 use crate::{CmdResult, Failure, bad_input};
 use anyhow::anyhow;
 use clap::Args;
-use etcosim_core::closed_loop::SimOutcome;
+use etcosim_core::closed_loop::{SimOutcome, simulate_grid_impaired};
+use etcosim_core::impair::{ImpairSpec, Impairment};
 use etcosim_core::metrics::interval_stats;
 use etcosim_core::montecarlo::{SweepSummary, summarise, sweep_grid, uniform_ball};
 use etcosim_core::report::{Divergence, HorizonEvents, Report};
 use etcosim_core::scenario::Scenario;
 use etcosim_launch::plots;
 use etcosim_launch::report::{add_l2, base_report, grid_options, load_scenario, simulate};
-use etcosim_runtime::flags::ScenarioOverrides;
+use etcosim_runtime::flags::{NamedFlag, ScenarioOverrides};
 use std::path::{Path, PathBuf};
 
 /// Arguments of `etcosim sim`.
@@ -52,6 +53,12 @@ pub struct SimArgs {
     /// Seed of the --monte-carlo draw (default: the scenario's initial_conditions.seed).
     #[arg(long, requires = "monte_carlo")]
     pub seed: Option<u64>,
+    /// Delay and loss on purpose, as `run --impair` takes it
+    /// (CHANNEL=delay:2ms,jitter:0.5ms,loss:1%), counted in whole ticks
+    /// (rounded up) exactly as a lockstep run counts them; only loss applies
+    /// to the state channel.
+    #[arg(long, value_delimiter = ';', value_parser = NamedFlag::<ImpairSpec>::new())]
+    pub impair: Vec<ImpairSpec>,
 }
 
 /// `--monte-carlo`: the scenario from `count` initial states of its ball, on all
@@ -78,7 +85,24 @@ fn monte_carlo(s: &Scenario, args: &SimArgs, horizons: &[f64]) -> (SweepSummary,
 /// Runs `etcosim sim`.
 pub fn run(args: SimArgs) -> CmdResult {
     let s = load_scenario(args.scenario.as_deref(), args.overrides.duration, args.overrides.rate)?;
-    let out = simulate(&s, args.localize, true);
+    let impair = Impairment::from_specs(&args.impair, s.initial_conditions.seed)
+        .and_then(|i| i.check_clockless().map(|()| i))
+        .map_err(|e| bad_input(anyhow!("--impair: {e}")))?;
+    let out = if impair.is_active() {
+        if args.localize {
+            return Err(bad_input(anyhow!(
+                "--impair: not with --localize (a late update has no instant inside its event's tick)"
+            )));
+        }
+        if args.monte_carlo {
+            return Err(bad_input(anyhow!(
+                "--impair: not with --monte-carlo (the sweep runs without impairment)"
+            )));
+        }
+        simulate_grid_impaired(&s.loop_model(), s.x0_state(), &grid_options(&s, false, true), &impair)
+    } else {
+        simulate(&s, args.localize, true)
+    };
     let times: Vec<f64> = out.events.iter().map(|e| e.event.t).collect();
     let ticks = out.diverged_at.unwrap_or(s.timing.ticks());
     let mut report = base_report(&s, "sim", &times, ticks);
