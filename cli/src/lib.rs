@@ -33,6 +33,8 @@ enum Command {
     Run(etcosim_launch::run::RunArgs),
     /// Run a scenario in-process on the tick grid and write a run folder.
     Sim(cmd::sim::SimArgs),
+    /// Run a scenario once per delay (or loss rate) of one channel; one table and one figure.
+    Sweep(cmd::sweep::SweepArgs),
     /// Reproduce the paper's Tables 1–4 (Monte Carlo over initial conditions, all cores).
     Reproduce(cmd::reproduce::ReproduceArgs),
     /// Merge the parts of a run started by hand (plant-proc, detector-proc, controller-proc) into a report.
@@ -68,6 +70,7 @@ pub fn main_with(cli: Cli) -> ExitCode {
         Command::Role(a) => return cmd::role::run(a),
         Command::Run(a) => cmd::run::run(a),
         Command::Sim(a) => cmd::sim::run(a),
+        Command::Sweep(a) => cmd::sweep::run(a),
         Command::Reproduce(a) => cmd::reproduce::run(a),
         Command::Check(a) => cmd::check::run(a),
         Command::Log(a) => cmd::log::run(a),

@@ -11,7 +11,7 @@
 //! L2-gain" plot of the Section 5 inequality `∫|z|²/∫|w|² ≤ Γ² + μ(x₀)/∫|w|²`, on a log axis. For real-time
 //! engineers there are latency percentile curves (HdrHistogram style, x axis `1/(1−p)`) and
 //! log-count latency histograms; for `reproduce`, bars comparing our numbers with the paper's
-//! tables.
+//! tables; for `sweep`, what the runs measured against the swept delay or loss ([`SweepPlot`]).
 //!
 //! Text is drawn with DejaVu Sans, embedded in the crate, so a machine without any font
 //! installed renders the same PNG. SVG files keep text as `<text>` elements (selectable and
@@ -28,6 +28,7 @@ pub mod gallery;
 mod histogram;
 mod l2gain;
 mod latency;
+mod sweep;
 mod text;
 mod trajectory;
 
@@ -48,6 +49,7 @@ pub use l2gain::{L2Curve, L2GainPlot, render_l2_gain};
 pub use latency::{
     Bucket, LogCountHistogram, PercentileCurves, render_log_count_histogram, render_percentile_curves,
 };
+pub use sweep::{SweepPanel, SweepPlot, render_sweep};
 pub use trajectory::{ControlPlot, TrajectoryPlot, render_control, render_trajectory};
 
 /// An output file format.

@@ -12,3 +12,4 @@ pub mod run;
 pub mod scenarios;
 pub mod sim;
 pub mod soak;
+pub mod sweep;
