@@ -100,7 +100,7 @@ fn a_control_delay_of_2ms_shows_in_the_loop_latency_and_the_actuation_delay() {
     assert!(u(&l1["min"]) >= 2_000_000, "an update arrived before its delay: {l1}");
     let (a0, a1) = (&plain["actuation_delay_ticks"], &late["actuation_delay_ticks"]);
     eprintln!("actuation delay p50 {} → {} ticks", a0["p50"], a1["p50"]);
-    assert!(u(&a1["p50"]) >= u(&a0["p50"]) + 1, "actuation delay {a0} → {a1}");
+    assert!(u(&a1["p50"]) > u(&a0["p50"]), "actuation delay {a0} → {a1}");
     assert!(u(&a1["p50"]) >= 2, "{a1}");
     let imp = &late["setup"]["impair"];
     assert_eq!(imp["spec"][0], "control=delay:0.002s,jitter:0s,loss:0%");

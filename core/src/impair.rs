@@ -177,7 +177,7 @@ fn parse_seconds(field: &str, text: &str) -> Result<f64, String> {
         .map_err(|_| format!("{field}: {t:?} is not a number with a unit, e.g. {field}:2ms"))?;
     // Divide (not multiply by 1e-3): 3/1000 rounds once, like parsing "0.003".
     let s = v / scale;
-    if !(s >= 0.0 && s <= MAX_DELAY_S) {
+    if !(0.0..=MAX_DELAY_S).contains(&s) {
         return Err(format!("{field}: {t} is out of range (0 to {MAX_DELAY_S} s)"));
     }
     Ok(s)
@@ -208,7 +208,7 @@ fn parse_channel(text: &str) -> Result<ChannelImpairment, String> {
                     .trim()
                     .parse()
                     .map_err(|_| format!("loss: {v:?} is not a percentage, e.g. loss:1%"))?;
-                if !(p >= 0.0 && p <= 100.0) {
+                if !(0.0..=100.0).contains(&p) {
                     return Err(format!("loss: {v} is out of range (0% to 100%)"));
                 }
                 c.loss_percent = p;

@@ -224,12 +224,10 @@ impl<T: Payload, S: Sender<T>> Sender<T> for ImpairedSender<T, S> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use etcosim_ipc::transport::{LocalReceiver, LocalSender};
     use etcosim_ipc::{LocalTransport, Receiver, RunId, Transport};
 
-    fn pair(
-        spec: &str,
-        clockless: bool,
-    ) -> (ImpairedSender<u64, etcosim_ipc::LocalSender<u64>>, etcosim_ipc::LocalReceiver<u64>) {
+    fn pair(spec: &str, clockless: bool) -> (ImpairedSender<u64, LocalSender<u64>>, LocalReceiver<u64>) {
         let run = RunId::unique("imp").unwrap();
         let t = LocalTransport::new(&run);
         let rx = t.receiver::<u64>("control").unwrap();
@@ -238,7 +236,7 @@ mod tests {
         (ImpairedSender::new(tx, Some(ImpairedChannel::Control), &imp, clockless), rx)
     }
 
-    fn drain(rx: &mut etcosim_ipc::LocalReceiver<u64>) -> Vec<u64> {
+    fn drain(rx: &mut LocalReceiver<u64>) -> Vec<u64> {
         std::iter::from_fn(|| rx.try_receive().unwrap()).collect()
     }
 

@@ -397,7 +397,7 @@ mod tests {
         let mut p = ProcessPart::new(Role::Plant, 0);
         p.figures = RoleFigures::Plant(PlantFigures {
             ticks: 1000,
-            state: ChannelCounts { sent: 1000, received: 0, gaps: 0 },
+            state: ChannelCounts { sent: 1000, ..ChannelCounts::default() },
             loop_latency: StoredHistogram::of(&h),
             ..PlantFigures::default()
         });
