@@ -112,8 +112,10 @@ fn a_control_delay_of_2ms_shows_in_the_loop_latency_and_the_actuation_delay() {
 
 #[test]
 fn drops_on_purpose_are_counted_apart_from_sequence_gaps() {
-    let r = realtime(&["--impair", "state=loss:5%", "--impair", "event=loss:20%,seed:3"]);
-    let imp = Impairment::parse(&["state=loss:5%", "event=loss:20%,seed:3"], 1).unwrap();
+    // The state jitter would reorder messages if the order were not kept: a reordering is no gap either.
+    let state = "state=delay:1ms,jitter:1ms,loss:5%";
+    let r = realtime(&["--impair", state, "--impair", "event=loss:20%,seed:3"]);
+    let imp = Impairment::parse(&[state, "event=loss:20%,seed:3"], 1).unwrap();
     let ticks = u(&r["ticks"]);
     let want = (0..ticks).filter(|k| imp.fate(ImpairedChannel::State, *k).dropped).count() as u64;
     let dropped = &r["setup"]["impair"]["dropped_on_purpose"];

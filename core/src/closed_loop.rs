@@ -445,9 +445,9 @@ pub fn simulate_grid_impaired(
                 _ => detector.record(k, t, x),
             };
             let u = controller.on_event(&event.x);
-            match if impaired { path.next_event() } else { Some(0) } {
-                Some(0) => plant.apply(u),
-                Some(ticks) => held.hold(k + ticks, event.index, u),
+            match if impaired { path.next_event(k) } else { Some(k) } {
+                Some(due) if due == k => plant.apply(u),
+                Some(due) => held.hold(due, event.index, u),
                 None => {}
             }
             out.events.push(EventRecord { event, u });

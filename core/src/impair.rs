@@ -13,7 +13,10 @@
 //! counted from 0 in each incarnation) is dropped when a uniform draw falls
 //! under the loss rate, and otherwise delayed by `delay + jitter·(2v − 1)`
 //! for a second draw `v` (uniform on ±jitter around the delay; jitter is at
-//! most the delay, so no delay is negative). Both draws are a hash of the
+//! most the delay, so no delay is negative). Messages keep their order, as on
+//! one link: one never leaves before an earlier one of its channel (a jittered
+//! message waits behind a later-drawn one), so a sequence gap stays a real
+//! loss and never a reordering. Both draws are a hash of the
 //! seed, the channel and `k` ([`crate::rng::splitmix64`]): a decision does not
 //! depend on what came before, so a run repeats exactly and the in-process
 //! simulator and the three processes draw the same fates.
@@ -21,7 +24,8 @@
 //! Without a clock (`sim`, `lockstep`) a delay counts in whole ticks,
 //! **rounded up** ([`Fate::delay_ticks`]): an update never acts earlier than
 //! it would have arrived. A control update raised at tick `k` whose event
-//! took `a` ticks and whose update took `b` ticks acts from tick `k + a + b`
+//! took `a` ticks and whose update took `b` ticks acts from tick `k + a + b`,
+//! or later if an earlier message of either channel is still on its way
 //! ([`EventPath`]). On the state channel only loss has a meaning there (the
 //! detector's verdict on every sample is what the plant waits for), so a
 //! state delay is realtime only ([`Impairment::check_clockless`]).
@@ -355,28 +359,33 @@ pub struct EventPath {
     events: u64,
     /// Control messages offered so far (one per event that reached the controller).
     controls: u64,
+    /// The tick the last event and the last update arrived at (messages keep their order).
+    event_arrived: u64,
+    control_arrived: u64,
 }
 
 impl EventPath {
     /// A path for ticks of length `h`.
     pub fn new(impairment: Impairment, h: f64) -> Self {
-        EventPath { impairment, h, events: 0, controls: 0 }
+        EventPath { impairment, h, events: 0, controls: 0, event_arrived: 0, control_arrived: 0 }
     }
 
-    /// The next event: `None` when its message or its update is dropped,
-    /// else the ticks after its sample at which the update acts.
-    pub fn next_event(&mut self) -> Option<u64> {
+    /// The next event, raised at tick `k`: `None` when its message or its
+    /// update is dropped, else the tick from which the update acts.
+    pub fn next_event(&mut self, k: u64) -> Option<u64> {
         let event = self.impairment.fate(ImpairedChannel::Event, self.events);
         self.events += 1;
         if event.dropped {
             return None;
         }
+        self.event_arrived = (k + event.delay_ticks(self.h)).max(self.event_arrived);
         let control = self.impairment.fate(ImpairedChannel::Control, self.controls);
         self.controls += 1;
         if control.dropped {
             return None;
         }
-        Some(event.delay_ticks(self.h) + control.delay_ticks(self.h))
+        self.control_arrived = (self.event_arrived + control.delay_ticks(self.h)).max(self.control_arrived);
+        Some(self.control_arrived)
     }
 
     /// Whether state sample `k` (the `k`-th the plant sends) is dropped.
@@ -557,13 +566,27 @@ mod tests {
     fn the_event_path_counts_control_messages_only_for_delivered_events() {
         let imp = Impairment::parse(&["event=loss:50%", "control=delay:2ms"], 3).unwrap();
         let mut path = EventPath::new(imp, 1e-3);
-        let got: Vec<Option<u64>> = (0..200).map(|_| path.next_event()).collect();
+        let got: Vec<Option<u64>> =
+            (0..200).map(|k| path.next_event(10 * k).map(|due| due - 10 * k)).collect();
         let delivered = got.iter().flatten().count();
         assert_eq!(path.controls as usize, delivered);
         assert!(got.iter().flatten().all(|d| *d == 2));
         for (k, g) in got.iter().enumerate() {
             assert_eq!(g.is_none(), imp.fate(ImpairedChannel::Event, k as u64).dropped);
         }
+    }
+
+    #[test]
+    fn a_jittered_update_never_overtakes_an_earlier_one() {
+        let imp = Impairment::parse(&["control=delay:5ms,jitter:5ms"], 4).unwrap();
+        let mut path = EventPath::new(imp, 1e-3);
+        // Events one tick apart: without the order kept, jitter would reorder them.
+        let dues: Vec<u64> = (0..300).map(|k| path.next_event(k).unwrap()).collect();
+        assert!(dues.windows(2).all(|w| w[0] <= w[1]), "{dues:?}");
+        assert!(dues.iter().enumerate().all(|(k, d)| *d >= k as u64), "an update acted before its event");
+        let raw: Vec<u64> =
+            (0..300).map(|k| k + imp.fate(ImpairedChannel::Control, k).delay_ticks(1e-3)).collect();
+        assert!(raw.windows(2).any(|w| w[0] > w[1]), "the test needs jitter that would reorder");
     }
 
     #[test]

@@ -433,9 +433,9 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
             return Ok(());
         }
         // `--impair`: no update comes when its event or itself was dropped; else it acts `ticks` on.
-        let ticks = match self.path.as_mut().map(EventPath::next_event) {
+        let ticks = match self.path.as_mut().map(|p| p.next_event(k)) {
             Some(None) => return Ok(()),
-            Some(Some(ticks)) => ticks,
+            Some(Some(due)) => due - k,
             None => 0,
         };
         let before = self.control_in.received();

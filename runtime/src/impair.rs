@@ -9,7 +9,8 @@
 //!   and never shows up as a sequence gap (which stays the measure of real
 //!   losses);
 //! - a delayed message is filled (and stamped) at once, held in a queue
-//!   ordered by due time, and handed to the transport when due by
+//!   in order (none leaves before an earlier one, as on one link, so
+//!   jitter never reorders), and handed to the transport when due by
 //!   [`ImpairedSender::pump`]. There is no thread: iceoryx2 ports are not
 //!   `Send`, so the thread that owns the sender pumps it, bounding each of
 //!   its waits by [`ImpairedSender::next_due`] (a bounded wait, never a
@@ -90,6 +91,8 @@ pub struct ImpairedSender<T: Payload, S: Sender<T>> {
     counts: ImpairCounts,
     /// Held messages, ordered by due time (CLOCK_MONOTONIC ns).
     held: VecDeque<(u64, T)>,
+    /// When the last held message was due: none leaves before an earlier one.
+    last_due: u64,
 }
 
 impl<T: Payload, S: Sender<T>> ImpairedSender<T, S> {
@@ -106,6 +109,7 @@ impl<T: Payload, S: Sender<T>> ImpairedSender<T, S> {
             last_dropped: false,
             counts: ImpairCounts::default(),
             held: VecDeque::new(),
+            last_due: 0,
         }
     }
 
@@ -191,12 +195,15 @@ impl<T: Payload, S: Sender<T>> Sender<T> for ImpairedSender<T, S> {
             return Ok(0);
         }
         let delay = fate.delay_ns();
-        if self.clockless || delay == 0 {
+        if self.clockless || (delay == 0 && self.held.is_empty()) {
             return self.inner.send_with(fill);
         }
         let mut m = T::default();
         fill(&mut m);
-        self.hold(now.saturating_add(delay), m);
+        // In order, as on one link: a sequence gap stays a real loss.
+        let due = now.saturating_add(delay).max(self.last_due);
+        self.last_due = due;
+        self.hold(due, m);
         self.counts.delayed += 1;
         // Held, not sent: as many receivers as would get it now.
         self.inner.receiver_count()
