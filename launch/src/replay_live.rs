@@ -164,6 +164,8 @@ pub fn replay_live(
         connect_timeout: Duration::from_secs_f64(flags.connect_timeout.0),
         hlog_interval: None,
         record: true,
+        // The recording already holds what the recorded run's impairment did.
+        impair: Default::default(),
         incarnation: 0,
         parent_pid: None,
     };
@@ -291,6 +293,7 @@ fn loop_flags(
         ),
         hlog_interval: None,
         record: true,
+        impair: Vec::new(),
     })
 }
 

@@ -12,5 +12,6 @@ pub mod run;
 pub mod scenarios;
 pub mod sim;
 pub mod soak;
+pub mod sweep;
 /// `etcosim top` (its own crate, so ratatui is a dependency of the live view only).
 pub use etcosim_top as top;
