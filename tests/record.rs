@@ -180,11 +180,13 @@ fn a_corrupted_recording_is_refused_at_recorded_speed_as_in_process() {
     let run = Run::new("recc");
     assert_success(&run.etcosim(&["run", "example1-static", "--duration", "1s", "--record"]), "run");
     // One flipped byte in the middle of the detector's recording (a kill
-    // only ever tears the last frame).
+    // only ever tears the last frame)...
     let path = run.dir().join("record/detector-0.rec");
     let mut bytes = std::fs::read(&path).unwrap();
     let at = bytes.len() / 2;
     bytes[at] ^= 0x40;
+    // ...and a torn tail behind it, as a kill leaves: the first bad record is still the one named.
+    bytes.truncate(bytes.len() - 3);
     std::fs::write(&path, &bytes).unwrap();
     let in_process = etcosim().arg("replay").arg(run.dir()).output().unwrap();
     let live = etcosim().arg("replay").arg(run.dir()).arg("--at-recorded-speed").output().unwrap();
