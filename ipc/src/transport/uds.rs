@@ -26,9 +26,10 @@
 //!   connects to every bound slot when it is made, on every send while it
 //!   has no receiver, otherwise at most every [`PROBE_EVERY_NS`], and in
 //!   `receiver_count`. Since a sender made before its receiver needs to act
-//!   once more, every `wait_connected` of *any* endpoint of a
-//!   [`UdsTransport`] lets all senders of that transport connect: three
-//!   processes that each wait for their peers at start-up cannot deadlock.
+//!   once more, every `wait_connected` (and `sender_count`) of *any*
+//!   endpoint of a [`UdsTransport`] lets all senders of that transport
+//!   connect, those that have no receiver yet at once: three processes that
+//!   each wait for their peers at start-up cannot deadlock.
 //! - **A hello first**: on connecting, the sender sends the payload's type
 //!   name hash, size and alignment; a receiver of another type fails with
 //!   [`IpcError::IncompatibleType`].
@@ -199,6 +200,13 @@ struct SenderConns {
 }
 
 impl SenderConns {
+    /// Whether to look for new receivers now: always while there is none,
+    /// otherwise at most every [`PROBE_EVERY_NS`] (a look costs three
+    /// system calls per free slot).
+    fn probe_due(&self) -> bool {
+        self.count() == 0 || now_ns().saturating_sub(self.last_probe_ns) >= PROBE_EVERY_NS
+    }
+
     /// Connects to every bound receiver slot not connected yet.
     fn probe(&mut self) -> Result<(), IpcError> {
         self.last_probe_ns = now_ns();
@@ -272,11 +280,18 @@ impl Registry {
         list.push(Arc::downgrade(s));
     }
 
-    /// Lets every live sender of the transport connect to new receivers.
+    /// Lets every live sender of the transport connect to new receivers
+    /// (those that have one at most every [`PROBE_EVERY_NS`]: the plant
+    /// asks for its control sender count every tick, and looking up every
+    /// free slot of its state channel each time cost nine system calls a
+    /// tick).
     fn service(&self) -> Result<(), IpcError> {
         let live: Vec<_> = lock(&self.senders).iter().filter_map(Weak::upgrade).collect();
         for s in live {
-            lock(&s).probe()?;
+            let mut conns = lock(&s);
+            if conns.probe_due() {
+                conns.probe()?;
+            }
         }
         Ok(())
     }
@@ -422,7 +437,7 @@ impl<T: Payload> UdsSender<T> {
     /// Lets `stage` write the staging buffer, then sends its bytes to every receiver.
     fn send_staged(&mut self, stage: impl FnOnce(&mut T)) -> Result<usize, IpcError> {
         let mut conns = lock(&self.shared);
-        if conns.count() == 0 || now_ns().saturating_sub(conns.last_probe_ns) >= PROBE_EVERY_NS {
+        if conns.probe_due() {
             conns.probe()?;
         }
         stage(&mut self.scratch);
