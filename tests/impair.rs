@@ -40,7 +40,7 @@ fn lockstep_with_impairment_equals_sim_bit_for_bit() {
     ]);
     assert_success(&out, "impaired lockstep run");
     let (sim_dir, sim_report) = sim(&[scenario, "--duration", "5s", "--impair", LOCKSTEP_IMPAIR]);
-    let (plain_dir, _) = sim(&[scenario, "--duration", "5s"]);
+    let (plain_dir, plain_report) = sim(&[scenario, "--duration", "5s"]);
     // index,tick,t,x0,x1: x(t_i) depends on every update that acted before it.
     let a = leading_columns(&run.dir().join("events.csv"), 5);
     let b = leading_columns(&sim_dir.path().join("events.csv"), 5);
@@ -63,6 +63,10 @@ fn lockstep_with_impairment_equals_sim_bit_for_bit() {
     let want_event = (0..events).filter(|k| imp.fate(ImpairedChannel::Event, *k).dropped).count() as u64;
     assert_eq!(dropped["event"].as_u64(), Some(want_event), "{dropped}");
     assert!(want_state > 0 && want_event > 0, "the test should drop something");
+    // sim records the same impairment and counts the same drops (nothing is held back without a clock).
+    assert_eq!(sim_report["setup"]["impair"], r["setup"]["impair"], "setup.impair: sim vs lockstep");
+    assert_eq!(r["setup"]["impair"]["delayed_on_purpose"]["control"], 0);
+    assert!(plain_report.get("setup").is_none(), "a sim without --impair has no setup");
     for channel in ["state", "event", "control"] {
         assert_eq!(r["messages"][channel]["lost"], 0, "{channel}: {}", r["messages"]);
         assert_eq!(r["sequence_gaps"][channel], 0, "{channel}");

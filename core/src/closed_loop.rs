@@ -375,6 +375,10 @@ pub struct SimOutcome {
     pub x_end: State,
     /// Tick at which the state stopped being finite, if it did.
     pub diverged_at: Option<u64>,
+    /// Messages `--impair` dropped on purpose: state samples, events,
+    /// updates (as the lockstep processes' senders count them; zeros
+    /// without an impairment).
+    pub dropped_on_purpose: [u64; 3],
 }
 
 /// Runs the loop on the tick grid, one tick at a time, exactly as the processes
@@ -418,10 +422,12 @@ pub fn simulate_grid_impaired(
             out.diverged_at = Some(k);
             break;
         }
+        let state_dropped = impaired && path.state_dropped(k);
         if impaired {
             held.take_due(k, |u| plant.apply(u));
+            out.dropped_on_purpose[0] += state_dropped as u64;
         }
-        if !(impaired && path.state_dropped(k)) && detector.would_fire(t, &x) {
+        if !state_dropped && detector.would_fire(t, &x) {
             let event = match (opts.localize, prev, detector.last().copied()) {
                 (true, Some((x_prev, u_prev, ze, we)), Some(last)) => {
                     // Move the event back to where the rule first held inside the
@@ -460,6 +466,7 @@ pub fn simulate_grid_impaired(
         plant.advance();
     }
     let (z, w) = plant.energies();
+    (out.dropped_on_purpose[1], out.dropped_on_purpose[2]) = path.dropped();
     out.z_energy = z;
     out.w_energy = w;
     out.t_end = plant.time();

@@ -362,12 +362,30 @@ pub struct EventPath {
     /// The tick the last event and the last update arrived at (messages keep their order).
     event_arrived: u64,
     control_arrived: u64,
+    /// Event and control messages dropped on purpose so far.
+    events_dropped: u64,
+    controls_dropped: u64,
 }
 
 impl EventPath {
     /// A path for ticks of length `h`.
     pub fn new(impairment: Impairment, h: f64) -> Self {
-        EventPath { impairment, h, events: 0, controls: 0, event_arrived: 0, control_arrived: 0 }
+        EventPath {
+            impairment,
+            h,
+            events: 0,
+            controls: 0,
+            event_arrived: 0,
+            control_arrived: 0,
+            events_dropped: 0,
+            controls_dropped: 0,
+        }
+    }
+
+    /// Event and control messages dropped on purpose so far (what the
+    /// detector's and the controller's senders count in lockstep).
+    pub fn dropped(&self) -> (u64, u64) {
+        (self.events_dropped, self.controls_dropped)
     }
 
     /// The next event, raised at tick `k`: `None` when its message or its
@@ -376,12 +394,14 @@ impl EventPath {
         let event = self.impairment.fate(ImpairedChannel::Event, self.events);
         self.events += 1;
         if event.dropped {
+            self.events_dropped += 1;
             return None;
         }
         self.event_arrived = (k + event.delay_ticks(self.h)).max(self.event_arrived);
         let control = self.impairment.fate(ImpairedChannel::Control, self.controls);
         self.controls += 1;
         if control.dropped {
+            self.controls_dropped += 1;
             return None;
         }
         self.control_arrived = (self.event_arrived + control.delay_ticks(self.h)).max(self.control_arrived);
@@ -574,6 +594,17 @@ mod tests {
         for (k, g) in got.iter().enumerate() {
             assert_eq!(g.is_none(), imp.fate(ImpairedChannel::Event, k as u64).dropped);
         }
+        assert_eq!(path.dropped(), (200 - delivered as u64, 0), "only events were dropped");
+    }
+
+    #[test]
+    fn the_event_path_counts_updates_dropped_after_their_event_arrived() {
+        let imp = Impairment::parse(&["control=loss:30%"], 5).unwrap();
+        let mut path = EventPath::new(imp, 1e-3);
+        let lost = (0..300).filter(|k| path.next_event(*k).is_none()).count() as u64;
+        let want = (0..300).filter(|k| imp.fate(ImpairedChannel::Control, *k).dropped).count() as u64;
+        assert_eq!((lost, path.dropped()), (want, (0, want)));
+        assert!(want > 50, "{want}");
     }
 
     #[test]

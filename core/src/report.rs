@@ -332,6 +332,11 @@ pub enum Setup {
         /// `by hand`.
         launched: String,
     },
+    /// By `etcosim sim --impair` (a sim without an impairment has no setup).
+    Sim {
+        /// The impairment, with what it dropped on purpose.
+        impair: ImpairSetup,
+    },
 }
 
 fn is_false(b: &bool) -> bool {

@@ -8,7 +8,7 @@ use etcosim_core::closed_loop::{SimOutcome, simulate_grid_impaired};
 use etcosim_core::impair::{ImpairSpec, Impairment};
 use etcosim_core::metrics::interval_stats;
 use etcosim_core::montecarlo::{SweepSummary, summarise, sweep_grid, uniform_ball};
-use etcosim_core::report::{Divergence, HorizonEvents, Report};
+use etcosim_core::report::{Divergence, HorizonEvents, ImpairSetup, PerChannel, Report, Setup};
 use etcosim_core::scenario::Scenario;
 use etcosim_launch::plots;
 use etcosim_launch::report::{add_l2, base_report, grid_options, load_scenario, simulate};
@@ -106,6 +106,18 @@ pub fn run(args: SimArgs) -> CmdResult {
     let times: Vec<f64> = out.events.iter().map(|e| e.event.t).collect();
     let ticks = out.diverged_at.unwrap_or(s.timing.ticks());
     let mut report = base_report(&s, "sim", &times, ticks);
+    if impair.is_active() {
+        let [state, event, control] = out.dropped_on_purpose;
+        report.setup = Some(Setup::Sim {
+            impair: ImpairSetup {
+                spec: impair.specs().iter().map(|s| s.to_string()).collect(),
+                seed: impair.seed,
+                dropped_on_purpose: PerChannel { state, event, control },
+                // Without a clock nothing is held back: a delay is a number of ticks.
+                delayed_on_purpose: PerChannel::default(),
+            },
+        });
+    }
     let n = s.plant.n();
     report.x_end = out.x_end.as_slice()[..n].to_vec();
     add_l2(&mut report, &s, out.z_energy, out.w_energy);
