@@ -718,6 +718,24 @@ mod tests {
     }
 
     #[test]
+    fn a_sender_that_has_its_receiver_is_not_probed_whenever_another_endpoint_asks() {
+        use crate::names::Channel;
+        use etcosim_core::wire::Verdict;
+        let run = RunId::unique("udsprobe").unwrap();
+        let t = UdsTransport::new(&run);
+        let _rx = t.receiver::<Verdict>(Channel::Verdict.name()).unwrap();
+        let connected = t.sender::<Verdict>(Channel::Verdict.name()).unwrap();
+        let lonely = t.sender::<Verdict>(Channel::Event.name()).unwrap();
+        let stamp = |s: &UdsSender<Verdict>| lock(&s.shared).last_probe_ns;
+        assert_eq!(lock(&connected.shared).count(), 1, "connected when made");
+        let (before_connected, before_lonely) = (stamp(&connected), stamp(&lonely));
+        // What a receiver's `sender_count` does on every tick of the plant.
+        t.registry.service().unwrap();
+        assert_eq!(stamp(&connected), before_connected, "probed again within PROBE_EVERY_NS");
+        assert!(stamp(&lonely) > before_lonely, "a sender with no receiver looks at every ask");
+    }
+
+    #[test]
     fn abstract_addresses_start_with_nul() {
         let addr = abstract_addr("etcosim/r/state").unwrap();
         assert_eq!(addr.as_abstract_namespace(), Some(&b"etcosim/r/state"[..]));
