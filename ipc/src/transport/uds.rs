@@ -24,12 +24,17 @@
 //!   sender's messages queue up on the connection even before the receiver
 //!   accepts it (the receiver accepts lazily, when it reads). A sender
 //!   connects to every bound slot when it is made, on every send while it
-//!   has no receiver, otherwise at most every [`PROBE_EVERY_NS`], and in
-//!   `receiver_count`. Since a sender made before its receiver needs to act
-//!   once more, every `wait_connected` (and `sender_count`) of *any*
-//!   endpoint of a [`UdsTransport`] lets all senders of that transport
-//!   connect, those that have no receiver yet at once: three processes that
-//!   each wait for their peers at start-up cannot deadlock.
+//!   has no receiver, and in `receiver_count`. A send that has a receiver
+//!   never looks for more: a look is three system calls per free slot, and
+//!   on a sender that sends rarely (an event every 250 ms) it used to land
+//!   on every send, between the event and its update. Since a sender made
+//!   before its receiver needs to act once more, every `wait_connected`
+//!   (and `sender_count`) of *any* endpoint of a [`UdsTransport`] lets all
+//!   senders of that transport connect, those that have no receiver at
+//!   once, the others at most every [`PROBE_EVERY_NS`]: three processes
+//!   that each wait for their peers at start-up cannot deadlock, and a
+//!   second receiver is found by the sender's next `receiver_count` (the
+//!   stage runtime asks once a second) or its process's next such wait.
 //! - **A hello first**: on connecting, the sender sends the payload's type
 //!   name hash, size and alignment; a receiver of another type fails with
 //!   [`IpcError::IncompatibleType`].
@@ -71,7 +76,7 @@ use etcosim_core::wire::fnv1a;
 
 const KIND: TransportKind = TransportKind::UnixSocket;
 
-/// How often a sender that has receivers looks for new ones (100 ms).
+/// How often another endpoint's wait lets a sender that has receivers look for new ones (100 ms).
 pub const PROBE_EVERY_NS: u64 = 100_000_000;
 /// How often a receiver that has senders accepts new ones outside of its
 /// blocking waits (100 ms).
@@ -437,7 +442,8 @@ impl<T: Payload> UdsSender<T> {
     /// Lets `stage` write the staging buffer, then sends its bytes to every receiver.
     fn send_staged(&mut self, stage: impl FnOnce(&mut T)) -> Result<usize, IpcError> {
         let mut conns = lock(&self.shared);
-        if conns.probe_due() {
+        // Only while nobody listens: looking for more is off the send path.
+        if conns.count() == 0 {
             conns.probe()?;
         }
         stage(&mut self.scratch);
