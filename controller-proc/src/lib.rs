@@ -11,9 +11,12 @@ use etcosim_ipc::clock::now_ns;
 use etcosim_ipc::{Channel, Transport};
 use etcosim_runtime::config::{ProcessConfig, Role};
 use etcosim_runtime::exit::{Process, ProcessRun};
+use etcosim_runtime::latency::SmallCounts;
 use etcosim_runtime::live::Counter;
 use etcosim_runtime::part::{ControllerFigures, Histogram, RoleFigures};
 use etcosim_runtime::stage::{Input, InputFigures, Port, Reactor, StageContext, StageError, run_reactor};
+
+pub mod fleet;
 
 /// The controller process.
 pub struct Controller;
@@ -32,6 +35,9 @@ struct ControllerStage<T: Transport> {
     m: usize,
     incarnation: u32,
     control: Port<T, ControlUpdate>,
+    /// Events taken since the last wait, and how many each drain found.
+    drained: u64,
+    queue_depth: SmallCounts,
 }
 
 impl<T: Transport> Reactor<T> for ControllerStage<T> {
@@ -51,6 +57,8 @@ impl<T: Transport> Reactor<T> for ControllerStage<T> {
             m: config.scenario.plant.m(),
             incarnation: config.incarnation,
             control: Port::open(transport, Channel::Control, Counter::ControlSent)?,
+            drained: 0,
+            queue_depth: SmallCounts::new(),
         })
     }
 
@@ -66,6 +74,7 @@ impl<T: Transport> Reactor<T> for ControllerStage<T> {
         _: &mut Input<'_, T, EventSample>,
         ctx: &StageContext<'_>,
     ) -> Result<(), StageError> {
+        self.drained += 1;
         let u = self.controller.on_event(&unpack(&e.x, e.n));
         let (m, incarnation) = (self.m, self.incarnation);
         self.control.publish(&ctx.live, |c: &mut ControlUpdate, seq| {
@@ -91,6 +100,11 @@ impl<T: Transport> Reactor<T> for ControllerStage<T> {
     }
 
     fn pump(&mut self, now_ns: u64) -> Result<Option<u64>, etcosim_ipc::IpcError> {
+        // Called before every wait: what the drain just took is one queue depth.
+        if self.drained > 0 {
+            self.queue_depth.record(self.drained);
+            self.drained = 0;
+        }
         self.control.pump(now_ns)
     }
 
@@ -106,6 +120,7 @@ impl<T: Transport> Reactor<T> for ControllerStage<T> {
             control: self.control.counts(),
             control_unreceived: self.control.unreceived(),
             detector_to_controller: input.hop,
+            queue_depth: self.queue_depth.buckets(),
         })
     }
 }

@@ -338,6 +338,153 @@ fn is_false(b: &bool) -> bool {
     !*b
 }
 
+/// The top `report.json` of a fleet (`etcosim run --loops N`, N > 1): what
+/// the loops share and their totals. Each loop's own report, with every key
+/// of a one-loop run, is `loop-<k>/report.json` beside it.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct FleetReport {
+    /// Version of the etcosim that wrote it.
+    pub etcosim_version: String,
+    /// `realtime` or `lockstep`.
+    pub mode: String,
+    /// `ok` when every loop's report is `ok`, else `failed`.
+    pub status: String,
+    /// The first loop's error, naming the loop.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+    /// Scenario name (every loop runs it).
+    pub scenario: String,
+    /// Triggering rule.
+    pub rule: String,
+    /// The fleet's run id; loop `k` runs as `<run_id>-l<k>`.
+    pub run_id: String,
+    /// Tick rate in Hz.
+    pub rate_hz: f64,
+    /// Scenario duration in s.
+    pub duration_s: f64,
+    /// Wall-clock length of the whole fleet run in s.
+    pub wall_s: f64,
+    /// One entry per loop, in loop order.
+    pub loops: Vec<FleetLoop>,
+    /// The fleet's totals and shared figures.
+    pub fleet: Fleet,
+    /// How the fleet was set up.
+    pub setup: FleetSetup,
+    /// Shared-memory files of any of the fleet's runs left after it (none expected).
+    pub leftover_files: Vec<String>,
+}
+
+/// How a fleet was set up.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct FleetSetup {
+    /// Number of loops.
+    pub loops: usize,
+    /// `aligned` (every plant on one deadline grid) or `spread` (plant `k` k/N of a tick later).
+    pub phase: String,
+    /// How the controller serves the loops: `thread-per-loop`.
+    pub controller: String,
+    /// What every loop's processes were started with.
+    pub launcher: LauncherSetup,
+}
+
+/// One loop of a fleet, as its own report says.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct FleetLoop {
+    /// Loop index.
+    pub index: usize,
+    /// Its run id.
+    pub run_id: String,
+    /// Its folder, relative to the fleet's (`loop-<k>`).
+    pub dir: String,
+    /// Its report's status.
+    pub status: String,
+    /// Ticks.
+    pub ticks: u64,
+    /// Overruns of its plant.
+    pub overruns: u64,
+    /// Events.
+    pub events: u64,
+    /// Events of the ideal (`sim`) run.
+    pub ideal_events: u64,
+    /// Messages lost, all channels.
+    pub lost: u64,
+    /// Whether it met its ideal intervals: event count within 5 % (at least
+    /// 1) of the ideal's, and shortest inter-event time at least 95 % of the ideal's.
+    pub met_ideal: bool,
+    /// Its loop latency.
+    pub loop_latency_ns: LatencySummary,
+}
+
+/// A fleet's totals and what its loops share.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Fleet {
+    /// Number of loops.
+    pub loops: usize,
+    /// Messages per channel, summed over the loops.
+    pub messages: PerChannel<MessageCounts>,
+    /// Messages sent per second per channel over the fleet (sent over the
+    /// longest time a plant was ticking).
+    pub messages_per_s: PerChannel<f64>,
+    /// Ticks, summed.
+    pub ticks: u64,
+    /// Events, summed.
+    pub events: u64,
+    /// Plant overruns, summed.
+    pub overruns: u64,
+    /// The most overruns of one plant, in % of its ticks.
+    pub overrun_percent_max: f64,
+    /// Messages lost, summed over loops and channels.
+    pub lost: u64,
+    /// Loops that met their ideal intervals (see [`FleetLoop::met_ideal`]).
+    pub loops_met_ideal: usize,
+    /// Loop latency over all loops (their histograms merged).
+    pub loop_latency_ns: LatencySummary,
+    /// CPU time per kind of process and in total.
+    pub cpu: FleetCpu,
+    /// Events found waiting each time a controller input was drained, over every loop.
+    pub controller_queue_depth: QueueDepth,
+}
+
+/// CPU time of a fleet's processes, in s and in % of one CPU over the wall time.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct FleetCpu {
+    /// All plants.
+    pub plants_s: f64,
+    /// All detectors.
+    pub detectors_s: f64,
+    /// The one controller process (every incarnation).
+    pub controller_s: f64,
+    /// Everything.
+    pub total_s: f64,
+    /// Plants, % of one CPU.
+    pub plants_percent: f64,
+    /// Detectors, % of one CPU.
+    pub detectors_percent: f64,
+    /// Controller, % of one CPU.
+    pub controller_percent: f64,
+    /// Everything, % of one CPU.
+    pub total_percent: f64,
+}
+
+/// How many inputs a server found waiting when it drained them.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct QueueDepth {
+    /// Drains counted.
+    pub drains: u64,
+    /// Median.
+    pub p50: u64,
+    /// 99th percentile.
+    pub p99: u64,
+    /// Largest.
+    pub max: u64,
+}
+
 /// `report.json`: every key any mode writes. A key a mode does not have is
 /// left out, so the fields of process runs and of `sim` are `Option`s.
 /// Fields are in the order the keys have always been written in.

@@ -226,6 +226,7 @@ mod tests {
             impair: etcosim_core::impair::Impairment::NONE,
             incarnation,
             parent_pid: None,
+            grid_phase: None,
         }
     }
 

@@ -14,6 +14,7 @@
 // and `[:ns]` are placeholders, not HTML or links.
 #![allow(rustdoc::invalid_html_tags, rustdoc::broken_intra_doc_links)]
 
+pub mod fleet;
 pub mod merge;
 pub mod output;
 pub mod plots;

@@ -168,6 +168,7 @@ pub fn replay_live(
         impair: Default::default(),
         incarnation: 0,
         parent_pid: None,
+        grid_phase: None,
     };
     let exe = std::env::current_exe().context("locating the etcosim executable")?;
     let spec = ChildSpec { exe, common, dir: dir.clone() };

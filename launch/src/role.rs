@@ -22,6 +22,9 @@ use std::process::ExitCode;
 struct RoleCommand {
     /// plant, detector or controller.
     role: String,
+    /// Controller: serve this many loops, `<run-id>-l<k>` (set by the fleet launcher).
+    #[arg(long, hide = true)]
+    loops: Option<usize>,
     #[command(flatten)]
     process: ProcessArgs,
 }
@@ -46,6 +49,9 @@ pub fn main_if_role() -> Option<ExitCode> {
         eprintln!("error: unknown role {:?} (plant, detector or controller)", cmd.role);
         return Some(ExitCode::from(2));
     };
+    if let (Role::Controller, Some(loops)) = (role, cmd.loops) {
+        return Some(controller_proc::fleet::serve(cmd.process, loops));
+    }
     Some(etcosim_runtime::exit::process_main(cmd.process, |c| run_role(role, c)))
 }
 

@@ -46,6 +46,12 @@ pub struct RunArgs {
     /// Print report.json to stdout instead of the summary.
     #[arg(long)]
     pub json: bool,
+    /// Loops to run, 1 to 64: N plants and N detectors, one controller process serving them all.
+    #[arg(long, default_value_t = 1)]
+    pub loops: usize,
+    /// With --loops: the plants' deadline grids aligned, or spread k/N of a tick apart.
+    #[arg(long, value_enum, default_value = "aligned")]
+    pub phase: crate::fleet::Phase,
 }
 
 impl RunArgs {
@@ -173,7 +179,7 @@ pub(crate) fn child_argv(flags: &LoopFlags, scenario_file: &Path, run_id: &RunId
 }
 
 /// `setup.impair` as given (counts filled in by [`count_impaired`]); `None` without `--impair`.
-fn impair_setup(flags: &LoopFlags, scenario: &Scenario) -> Option<ImpairSetup> {
+pub(crate) fn impair_setup(flags: &LoopFlags, scenario: &Scenario) -> Option<ImpairSetup> {
     let imp = flags.impairment(scenario, flags.mode).ok().filter(|i| i.is_active())?;
     Some(ImpairSetup {
         spec: imp.specs().iter().map(|s| s.to_string()).collect(),

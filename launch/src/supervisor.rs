@@ -52,6 +52,8 @@ pub struct Gap {
     pub incarnation: u32,
     /// How it died.
     pub cause: String,
+    /// Which child it was, in start order (a fleet maps it to its loop).
+    pub child: usize,
 }
 
 /// How the run ended, as seen by the launcher.
@@ -79,6 +81,10 @@ pub enum Ending {
 pub struct Supervisor {
     spec: ChildSpec,
     children: Vec<(Role, Child, u32)>,
+    /// Each child's spec, by child (a fleet's loops have their own).
+    specs: Vec<ChildSpec>,
+    /// Every pid started, with its child.
+    pid_children: Vec<(u32, usize)>,
     /// Down periods (restarts).
     pub gaps: Vec<Gap>,
     /// Pids per role and incarnation, in start order.
@@ -95,24 +101,47 @@ impl Supervisor {
     /// Starts only `roles`, in that order (a replay at recorded speed starts
     /// the detector and the controller and stands in for the plant itself).
     pub fn start_roles(spec: ChildSpec, restart: RestartPolicy, roles: &[Role]) -> Result<Self> {
-        let mut s = Supervisor { spec, children: Vec::new(), gaps: Vec::new(), pids: Vec::new(), restart };
-        for &role in roles {
-            let child = s.spawn(role, 0)?;
-            s.children.push((role, child, 0));
+        Self::start_children(roles.iter().map(|&r| (r, spec.clone())).collect(), restart)
+    }
+
+    /// Starts each child with its own spec, in that order (a fleet's plants
+    /// and detectors have their loop's run id and folder). If one cannot be
+    /// started, the ones already started are stopped.
+    pub fn start_children(children: Vec<(Role, ChildSpec)>, restart: RestartPolicy) -> Result<Self> {
+        let spec = children.first().map(|(_, s)| s.clone()).context("no process to start")?;
+        let mut s = Supervisor {
+            spec,
+            children: Vec::new(),
+            specs: Vec::new(),
+            pid_children: Vec::new(),
+            gaps: Vec::new(),
+            pids: Vec::new(),
+            restart,
+        };
+        for (i, (role, spec)) in children.into_iter().enumerate() {
+            s.specs.push(spec);
+            match s.spawn(role, 0, i) {
+                Ok(child) => s.children.push((role, child, 0)),
+                Err(e) => {
+                    s.stop_all();
+                    return Err(e);
+                }
+            }
         }
         Ok(s)
     }
 
-    fn spawn(&mut self, role: Role, incarnation: u32) -> Result<Child> {
+    fn spawn(&mut self, role: Role, incarnation: u32, i: usize) -> Result<Child> {
+        let spec = &self.specs[i];
         let log = std::fs::OpenOptions::new()
             .create(true)
             .append(true)
-            .open(self.spec.dir.join(format!("{}.log", role.name())))
+            .open(spec.dir.join(format!("{}.log", role.name())))
             .with_context(|| format!("creating {}.log", role.name()))?;
-        let child = Command::new(&self.spec.exe)
+        let child = Command::new(&spec.exe)
             .arg("__role")
             .arg(role.name())
-            .args(&self.spec.common)
+            .args(&spec.common)
             .arg("--incarnation")
             .arg(incarnation.to_string())
             .arg("--parent-pid")
@@ -121,8 +150,9 @@ impl Supervisor {
             .stdout(Stdio::null())
             .stderr(Stdio::from(log))
             .spawn()
-            .with_context(|| format!("starting the {} process ({})", role.name(), self.spec.exe.display()))?;
+            .with_context(|| format!("starting the {} process ({})", role.name(), spec.exe.display()))?;
         self.pids.push((role, incarnation, child.id()));
+        self.pid_children.push((child.id(), i));
         tracing::info!(role = role.name(), incarnation, pid = child.id(), "started");
         Ok(child)
     }
@@ -147,17 +177,23 @@ impl Supervisor {
             // or controller exits successfully only once that marker reached
             // it; any other exit is a death.
             let mut dead = None;
+            let mut plants_done = 0;
             for (i, (role, child, _)) in self.children.iter_mut().enumerate() {
                 let Ok(Some(status)) = child.try_wait() else { continue };
                 if *role == Role::Plant && status.success() {
-                    tracing::info!("the plant finished its ticks; draining the others");
-                    self.wait_for_drain();
-                    return Ending::Completed;
+                    plants_done += 1;
+                    continue;
                 }
                 if !status.success() {
                     dead = Some((i, status));
                     break;
                 }
+            }
+            let plants = self.children.iter().filter(|(r, _, _)| *r == Role::Plant).count();
+            if dead.is_none() && plants_done == plants && plants > 0 {
+                tracing::info!("the plants finished their ticks; draining the others");
+                self.wait_for_drain();
+                return Ending::Completed;
             }
             if let Some((i, status)) = dead {
                 let (role, pid, incarnation) =
@@ -170,7 +206,7 @@ impl Supervisor {
                 // A restarted plant resumes from its checkpoint (realtime only).
                 let can_restart = self.restart == RestartPolicy::OnFailure;
                 if can_restart {
-                    match self.spawn(role, incarnation + 1) {
+                    match self.spawn(role, incarnation + 1, i) {
                         Ok(child) => {
                             self.children[i] = (role, child, incarnation + 1);
                             self.gaps.push(Gap {
@@ -179,6 +215,7 @@ impl Supervisor {
                                 restarted_ns: Some(now_ns()),
                                 incarnation,
                                 cause,
+                                child: i,
                             });
                             continue;
                         }
@@ -198,6 +235,7 @@ impl Supervisor {
                     restarted_ns: None,
                     incarnation,
                     cause: cause.clone(),
+                    child: i,
                 });
                 self.stop_all();
                 return Ending::ChildFailed { role, pid, cause };
@@ -272,7 +310,12 @@ impl Supervisor {
         }
     }
 
-    /// The run folder.
+    /// Which child (in start order) the process `pid` was, whatever incarnation.
+    pub fn child_of_pid(&self, pid: u32) -> Option<usize> {
+        self.pid_children.iter().find(|(p, _)| *p == pid).map(|(_, i)| *i)
+    }
+
+    /// The run folder (of the first child).
     pub fn dir(&self) -> &std::path::Path {
         &self.spec.dir
     }

@@ -223,6 +223,11 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
             None => {
                 self.handshake()?;
                 self.start_ns = now_ns() + 2_000_000;
+                if let Some(phase) = self.config.grid_phase {
+                    // A fleet's plants share one grid: multiples of the period, offset by the phase.
+                    let base = (self.start_ns as f64 / period).ceil() * period;
+                    self.start_ns = (base + phase * period) as u64;
+                }
                 0
             }
         };

@@ -56,6 +56,10 @@ pub struct ProcessArgs {
     /// The launcher's pid: die when it dies (set by the launcher).
     #[arg(long, hide = true)]
     pub parent_pid: Option<u32>,
+    /// Plant: put tick 0 on the fleet's shared deadline grid, this fraction
+    /// of a tick after it (set by the fleet launcher, `--phase`).
+    #[arg(long, hide = true)]
+    pub grid_phase: Option<f64>,
 }
 
 /// A process's configuration, validated.
@@ -91,6 +95,8 @@ pub struct ProcessConfig {
     pub incarnation: u32,
     /// The launcher's pid.
     pub parent_pid: Option<u32>,
+    /// Offset of the plant's grid on the fleet's shared grid, in ticks (`None`: its own grid).
+    pub grid_phase: Option<f64>,
 }
 
 /// A bad argument, naming it.
@@ -137,6 +143,7 @@ impl ProcessArgs {
             impair,
             incarnation: self.incarnation,
             parent_pid: self.parent_pid,
+            grid_phase: self.grid_phase.filter(|f| (0.0..1.0).contains(f)),
         })
     }
 }

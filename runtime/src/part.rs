@@ -187,6 +187,9 @@ pub struct ControllerFigures {
     pub control_unreceived: u64,
     /// [`Histogram::DetectorToController`].
     pub detector_to_controller: StoredHistogram,
+    /// Events found waiting each time the input was drained after a wait, as
+    /// [`crate::latency::SmallCounts::buckets`] (its queue depth; empty if none).
+    pub queue_depth: Vec<u64>,
 }
 
 /// What a process's recorder did (`--record`).

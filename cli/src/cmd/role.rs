@@ -13,6 +13,9 @@ use std::process::ExitCode;
 pub struct RoleArgs {
     /// plant, detector or controller.
     pub role: String,
+    /// Controller: serve this many loops, `<run-id>-l<k>` (set by the fleet launcher).
+    #[arg(long, hide = true)]
+    loops: Option<usize>,
     #[command(flatten)]
     process: ProcessArgs,
 }
@@ -23,5 +26,8 @@ pub fn run(args: RoleArgs) -> ExitCode {
         eprintln!("error: unknown role {:?} (plant, detector or controller)", args.role);
         return ExitCode::from(2);
     };
+    if let (Role::Controller, Some(loops)) = (role, args.loops) {
+        return controller_proc::fleet::serve(args.process, loops);
+    }
     process_main(args.process, |c| etcosim_launch::role::run_role(role, c))
 }

@@ -7,6 +7,19 @@ use etcosim_launch::run::{RunArgs, launch};
 
 /// Runs `etcosim run`.
 pub fn run(args: RunArgs) -> CmdResult {
+    etcosim_launch::fleet::check_loops(args.loops)?;
+    if args.loops > 1 {
+        let fleet = etcosim_launch::fleet::launch_fleet(&args, &mut |_| {})?;
+        if args.json {
+            println!("{}", serde_json::to_string_pretty(&fleet.report)?);
+        } else {
+            println!("{}", etcosim_launch::fleet::summary(&fleet.report, &fleet.dir));
+        }
+        return match &fleet.report.error {
+            None => Ok(()),
+            Some(e) => Err(Failure::RunFailed(anyhow!("{e}; report in {}", fleet.dir.display()))),
+        };
+    }
     let outcome = launch(&args, &mut |_| {})?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&outcome.report)?);

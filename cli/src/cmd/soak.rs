@@ -202,6 +202,8 @@ pub fn run(args: SoakArgs) -> CmdResult {
         restart: RestartPolicy::OnFailure,
         no_plots: args.no_plots,
         json: false,
+        loops: 1,
+        phase: Default::default(),
     };
 
     let bar = progress(total.ceil() as u64, "soak", args.json);

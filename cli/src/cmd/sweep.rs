@@ -286,6 +286,8 @@ fn run_point(args: &SweepArgs, p: &Point, folder: &Path) -> Result<Value, Failur
         restart: RestartPolicy::Never,
         no_plots: args.no_plots,
         json: false,
+        loops: 1,
+        phase: Default::default(),
     };
     let outcome = launch(&run, &mut |_| {})?;
     if let Some(e) = &outcome.report.error {
