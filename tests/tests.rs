@@ -7,6 +7,7 @@ mod util;
 
 mod cli;
 mod faults;
+mod fleet;
 mod impair;
 mod leftovers;
 mod lockstep;

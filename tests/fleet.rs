@@ -1,0 +1,240 @@
+//! Many loops on one machine (`etcosim run --loops N`): every loop its own
+//! run and report, one controller process serving them, totals that add up.
+
+use crate::util::{Run, assert_success, etcosim, leading_columns, read_json};
+use etcosim_ipc::RunId;
+use serde_json::Value;
+use std::path::PathBuf;
+use std::process::Stdio;
+use std::time::{Duration, Instant};
+
+/// A fleet run: the [`Run`] of the fleet, and the loops' shared memory removed on drop.
+struct Fleet {
+    run: Run,
+    loops: usize,
+}
+
+impl Fleet {
+    fn new(tag: &str, loops: usize) -> Self {
+        Fleet { run: Run::new(tag), loops }
+    }
+
+    fn loop_id(&self, k: usize) -> RunId {
+        RunId::new(&format!("{}-l{k}", self.run.id.as_str())).unwrap()
+    }
+
+    fn loop_dir(&self, k: usize) -> PathBuf {
+        self.run.dir().join(format!("loop-{k}"))
+    }
+
+    fn loop_report(&self, k: usize) -> Value {
+        read_json(&self.loop_dir(k).join("report.json"))
+    }
+
+    /// Shared-memory files of any loop (or of the fleet's own id) still there.
+    fn leftovers(&self) -> Vec<PathBuf> {
+        let mut v = self.run.leftovers();
+        for k in 0..self.loops {
+            v.extend(etcosim_ipc::cleanup::leftover_files(Some(&self.loop_id(k))));
+        }
+        v
+    }
+}
+
+impl Drop for Fleet {
+    fn drop(&mut self) {
+        for k in 0..self.loops {
+            let _ = etcosim_ipc::cleanup::remove_run(&self.loop_id(k));
+        }
+    }
+}
+
+fn u(v: &Value) -> u64 {
+    v.as_u64().unwrap_or_else(|| panic!("not a count: {v}"))
+}
+
+#[test]
+fn a_realtime_fleet_of_three_has_events_in_every_loop_and_totals_that_add_up() {
+    let f = Fleet::new("fl3", 3);
+    let out = f.run.etcosim(&["run", "example1-static", "--loops", "3", "--duration", "2s"]);
+    assert_success(&out, "fleet of 3");
+    let top = f.run.report();
+    assert_eq!(top["status"], "ok", "{top:#}");
+    assert_eq!(top["setup"]["loops"], 3);
+    assert_eq!(top["setup"]["phase"], "aligned");
+    let loops = top["loops"].as_array().unwrap();
+    assert_eq!(loops.len(), 3, "three loop parts");
+    let reports: Vec<Value> = (0..3).map(|k| f.loop_report(k)).collect();
+    let mut sums = [0u64; 9];
+    let (mut ticks, mut events, mut overruns) = (0, 0, 0);
+    for (k, r) in reports.iter().enumerate() {
+        assert_eq!(r["status"], "ok", "loop {k}: {r:#}");
+        assert_eq!(r["run_id"].as_str().unwrap(), f.loop_id(k).as_str());
+        assert!(u(&r["events"]["count"]) > 0, "loop {k} has no events");
+        for (i, ch) in ["state", "event", "control"].into_iter().enumerate() {
+            let m = &r["messages"][ch];
+            assert_eq!(u(&m["lost"]), 0, "loop {k} lost {ch} messages: {m}");
+            sums[3 * i] += u(&m["sent"]);
+            sums[3 * i + 1] += u(&m["received"]);
+            sums[3 * i + 2] += u(&m["lost"]);
+        }
+        assert_eq!(r["sequence_gaps"], serde_json::json!({"state": 0, "event": 0, "control": 0}), "loop {k}");
+        ticks += u(&r["ticks"]);
+        events += u(&r["events"]["count"]);
+        overruns += u(&r["overruns"]);
+        assert_eq!(loops[k]["events"], r["events"]["count"]);
+        // One controller process served all three: the same pid in every loop.
+        assert_eq!(r["processes"]["controller"]["pids"], reports[0]["processes"]["controller"]["pids"]);
+        assert_ne!(r["processes"]["plant"]["pids"], reports[(k + 1) % 3]["processes"]["plant"]["pids"]);
+    }
+    let fleet = &top["fleet"];
+    for (i, ch) in ["state", "event", "control"].into_iter().enumerate() {
+        let m = &fleet["messages"][ch];
+        assert_eq!([u(&m["sent"]), u(&m["received"]), u(&m["lost"])], sums[3 * i..3 * i + 3], "{ch}");
+        assert!(fleet["messages_per_s"][ch].as_f64().unwrap() > 0.0, "{ch}");
+    }
+    assert_eq!(u(&fleet["ticks"]), ticks);
+    assert_eq!(ticks, 3 * 2000, "every plant ticked its 2 s at 1 kHz");
+    assert_eq!(u(&fleet["events"]), events);
+    assert_eq!(u(&fleet["overruns"]), overruns);
+    assert_eq!(u(&fleet["lost"]), 0);
+    // The merged loop latency counts every loop's samples.
+    let loop_samples: u64 = reports.iter().map(|r| u(&r["latency_ns"]["loop"]["count"])).sum();
+    assert_eq!(u(&fleet["loop_latency_ns"]["count"]), loop_samples);
+    assert!(loop_samples > 0);
+    // Every event the controller took was counted in a drain.
+    let q = &fleet["controller_queue_depth"];
+    assert!(u(&q["drains"]) > 0 && u(&q["drains"]) <= events && u(&q["max"]) >= 1, "{q}");
+    assert!(fleet["cpu"]["controller_s"].as_f64().unwrap() > 0.0, "{fleet}");
+    assert!(u(&fleet["loops_met_ideal"]) <= 3);
+    assert!(f.leftovers().is_empty(), "leftovers {:?}", f.leftovers());
+}
+
+/// Every loop of a lockstep fleet computes exactly what `etcosim sim` computes.
+#[test]
+fn a_lockstep_fleet_equals_independent_sim_runs_bit_for_bit() {
+    let f = Fleet::new("fls", 3);
+    let out =
+        f.run.etcosim(&["run", "example1-static", "--loops", "3", "--mode", "lockstep", "--duration", "10s"]);
+    assert_success(&out, "lockstep fleet");
+    let sim = tempfile::tempdir().unwrap();
+    let out = etcosim()
+        .args(["sim", "example1-static", "--duration", "10s", "--no-plots", "--out"])
+        .arg(sim.path())
+        .output()
+        .unwrap();
+    assert_success(&out, "sim");
+    let cols = 3 + 1 + 1;
+    let want = leading_columns(&sim.path().join("events.csv"), cols);
+    assert!(want.len() > 2, "sim produced only {} lines", want.len());
+    for k in 0..3 {
+        let got = leading_columns(&f.loop_dir(k).join("events.csv"), cols);
+        assert_eq!(got, want, "loop {k}'s events.csv differs from sim's");
+        let r = f.loop_report(k);
+        assert_eq!(r["mode"], "lockstep");
+        assert_eq!(r["events"]["count"], r["ideal"]["events"]["count"], "loop {k}");
+    }
+    let top = f.run.report();
+    assert_eq!(u(&top["fleet"]["loops_met_ideal"]), 3, "{top:#}");
+    assert!(f.leftovers().is_empty(), "leftovers {:?}", f.leftovers());
+}
+
+/// The pid of the plant of loop `k`, once it ticks.
+fn plant_pid(launcher: u32, f: &Fleet, k: usize) -> u32 {
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let id = f.loop_id(k);
+    loop {
+        let children =
+            std::fs::read_to_string(format!("/proc/{launcher}/task/{launcher}/children")).unwrap_or_default();
+        for pid in children.split_whitespace() {
+            let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+            let args: Vec<String> =
+                cmd.split(|b| *b == 0).map(|a| String::from_utf8_lossy(a).into_owned()).collect();
+            let plant = args.windows(2).any(|w| w[0] == "__role" && w[1] == "plant");
+            let ours = args.windows(2).any(|w| w[0] == "--run-id" && w[1] == id.as_str());
+            let ticks = etcosim_runtime::live::LiveCounters::read(&f.loop_dir(k).join("plant-0.live"))
+                .map_or(0, |s| s.get(etcosim_runtime::live::Counter::Ticks));
+            if plant && ours && ticks > 100 {
+                return pid.parse().unwrap();
+            }
+        }
+        assert!(Instant::now() < deadline, "no ticking plant of loop {k} under launcher {launcher}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn a_killed_plant_of_a_fleet_is_restarted_alone_and_nothing_leaks() {
+    let f = Fleet::new("flk", 3);
+    let mut launcher = etcosim()
+        .args(["run", "example1-static", "--loops", "3", "--duration", "5s", "--restart", "on-failure"])
+        .args(["--no-plots", "--run-id", f.run.id.as_str(), "--out"])
+        .arg(f.run.dir())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("etcosim run starts");
+    // Kill the launcher whatever happens below.
+    struct Reap<'a>(&'a mut std::process::Child);
+    impl Drop for Reap<'_> {
+        fn drop(&mut self) {
+            let _ = self.0.kill();
+            let _ = self.0.wait();
+        }
+    }
+    let reap = Reap(&mut launcher);
+    let pid = plant_pid(reap.0.id(), &f, 1);
+    // SAFETY: sending SIGKILL to a pid we found among our launcher's children.
+    unsafe {
+        libc::kill(pid as libc::pid_t, libc::SIGKILL);
+    }
+    let deadline = Instant::now() + Duration::from_secs(10);
+    while !f.loop_dir(1).join("plant-1.live").exists() {
+        assert!(Instant::now() < deadline, "the plant of loop 1 was not restarted");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let status = loop {
+        if let Some(s) = reap.0.try_wait().unwrap() {
+            break s;
+        }
+        assert!(Instant::now() < deadline, "fleet still running after 30 s");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let top = f.run.report();
+    assert!(status.success(), "{status:?} {top:#}");
+    assert_eq!(top["status"], "ok", "{top:#}");
+    for k in 0..3 {
+        let r = f.loop_report(k);
+        assert_eq!(r["status"], "ok", "loop {k}: {r:#}");
+        assert_eq!(u(&r["ticks"]), 5000, "loop {k}");
+        let incarnations = |role: &str| u(&r["processes"][role]["incarnations"]);
+        if k == 1 {
+            let gaps = r["gaps"].as_array().unwrap();
+            assert_eq!(gaps.len(), 1, "{gaps:?}");
+            assert_eq!(gaps[0]["process"], "plant");
+            assert_eq!(gaps[0]["recovered"], true, "{gaps:?}");
+            assert_eq!(incarnations("plant"), 2);
+        } else {
+            assert!(r["gaps"].is_null(), "loop {k} had a gap: {}", r["gaps"]);
+            assert_eq!(incarnations("plant"), 1, "loop {k}");
+        }
+        assert_eq!(incarnations("detector"), 1, "loop {k}: only the killed plant restarts");
+        assert_eq!(incarnations("controller"), 1, "loop {k}: only the killed plant restarts");
+    }
+    assert!(top["leftover_files"].as_array().unwrap().is_empty(), "{}", top["leftover_files"]);
+    assert!(f.leftovers().is_empty(), "leftovers {:?}", f.leftovers());
+}
+
+#[test]
+fn loops_out_of_range_is_one_line_naming_the_flag_and_starts_nothing() {
+    for bad in ["0", "65"] {
+        let f = Fleet::new("flb", 0);
+        let out = f.run.etcosim(&["run", "--loops", bad]);
+        assert_eq!(out.status.code(), Some(2), "--loops {bad}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(err.trim().lines().count(), 1, "{err}");
+        assert!(err.contains("--loops") && err.contains("1..=64"), "{err}");
+        assert!(!f.run.dir().join("report.json").exists());
+    }
+}
