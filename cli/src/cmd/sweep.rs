@@ -26,6 +26,8 @@ use etcosim_runtime::flags::{LoopFlags, ScenarioOverrides};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 
+mod loops;
+
 /// Arguments of `etcosim sweep`.
 #[derive(Args, Debug)]
 pub struct SweepArgs {
@@ -35,11 +37,26 @@ pub struct SweepArgs {
     #[arg(long, default_value = "control", value_parser = parse_channel)]
     pub channel: ImpairedChannel,
     /// Delays to sweep, comma-separated, each with a unit (0ms,1ms,2ms,5ms).
-    #[arg(long, value_delimiter = ',', conflicts_with = "loss", required_unless_present = "loss")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        conflicts_with_all = ["loss", "loops"],
+        required_unless_present_any = ["loss", "loops"]
+    )]
     pub delay: Vec<String>,
     /// Loss rates to sweep, comma-separated, each in percent (0%,1%,5%).
-    #[arg(long, value_delimiter = ',')]
+    #[arg(long, value_delimiter = ',', conflicts_with = "loops")]
     pub loss: Vec<String>,
+    /// Fleet sizes to sweep, comma-separated (1,2,4,8,16,32): `run --loops N` for each N and rule.
+    #[arg(long, value_delimiter = ',', conflicts_with = "sim")]
+    pub loops: Vec<usize>,
+    /// With --loops: the rules to compare, comma-separated (periodic,relative,static):
+    /// the scenario's example with each rule (example1-periodic, …).
+    #[arg(long, value_delimiter = ',', requires = "loops")]
+    pub rule: Vec<String>,
+    /// With --loops: the plants' deadline grids aligned, or spread k/N of a tick apart.
+    #[arg(long, value_enum, default_value = "aligned")]
+    pub phase: etcosim_launch::fleet::Phase,
     /// Run each point in-process on the tick grid (`etcosim sim`) instead of as three processes.
     #[arg(long, conflicts_with = "mode")]
     pub sim: bool,
@@ -212,6 +229,9 @@ impl SweepRow {
 
 /// Runs `etcosim sweep`.
 pub fn run(args: SweepArgs) -> CmdResult {
+    if !args.loops.is_empty() {
+        return loops::run(&args);
+    }
     let axis = SweepAxis::from_args(&args)?;
     let SweepAxis::Impair { channel, .. } = &axis;
     let channel = *channel;
