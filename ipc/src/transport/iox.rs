@@ -130,6 +130,8 @@ impl Iox2Transport {
                 e,
                 E::SystemInFlux
                     | E::PublishSubscribeOpenError(PublishSubscribeOpenError::IsMarkedForDestruction)
+                    // Many processes opening at once: gone between the create and the open attempts.
+                    | E::PublishSubscribeOpenError(PublishSubscribeOpenError::DoesNotExist)
                     | E::PublishSubscribeCreateError(
                         PublishSubscribeCreateError::AlreadyExists
                             | PublishSubscribeCreateError::IsBeingCreatedByAnotherInstance
@@ -175,6 +177,7 @@ impl Iox2Transport {
                 e,
                 E::SystemInFlux
                     | E::EventOpenError(EventOpenError::IsMarkedForDestruction)
+                    | E::EventOpenError(EventOpenError::DoesNotExist)
                     | E::EventCreateError(
                         EventCreateError::AlreadyExists | EventCreateError::IsBeingCreatedByAnotherInstance
                     )
