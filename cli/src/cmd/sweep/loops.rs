@@ -175,6 +175,8 @@ fn figure(loops: &[usize], rows: &[(Point, Option<FleetReport>)]) -> SweepPlot {
                         rows.iter()
                             .find(|(p, _)| p.rule == *rule && p.loops == *n)
                             .and_then(|(_, r)| r.as_ref())
+                            // A failed fleet's rates cover part of a run: left out, not drawn as a fall.
+                            .filter(|r| r.status == "ok")
                             .map_or(f64::NAN, f)
                     })
                     .collect();
