@@ -24,12 +24,14 @@
 
 mod build;
 mod builtin;
+mod fleet;
 mod schema;
 mod text;
 mod validate;
 
 pub use build::paper_design;
 pub use builtin::{BUILTINS, DEFAULT_SCENARIO, SOAK_SCENARIO};
+pub use fleet::{FleetMember, FleetPhase, FleetSpec, MAX_FLEET_LOOPS};
 
 use builtin::Preset;
 
@@ -403,6 +405,33 @@ impl Scenario {
                 };
                 Err(ScenarioError::Unreadable { path: name_or_path.to_string(), reason })
             }
+        }
+    }
+
+    /// The fleet a file describes, if `name_or_path` is a file with a
+    /// `[fleet]` table (`None`: a built-in, a plain scenario file, or a file
+    /// that [`Scenario::load`] will report on).
+    pub fn load_fleet(name_or_path: &str) -> Result<Option<FleetSpec>, ScenarioError> {
+        if Scenario::builtin(name_or_path).is_some() {
+            return Ok(None);
+        }
+        let Ok(text) = std::fs::read_to_string(name_or_path) else { return Ok(None) };
+        let path = std::path::Path::new(name_or_path);
+        let stem = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        let folder = path.parent().unwrap_or(std::path::Path::new(""));
+        Scenario::fleet_from_toml(&text, folder, &stem)
+    }
+
+    /// Parses and validates a fleet file from TOML text (`None`: it has no
+    /// `[fleet]` table, or is not TOML). Relative loop entries are files in `folder`.
+    pub fn fleet_from_toml(
+        text: &str,
+        folder: &std::path::Path,
+        fallback_name: &str,
+    ) -> Result<Option<FleetSpec>, ScenarioError> {
+        match text.parse::<toml::Table>() {
+            Ok(root) if fleet::is_fleet(&root) => fleet::fleet(&root, folder, fallback_name).map(Some),
+            _ => Ok(None),
         }
     }
 

@@ -113,6 +113,24 @@ pub(crate) struct IcFile {
     pub seed: Option<Int<0, { i64::MAX }>>,
 }
 
+/// A fleet file: a name, a description and `[fleet]`, nothing else (each
+/// loop's scenario sets its own plant, rule and timing).
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(crate) struct FleetFile {
+    pub name: Option<Text>,
+    pub description: Option<Text>,
+    pub fleet: FleetTable,
+}
+
+/// `[fleet]`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields, expecting = "a table ([fleet])")]
+pub(crate) struct FleetTable {
+    pub loops: Option<Vec<Text>>,
+    pub phase: Option<Text>,
+}
+
 /// A string.
 #[derive(Debug)]
 pub(crate) struct Text(pub String);
@@ -218,8 +236,8 @@ pub(crate) struct ReadError {
     pub error: ScenarioError,
 }
 
-/// Reads the parsed document into [`File`].
-pub(crate) fn read(root: &Table) -> Result<File, ReadError> {
+/// Reads the parsed document into [`File`] (or [`FleetFile`]).
+pub(crate) fn read<T: serde::de::DeserializeOwned>(root: &Table) -> Result<T, ReadError> {
     serde_path_to_error::deserialize(root.clone()).map_err(|e| {
         use serde_path_to_error::Segment;
         let mut keys = Vec::new();

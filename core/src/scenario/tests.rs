@@ -154,3 +154,105 @@ fn a_changed_scenario_is_checked_by_the_same_ranges_as_a_file() {
     s.rule = RuleSpec::Periodic { period_s: f64::NAN };
     assert_eq!(s.validate().unwrap_err().to_string(), "rule.period_s = NaN: expected a period > 0 s");
 }
+
+fn fleet_err(text: &str) -> String {
+    Scenario::fleet_from_toml(text, std::path::Path::new("/nonexistent"), "f").unwrap_err().to_string()
+}
+
+#[test]
+fn a_fleet_file_names_its_loops_and_phase() {
+    let text =
+        "name = \"mixed\"\n[fleet]\nloops = [\"example1-static\", \"example2-static\"]\nphase = \"spread\"\n";
+    let f = Scenario::fleet_from_toml(text, std::path::Path::new("."), "f").unwrap().unwrap();
+    assert_eq!(f.name, "mixed");
+    assert_eq!(f.phase, Some(FleetPhase::Spread));
+    let names: Vec<_> = f.loops.iter().map(|m| m.scenario.name.as_str()).collect();
+    assert_eq!(names, ["example1-static", "example2-static"]);
+    assert_eq!(f.loops[1].scenario, Scenario::builtin("example2-static").unwrap());
+    // A plain scenario is not a fleet.
+    assert_eq!(
+        Scenario::fleet_from_toml("[plant]\nmodel = \"example2\"\n", std::path::Path::new("."), "f"),
+        Ok(None)
+    );
+}
+
+#[test]
+fn bad_fleet_tables_are_one_line_naming_the_field() {
+    let allowed = "expected 1 to 64 scenarios, one per loop (built-in names or scenario files)";
+    assert_eq!(fleet_err("[fleet]\nloops = []\n"), format!("fleet.loops = []: {allowed}"));
+    assert_eq!(fleet_err("[fleet]\n"), format!("fleet.loops = (missing): {allowed}"));
+    let many = vec!["\"example1-static\""; 65].join(", ");
+    assert_eq!(
+        fleet_err(&format!("[fleet]\nloops = [{many}]\n")),
+        format!("fleet.loops = (65 entries): {allowed}")
+    );
+    assert_eq!(
+        fleet_err("[fleet]\nloops = [\"example1-static\", \"nope\"]\n"),
+        "fleet.loops[1] = \"nope\": expected a built-in scenario (see `etcosim scenarios`) or a scenario file"
+    );
+    assert_eq!(
+        fleet_err("[fleet]\nloops = [\"example1-static\", 3]\n"),
+        "fleet.loops[1] = 3: expected a string"
+    );
+    assert_eq!(
+        fleet_err("[fleet]\nloops = [\"example1-static\"]\nphase = \"diagonal\"\n"),
+        "fleet.phase = \"diagonal\": expected \"aligned\" or \"spread\""
+    );
+    assert!(
+        fleet_err("[fleet]\nloops = [\"example1-static\"]\nsize = 3\n")
+            .starts_with("fleet.size = 3: expected"),
+        "{}",
+        fleet_err("[fleet]\nloops = [\"example1-static\"]\nsize = 3\n")
+    );
+    assert_eq!(
+        fleet_err("[fleet]\nloops = [\"example1-static\"]\n[plant]\nmodel = \"example2\"\n"),
+        "plant = { model = \"example2\" }: expected nothing beside [fleet] but name and description \
+         (each loop's scenario sets its own plant, rule and timing)"
+    );
+}
+
+#[test]
+fn fleet_loops_must_be_plain_scenarios_at_one_rate() {
+    struct Dir(std::path::PathBuf);
+    impl Dir {
+        fn path(&self) -> &std::path::Path {
+            &self.0
+        }
+    }
+    impl Drop for Dir {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+    let dir = Dir(std::env::temp_dir().join(format!("etcosim-fleet-test-{}", std::process::id())));
+    std::fs::create_dir_all(dir.path()).unwrap();
+    std::fs::write(dir.path().join("inner.toml"), "[fleet]\nloops = [\"example1-static\"]\n").unwrap();
+    std::fs::write(dir.path().join("slow.toml"), "[timing]\nrate_hz = 500\n").unwrap();
+    std::fs::write(dir.path().join("bad.toml"), "[plant]\nk = \"fast\"\n").unwrap();
+    let e = |loops: &str| {
+        let text = format!("[fleet]\nloops = [\"example1-static\", {loops}]\n");
+        Scenario::fleet_from_toml(&text, dir.path(), "f").unwrap_err().to_string()
+    };
+    assert_eq!(
+        e("\"inner.toml\""),
+        "fleet.loops[1] = \"inner.toml\": expected a single loop's scenario, not another fleet (fleets do not nest)"
+    );
+    assert_eq!(
+        e("\"slow.toml\""),
+        "fleet.loops[1] = \"slow.toml\": expected a scenario at 1000.0 Hz like fleet.loops[0], not 500.0 Hz \
+         (a fleet's plants share one tick grid)"
+    );
+    assert_eq!(
+        e("\"bad.toml\""),
+        "fleet.loops[1] = \"bad.toml\": expected a valid scenario (plant.k = \"fast\": expected a number)"
+    );
+    // A file next to the fleet file is found from there.
+    std::fs::write(dir.path().join("ok.toml"), "name = \"mine\"\n[plant]\nmodel = \"example3\"\n").unwrap();
+    let f = Scenario::fleet_from_toml("[fleet]\nloops = [\"ok.toml\"]\n", dir.path(), "f").unwrap().unwrap();
+    assert_eq!((f.loops[0].entry.as_str(), f.loops[0].scenario.name.as_str()), ("ok.toml", "mine"));
+    // A loop's scenario read on its own refuses a [fleet] table.
+    assert!(
+        err("[fleet]\nloops = [\"example1-static\"]\n")
+            .starts_with("fleet = { loops = [\"example1-static\"] }: expected no [fleet] table")
+    );
+}

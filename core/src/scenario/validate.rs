@@ -129,6 +129,13 @@ fn only_known(root: &Table, section: &str) -> Result<()> {
 /// Reads and checks the parsed document `root`.
 pub(crate) fn scenario(root: &Table, fallback_name: &str) -> Result<Scenario> {
     // A section written as an array would otherwise be read as a struct's fields in order.
+    if let Some(v) = root.get("fleet") {
+        return Err(ScenarioError::new(
+            "fleet",
+            show(v),
+            "no [fleet] table in a loop's scenario (fleets do not nest; `etcosim run FILE` runs a fleet file)",
+        ));
+    }
     for s in SECTIONS {
         if let Some(v) = root.get(s).filter(|v| !v.is_table()) {
             return Err(ScenarioError::new(s, show(v), "a table ([section])"));
