@@ -8,6 +8,7 @@
 //! unchanged, and each thread writes the controller part of its loop.
 
 use crate::Controller;
+use etcosim_core::scenario::Scenario;
 use etcosim_ipc::RunId;
 use etcosim_runtime::config::{ProcessArgs, ProcessConfig};
 use etcosim_runtime::exit::{finish, run};
@@ -27,11 +28,23 @@ pub fn loop_dir(dir: &Path, k: usize) -> PathBuf {
     dir.join(format!("loop-{k}"))
 }
 
-/// The configuration of loop `k`: the fleet's, with the loop's run id and folder.
+/// The file loop `k`'s scenario is in (written by the launcher before anything starts).
+pub fn loop_scenario_file(dir: &Path, k: usize) -> PathBuf {
+    loop_dir(dir, k).join("scenario.toml")
+}
+
+/// The configuration of loop `k`: the fleet's, with the loop's run id, its
+/// folder and its own scenario (a mixed fleet's loops have different plants,
+/// so different controller laws).
 pub fn loop_config(fleet: &ProcessConfig, k: usize) -> Result<ProcessConfig, String> {
+    let file = loop_scenario_file(&fleet.out_dir, k);
+    let scenario = Scenario::load(&file.to_string_lossy())
+        .and_then(|s| s.validate().map(|()| s))
+        .map_err(|e| format!("loop {k}: {}: {e}", file.display()))?;
     Ok(ProcessConfig {
         run_id: loop_run_id(&fleet.run_id, k)?,
         out_dir: loop_dir(&fleet.out_dir, k),
+        scenario,
         ..fleet.clone()
     })
 }

@@ -353,15 +353,15 @@ pub struct FleetReport {
     /// The first loop's error, naming the loop.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
-    /// Scenario name (every loop runs it).
+    /// Scenario name (every loop runs it), or the `[fleet]` file's name (each loop's is in `loops`).
     pub scenario: String,
-    /// Triggering rule.
+    /// Triggering rule, or `mixed` when the loops' differ.
     pub rule: String,
     /// The fleet's run id; loop `k` runs as `<run_id>-l<k>`.
     pub run_id: String,
     /// Tick rate in Hz.
     pub rate_hz: f64,
-    /// Scenario duration in s.
+    /// Scenario duration in s (the longest loop's).
     pub duration_s: f64,
     /// Wall-clock length of the whole fleet run in s.
     pub wall_s: f64,
@@ -395,6 +395,10 @@ pub struct FleetSetup {
 pub struct FleetLoop {
     /// Loop index.
     pub index: usize,
+    /// The scenario it ran (its name).
+    pub scenario: String,
+    /// Its triggering rule.
+    pub rule: String,
     /// Its run id.
     pub run_id: String,
     /// Its folder, relative to the fleet's (`loop-<k>`).

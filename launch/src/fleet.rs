@@ -20,6 +20,7 @@ use etcosim_core::report::{
     Fleet, FleetCpu, FleetLoop, FleetReport, FleetSetup, LauncherSetup, MessageCounts, PerChannel,
     QueueDepth, Report, Setup,
 };
+use etcosim_core::scenario::{FleetPhase, Scenario, ScenarioError};
 use etcosim_ipc::RunId;
 use etcosim_runtime::config::Role;
 use etcosim_runtime::latency::{LatencyHistogram, SmallCounts};
@@ -64,6 +65,12 @@ pub fn check_loops(loops: usize) -> Result<(), Failure> {
     }
 }
 
+/// Whether `etcosim run` is to run a fleet: `--loops N` with N > 1, or a
+/// scenario file with a `[fleet]` table (also a bad one: [`launch_fleet`] says what is wrong).
+pub fn is_fleet(args: &RunArgs) -> bool {
+    args.loops > 1 || args.scenario.as_deref().is_some_and(|s| !matches!(Scenario::load_fleet(s), Ok(None)))
+}
+
 /// What a finished fleet run left behind.
 pub struct FleetOutcome {
     /// The fleet's report as written.
@@ -89,13 +96,10 @@ pub fn launch_fleet(
     args: &RunArgs,
     on_poll: &mut dyn FnMut(&mut Supervisor),
 ) -> Result<FleetOutcome, Failure> {
-    let n = args.loops;
-    check_loops(n)?;
     let flags = &args.flags;
-    let mut scenario = load_scenario(args.scenario.as_deref(), args.overrides.duration, args.overrides.rate)?;
-    if let Some(f) = flags.realtime_factor {
-        scenario.set_realtime_factor(f).map_err(bad_input)?;
-    }
+    let plan = plan(args)?;
+    let (n, scenarios) = (plan.scenarios.len(), &plan.scenarios);
+    let phase = plan.phase;
     let base = match &args.run_id {
         Some(r) => RunId::new(r).map_err(|e| bad_input(anyhow!("--run-id: {e}")))?,
         None => RunId::unique("fleet").map_err(|e| anyhow!("making a run id: {e}"))?,
@@ -103,16 +107,24 @@ pub fn launch_fleet(
     let ids: Vec<RunId> =
         (0..n).map(|k| loop_run_id(&base, k)).collect::<Result<_, _>>().map_err(|e| bad_input(anyhow!(e)))?;
     let existed = args.out.as_deref().is_some_and(|d| d.exists());
-    let dir = output::run_dir(args.out.as_deref(), &scenario.name, flags.mode.name())?;
+    let dir = output::run_dir(args.out.as_deref(), &plan.name, flags.mode.name())?;
     let loop_args = |k: usize, scenario_file: &Path| {
         let mut v = child_argv(flags, scenario_file, &ids[k], &loop_dir(&dir, k));
-        v.extend(["--grid-phase".to_string(), args.phase.offset(k, n).to_string()]);
+        v.extend(["--grid-phase".to_string(), phase.offset(k, n).to_string()]);
         v
     };
-    let pending = dir.join(".scenario.toml.pending");
-    output::write_atomic(&pending, scenario.to_toml().as_bytes())?;
-    if let Err(e) = validate_child_args(&loop_args(n - 1, &pending)) {
-        let _ = std::fs::remove_file(&pending);
+    // Every loop's scenario is checked as its processes will read it before
+    // anything of an earlier run is cleared or anything is started.
+    let pending: Vec<PathBuf> =
+        (0..n).map(|k| dir.join(format!(".loop-{k}.scenario.toml.pending"))).collect();
+    let checked = pending.iter().zip(scenarios).enumerate().try_for_each(|(k, (p, s))| {
+        output::write_atomic(p, s.to_toml().as_bytes())?;
+        validate_child_args(&loop_args(k, p))
+    });
+    if let Err(e) = checked {
+        for p in &pending {
+            let _ = std::fs::remove_file(p);
+        }
         if !existed {
             let _ = std::fs::remove_dir(&dir);
         }
@@ -120,23 +132,40 @@ pub fn launch_fleet(
     }
     output::clear_earlier_run_noted(&dir)?;
     clear_loop_dirs(&dir)?;
-    let scenario_file = dir.join("scenario.toml");
-    std::fs::rename(&pending, &scenario_file)
-        .with_context(|| format!("writing {}", scenario_file.display()))?;
+    let scenario_files: Vec<PathBuf> = (0..n).map(|k| loop_dir(&dir, k).join("scenario.toml")).collect();
+    for (p, file) in pending.iter().zip(&scenario_files) {
+        let d = file.parent().expect("a loop's scenario is in its folder");
+        std::fs::create_dir_all(d).with_context(|| format!("creating {}", d.display()))?;
+        std::fs::rename(p, file).with_context(|| format!("writing {}", file.display()))?;
+    }
+    // The fleet's own record: the fleet file as given, or the one scenario all loops run.
+    match &plan.fleet_file {
+        Some(path) => {
+            let to = dir.join("fleet.toml");
+            std::fs::copy(path, &to).with_context(|| format!("writing {}", to.display()))?;
+        }
+        None => {
+            let to = dir.join("scenario.toml");
+            output::write_atomic(&to, scenarios[0].to_toml().as_bytes())?;
+        }
+    }
+    let scenario = &scenarios[0];
 
     let _ = etcosim_ipc::cleanup::cleanup_dead_nodes();
     let _ = etcosim_ipc::shutdown::install_shutdown_handlers();
     let exe = std::env::current_exe().context("locating the etcosim executable")?;
-    let mut controller = child_argv(flags, &scenario_file, &base, &dir);
+    // The controller reads loop k's scenario for loop k (`controller_proc::fleet::loop_config`).
+    let mut controller = child_argv(flags, &scenario_files[0], &base, &dir);
     controller.extend(["--loops".to_string(), n.to_string()]);
     let mut children =
         vec![(Role::Controller, ChildSpec { exe: exe.clone(), common: controller, dir: dir.clone() })];
     for role in [Role::Detector, Role::Plant] {
         for k in 0..n {
             let d = loop_dir(&dir, k);
-            std::fs::create_dir_all(&d).with_context(|| format!("creating {}", d.display()))?;
-            children
-                .push((role, ChildSpec { exe: exe.clone(), common: loop_args(k, &scenario_file), dir: d }));
+            children.push((
+                role,
+                ChildSpec { exe: exe.clone(), common: loop_args(k, &scenario_files[k]), dir: d },
+            ));
         }
     }
     let (poll_idle, idle_warning) = if flags.idle_poll {
@@ -160,7 +189,7 @@ pub fn launch_fleet(
         rt_priority: flags.rt_priority,
         restart: format!("{:?}", args.restart).to_lowercase(),
         cpus: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
-        impair: impair_setup(flags, &scenario),
+        impair: impair_setup(flags, scenario),
     };
     drop(poll_idle);
 
@@ -184,7 +213,7 @@ pub fn launch_fleet(
             setup: Setup::Launcher(launcher.clone()),
             wall_s,
         };
-        reports.push(assemble(&scenario, &how, id, &loop_dir(&dir, k), &ending_k, &gaps)?);
+        reports.push(assemble(&scenarios[k], &how, id, &loop_dir(&dir, k), &ending_k, &gaps)?);
     }
     let parts: Vec<Parts> = (0..n).map(|k| Parts::read(&loop_dir(&dir, k))).collect();
     let _ = etcosim_ipc::cleanup::remove_run(&base);
@@ -199,17 +228,17 @@ pub fn launch_fleet(
             .iter()
             .enumerate()
             .find_map(|(k, r)| r.error.as_ref().map(|e| format!("loop {k}: {e}"))),
-        scenario: scenario.name.clone(),
-        rule: reports.first().map(|r| r.rule.clone()).unwrap_or_default(),
+        scenario: plan.name.clone(),
+        rule: common(reports.iter().map(|r| r.rule.as_str())),
         run_id: base.as_str().to_string(),
         rate_hz: reports.first().map_or(0.0, |r| r.rate_hz),
-        duration_s: reports.first().map_or(0.0, |r| r.duration_s),
+        duration_s: reports.iter().map(|r| r.duration_s).fold(0.0, f64::max),
         wall_s,
         loops: reports.iter().enumerate().map(|(k, r)| fleet_loop(k, r)).collect(),
         fleet: fleet_totals(&reports, &parts, wall_s),
         setup: FleetSetup {
             loops: n,
-            phase: args.phase.name().to_string(),
+            phase: phase.name().to_string(),
             controller: "thread-per-loop".to_string(),
             launcher,
         },
@@ -217,6 +246,72 @@ pub fn launch_fleet(
     };
     output::write_json(&dir.join("report.json"), &report)?;
     Ok(FleetOutcome { report, loops: reports, dir })
+}
+
+/// What a fleet runs: one scenario per loop, the phase, the fleet's name.
+struct Plan {
+    /// Loop `k`'s scenario, overrides applied.
+    scenarios: Vec<Scenario>,
+    phase: Phase,
+    /// The fleet file's name, or the scenario's when every loop runs one.
+    name: String,
+    /// The `[fleet]` file, if the fleet came from one.
+    fleet_file: Option<PathBuf>,
+}
+
+/// Reads what to run: `--loops N` copies of a scenario, or the loops of a
+/// `[fleet]` file. A fleet file names its own loops, so `--loops` with one is
+/// refused rather than guessed at (repeat? cut?); its `phase`, when it sets
+/// one, is the fleet's, else `--phase` is.
+fn plan(args: &RunArgs) -> Result<Plan, Failure> {
+    let fleet = match args.scenario.as_deref() {
+        Some(s) => Scenario::load_fleet(s).map_err(bad_input)?,
+        None => None,
+    };
+    let Some(fleet) = fleet else {
+        check_loops(args.loops)?;
+        let mut s = load_scenario(args.scenario.as_deref(), args.overrides.duration, args.overrides.rate)?;
+        if let Some(f) = args.flags.realtime_factor {
+            s.set_realtime_factor(f).map_err(bad_input)?;
+        }
+        let name = s.name.clone();
+        return Ok(Plan { scenarios: vec![s; args.loops], phase: args.phase, name, fleet_file: None });
+    };
+    if args.loops != 1 {
+        return Err(bad_input(anyhow!(
+            "--loops: {} is not allowed with a [fleet] file, which names its own {} loops",
+            args.loops,
+            fleet.loops.len()
+        )));
+    }
+    let mut scenarios = Vec::with_capacity(fleet.loops.len());
+    for (k, m) in fleet.loops.into_iter().enumerate() {
+        let mut s = m.scenario;
+        let loop_k = |e: ScenarioError| bad_input(anyhow!("fleet.loops[{k}] ({:?}): {e}", m.entry));
+        if let Some(d) = args.overrides.duration {
+            s.set_duration(d.0).map_err(loop_k)?;
+        }
+        if let Some(r) = args.overrides.rate {
+            s.set_rate(r).map_err(loop_k)?;
+        }
+        if let Some(f) = args.flags.realtime_factor {
+            s.set_realtime_factor(f).map_err(loop_k)?;
+        }
+        s.validate().map_err(loop_k)?;
+        scenarios.push(s);
+    }
+    let phase = match fleet.phase {
+        Some(FleetPhase::Aligned) => Phase::Aligned,
+        Some(FleetPhase::Spread) => Phase::Spread,
+        None => args.phase,
+    };
+    Ok(Plan { scenarios, phase, name: fleet.name, fleet_file: args.scenario.as_ref().map(PathBuf::from) })
+}
+
+/// The one value every loop has, or `mixed`.
+fn common<'a>(mut values: impl Iterator<Item = &'a str>) -> String {
+    let first = values.next().unwrap_or_default();
+    if values.all(|v| v == first) { first.to_string() } else { "mixed".to_string() }
 }
 
 /// Removes the `loop-<k>` folders an earlier fleet left in `dir`: their parts
@@ -255,6 +350,8 @@ fn met_ideal(r: &Report) -> bool {
 fn fleet_loop(k: usize, r: &Report) -> FleetLoop {
     FleetLoop {
         index: k,
+        scenario: r.scenario.clone(),
+        rule: r.rule.clone(),
         run_id: r.run_id.clone().unwrap_or_default(),
         dir: format!("loop-{k}"),
         status: r.status.clone(),

@@ -8,7 +8,7 @@ use etcosim_launch::run::{RunArgs, launch};
 /// Runs `etcosim run`.
 pub fn run(args: RunArgs) -> CmdResult {
     etcosim_launch::fleet::check_loops(args.loops)?;
-    if args.loops > 1 {
+    if etcosim_launch::fleet::is_fleet(&args) {
         let fleet = etcosim_launch::fleet::launch_fleet(&args, &mut |_| {})?;
         if args.json {
             println!("{}", serde_json::to_string_pretty(&fleet.report)?);
