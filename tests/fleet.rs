@@ -238,3 +238,122 @@ fn loops_out_of_range_is_one_line_naming_the_flag_and_starts_nothing() {
         assert!(!f.run.dir().join("report.json").exists());
     }
 }
+
+/// A `[fleet]` file in a folder of its own (beside the scenario files it names).
+fn fleet_file(text: &str, others: &[(&str, &str)]) -> (tempfile::TempDir, PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    for (name, body) in others {
+        std::fs::write(dir.path().join(name), body).unwrap();
+    }
+    let path = dir.path().join("fleet.toml");
+    std::fs::write(&path, text).unwrap();
+    (dir, path)
+}
+
+/// Each loop of a lockstep mixed fleet computes what `etcosim sim` computes for its own scenario.
+#[test]
+fn a_lockstep_mixed_fleet_equals_each_scenarios_sim_bit_for_bit() {
+    let names = ["example1-static", "example2-static", "example3-static"];
+    let (_keep, file) = fleet_file(
+        "name = \"mixed\"\n[fleet]\nloops = [\"example1-static\", \"example2-static\", \"example3-static\"]\n",
+        &[],
+    );
+    let f = Fleet::new("flm", 3);
+    let out = f.run.etcosim(&["run", file.to_str().unwrap(), "--mode", "lockstep", "--duration", "5s"]);
+    assert_success(&out, "lockstep mixed fleet");
+    let top = f.run.report();
+    assert_eq!(top["scenario"], "mixed", "{top:#}");
+    assert_eq!(top["setup"]["loops"], 3);
+    assert!(f.run.dir().join("fleet.toml").exists());
+    let cols = 3 + 1 + 1;
+    let mut counts = Vec::new();
+    for (k, name) in names.iter().enumerate() {
+        let sim = tempfile::tempdir().unwrap();
+        let out = etcosim()
+            .args(["sim", name, "--duration", "5s", "--no-plots", "--out"])
+            .arg(sim.path())
+            .output()
+            .unwrap();
+        assert_success(&out, name);
+        let want = leading_columns(&sim.path().join("events.csv"), cols);
+        assert!(want.len() > 2, "{name}: sim produced only {} lines", want.len());
+        let got = leading_columns(&f.loop_dir(k).join("events.csv"), cols);
+        assert_eq!(got, want, "loop {k}'s events.csv differs from sim {name}'s");
+        assert_eq!(top["loops"][k]["scenario"], *name, "loop {k}");
+        assert_eq!(f.loop_report(k)["scenario"], *name, "loop {k}");
+        counts.push(got.len());
+    }
+    // The three plants really differ (else the test could not tell loops apart).
+    assert!(counts[0] != counts[2] || counts[1] != counts[2], "{counts:?}");
+    assert_eq!(u(&top["fleet"]["loops_met_ideal"]), 3, "{top:#}");
+    assert!(f.leftovers().is_empty(), "leftovers {:?}", f.leftovers());
+}
+
+#[test]
+fn a_realtime_mixed_fleet_runs_each_loop_its_scenario_and_loses_nothing() {
+    let (_keep, file) = fleet_file(
+        "[fleet]\nloops = [\"example1-static\", \"example2-relative\"]\nphase = \"spread\"\n",
+        &[],
+    );
+    let f = Fleet::new("flr", 2);
+    let out = f.run.etcosim(&["run", file.to_str().unwrap(), "--duration", "2s"]);
+    assert_success(&out, "realtime mixed fleet");
+    let top = f.run.report();
+    assert_eq!(top["status"], "ok", "{top:#}");
+    assert_eq!(top["scenario"], "fleet", "the file's stem names the fleet: {top:#}");
+    assert_eq!(top["rule"], "mixed");
+    assert_eq!(top["setup"]["phase"], "spread", "the file's phase");
+    for (k, (name, rule)) in
+        [("example1-static", "static"), ("example2-relative", "relative")].iter().enumerate()
+    {
+        let r = f.loop_report(k);
+        assert_eq!(r["status"], "ok", "loop {k}: {r:#}");
+        assert_eq!((r["scenario"].as_str(), r["rule"].as_str()), (Some(*name), Some(*rule)), "loop {k}");
+        assert_eq!((&top["loops"][k]["scenario"], &top["loops"][k]["rule"]), (&r["scenario"], &r["rule"]));
+        assert_eq!(u(&r["ticks"]), 2000, "loop {k}");
+        assert!(u(&r["events"]["count"]) > 0, "loop {k} has no events");
+        for ch in ["state", "event", "control"] {
+            assert_eq!(u(&r["messages"][ch]["lost"]), 0, "loop {k} lost {ch} messages");
+        }
+    }
+    assert_eq!(u(&top["fleet"]["lost"]), 0);
+    assert!(top["leftover_files"].as_array().unwrap().is_empty(), "{}", top["leftover_files"]);
+    assert!(f.leftovers().is_empty(), "leftovers {:?}", f.leftovers());
+}
+
+#[test]
+fn bad_fleet_files_are_one_line_exit_2_and_start_nothing() {
+    let cases: [(&str, &[&str], &str); 6] = [
+        ("[fleet]\nloops = []\n", &[], "fleet.loops = []: expected 1 to 64 scenarios"),
+        (
+            "[fleet]\nloops = [\"example1-static\", \"nope\"]\n",
+            &[],
+            "fleet.loops[1] = \"nope\": expected a built-in",
+        ),
+        ("[fleet]\nloops = [\"example1-static\", \"inner.toml\"]\n", &[], "fleets do not nest"),
+        ("[fleet]\nloops = [\"example1-static\", \"slow.toml\"]\n", &[], "like fleet.loops[0], not 500.0 Hz"),
+        ("[fleet]\nloops = [\"example1-static\"]\nphase = \"x\"\n", &[], "fleet.phase = \"x\""),
+        (
+            "[fleet]\nloops = [\"example1-static\"]\n",
+            &["--loops", "3"],
+            "--loops: 3 is not allowed with a [fleet] file",
+        ),
+    ];
+    let others = [
+        ("inner.toml", "[fleet]\nloops = [\"example1-static\"]\n"),
+        ("slow.toml", "[timing]\nrate_hz = 500\n"),
+    ];
+    for (text, extra, want) in cases {
+        let (_keep, file) = fleet_file(text, &others);
+        let f = Fleet::new("flx", 3);
+        let mut args = vec!["run", file.to_str().unwrap()];
+        args.extend(extra);
+        let out = f.run.etcosim(&args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{text}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{text}: {err}");
+        assert!(err.contains(want), "{text}: {err}");
+        assert!(!f.run.dir().exists(), "{text}: the run folder was made");
+        assert!(f.leftovers().is_empty(), "{text}: leftovers {:?}", f.leftovers());
+    }
+}
