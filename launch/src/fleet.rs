@@ -160,12 +160,9 @@ pub fn launch_fleet(
     let mut children =
         vec![(Role::Controller, ChildSpec { exe: exe.clone(), common: controller, dir: dir.clone() })];
     for role in [Role::Detector, Role::Plant] {
-        for k in 0..n {
+        for (k, file) in scenario_files.iter().enumerate() {
             let d = loop_dir(&dir, k);
-            children.push((
-                role,
-                ChildSpec { exe: exe.clone(), common: loop_args(k, &scenario_files[k]), dir: d },
-            ));
+            children.push((role, ChildSpec { exe: exe.clone(), common: loop_args(k, file), dir: d }));
         }
     }
     let (poll_idle, idle_warning) = if flags.idle_poll {
