@@ -6,21 +6,14 @@
 use crate::util::{Run, read_json};
 use std::process::Stdio;
 
-fn soak(duration: &str, kill_every: &str, seed: &str) -> (Run, serde_json::Value) {
-    let run = Run::new("sk");
+/// Runs `etcosim soak ARGS --no-plots --json` with a fresh run id; asserts it
+/// exited 0 and returns its run and `soak.json`.
+fn soak(tag: &str, args: &[&str]) -> (Run, serde_json::Value) {
+    let run = Run::new(tag);
     let out = crate::util::etcosim()
-        .args([
-            "soak",
-            "--duration",
-            duration,
-            "--kill-every",
-            kill_every,
-            "--seed",
-            seed,
-            "--no-plots",
-            "--json",
-        ])
-        .args(["--run-id", run.id.as_str(), "--out"])
+        .arg("soak")
+        .args(args)
+        .args(["--no-plots", "--json", "--run-id", run.id.as_str(), "--out"])
         .arg(run.dir())
         .stderr(Stdio::piped())
         .output()
@@ -28,7 +21,7 @@ fn soak(duration: &str, kill_every: &str, seed: &str) -> (Run, serde_json::Value
     let verdict = read_json(&run.dir().join("soak.json"));
     assert!(
         out.status.success(),
-        "soak failed ({:?}): {verdict:#}\n{}",
+        "soak {args:?} failed ({:?}): {verdict:#}\n{}",
         out.status,
         String::from_utf8_lossy(&out.stderr)
     );
@@ -38,7 +31,7 @@ fn soak(duration: &str, kill_every: &str, seed: &str) -> (Run, serde_json::Value
 #[test]
 fn a_one_minute_soak_with_a_kill_every_10_s_passes() {
     // Seed 10 kills each of the three processes at least once in a minute.
-    let (run, v) = soak("60s", "10s", "10");
+    let (run, v) = soak("sk", &["--duration", "60s", "--kill-every", "10s", "--seed", "10"]);
     assert_eq!(v["pass"], true, "{v:#}");
     let kills = v["kills"].as_array().unwrap();
     assert!(kills.len() >= 4, "{kills:?}");
@@ -75,16 +68,7 @@ fn a_soak_takes_the_loop_flags_of_run_and_refuses_the_ones_it_sets_itself() {
     // The soak shares `run`'s loop flags: a short soak over Unix sockets,
     // with nothing killed, loses nothing and says which transport it used
     // (22 s: the verdict wants loop.hlog intervals, 10 s each, after the warm-up).
-    let run = Run::new("skf");
-    let out = crate::util::etcosim()
-        .args(["soak", "--duration", "22s", "--transport", "uds", "--no-plots", "--json"])
-        .args(["--run-id", run.id.as_str(), "--out"])
-        .arg(run.dir())
-        .stderr(Stdio::piped())
-        .output()
-        .expect("etcosim soak runs");
-    let verdict = read_json(&run.dir().join("soak.json"));
-    assert!(out.status.success(), "{verdict:#}\n{}", String::from_utf8_lossy(&out.stderr));
+    let (run, verdict) = soak("skf", &["--duration", "22s", "--transport", "uds"]);
     assert_eq!(verdict["pass"], true, "{verdict:#}");
     assert_eq!(verdict["lost_outside_gaps"], 0);
     let report = read_json(&run.dir().join("report.json"));
@@ -112,7 +96,7 @@ fn a_soak_takes_the_loop_flags_of_run_and_refuses_the_ones_it_sets_itself() {
 #[test]
 #[ignore = "one hour; run on demand"]
 fn one_hour_soak_with_a_kill_every_30_s() {
-    let (run, v) = soak("1h", "30s", "1");
+    let (run, v) = soak("sk", &["--duration", "1h", "--kill-every", "30s", "--seed", "1"]);
     assert_eq!(v["pass"], true, "{v:#}");
     assert!(run.leftovers().is_empty());
 }
