@@ -235,7 +235,8 @@ fn top_in_a_real_terminal_follows_the_run_through_a_detector_restart_and_quits_o
         )
         .trim()
         .to_string();
-        dead.starts_with('1')
+        // tmux may mark the pane dead a moment before it has the exit status.
+        dead.starts_with('1') && dead.split_whitespace().count() == 2
     });
     assert_eq!(dead, "1 0", "top's exit status");
     // Out of the alternate screen: what top drew is gone.
