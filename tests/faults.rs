@@ -21,12 +21,7 @@ fn spawn_run(run: &Run, extra: &[&str]) -> Child {
 fn child_pid(launcher: u32, role: &str, run: &Run) -> u32 {
     let deadline = Instant::now() + Duration::from_secs(20);
     loop {
-        let children =
-            std::fs::read_to_string(format!("/proc/{launcher}/task/{launcher}/children")).unwrap_or_default();
-        for pid in children.split_whitespace() {
-            let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
-            let args: Vec<String> =
-                cmd.split(|b| *b == 0).map(|a| String::from_utf8_lossy(a).into_owned()).collect();
+        for (pid, args) in crate::util::launcher_children(launcher) {
             let is_role = args.windows(2).any(|w| w[0] == "__role" && w[1] == role);
             // Running its loop: its live counters exist (written after start-up).
             let inc = args.windows(2).find(|w| w[0] == "--incarnation").map_or("0".into(), |w| w[1].clone());

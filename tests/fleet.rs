@@ -144,12 +144,7 @@ fn plant_pid(launcher: u32, f: &Fleet, k: usize) -> u32 {
     let deadline = Instant::now() + Duration::from_secs(20);
     let id = f.loop_id(k);
     loop {
-        let children =
-            std::fs::read_to_string(format!("/proc/{launcher}/task/{launcher}/children")).unwrap_or_default();
-        for pid in children.split_whitespace() {
-            let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
-            let args: Vec<String> =
-                cmd.split(|b| *b == 0).map(|a| String::from_utf8_lossy(a).into_owned()).collect();
+        for (pid, args) in crate::util::launcher_children(launcher) {
             let plant = args.windows(2).any(|w| w[0] == "__role" && w[1] == "plant");
             let ours = args.windows(2).any(|w| w[0] == "--run-id" && w[1] == id.as_str());
             let ticks = etcosim_runtime::live::LiveCounters::read(&f.loop_dir(k).join("plant-0.live"))

@@ -94,3 +94,17 @@ pub fn diverging_scenario(dir: &Path) -> std::path::PathBuf {
     .unwrap();
     path
 }
+
+/// The launcher's children as (pid, argv): what the process tests search for a role.
+pub fn launcher_children(launcher: u32) -> Vec<(String, Vec<String>)> {
+    let children =
+        std::fs::read_to_string(format!("/proc/{launcher}/task/{launcher}/children")).unwrap_or_default();
+    children
+        .split_whitespace()
+        .map(|pid| {
+            let cmd = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap_or_default();
+            let args = cmd.split(|b| *b == 0).map(|a| String::from_utf8_lossy(a).into_owned()).collect();
+            (pid.to_string(), args)
+        })
+        .collect()
+}
