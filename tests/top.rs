@@ -65,6 +65,10 @@ fn wait_until(limit: Duration, why: &str, mut what: impl FnMut() -> bool) {
     }
 }
 
+/// The latency figures top shows, by key.
+const HOPS: [&str; 5] =
+    ["plant_to_detector", "detector_to_controller", "controller_to_plant", "loop", "timer_lateness"];
+
 fn events(s: &Value) -> u64 {
     s["events"]["count"].as_u64().unwrap()
 }
@@ -74,11 +78,17 @@ fn once_json_has_every_key_and_the_events_grow_while_the_run_goes_on() {
     let run = Run::new("top1");
     let mut launcher = Launcher::start(&run, &["--duration", "6s"]);
     let dir = run.dir().display().to_string();
-    wait_until(Duration::from_secs(20), "the detector never sent an event", || {
-        run.dir().join("plant-0.live").exists() && events(&snapshot(&dir)) > 0
-    });
+    wait_until(Duration::from_secs(20), "the loop did not start", || run.dir().join("plant-0.live").exists());
     // By run id this time: found through the running processes' --run-id.
-    let a = snapshot(run.id.as_str());
+    // Histograms are stored once a second, so under load the first event
+    // can come before a store of every hop, or of two seconds in a row.
+    let mut a = Value::Null;
+    wait_until(Duration::from_secs(20), "no event, or no stored histogram of every hop", || {
+        a = snapshot(run.id.as_str());
+        events(&a) > 0
+            && HOPS.iter().all(|hop| a["latency_ns"][hop]["run"]["count"].as_u64() > Some(0))
+            && a["latency_ns"]["plant_to_detector"]["last_second"]["count"].is_u64()
+    });
     assert_eq!(a["run_dir"], dir, "{a:#}");
     assert_eq!(a["state"], "running", "{a:#}");
     let roles: Vec<&str> =
@@ -101,9 +111,7 @@ fn once_json_has_every_key_and_the_events_grow_while_the_run_goes_on() {
     for key in ["last_interval_s", "min_interval_s"] {
         assert!(a["events"].get(key).is_some(), "events.{key}: {a:#}");
     }
-    for hop in
-        ["plant_to_detector", "detector_to_controller", "controller_to_plant", "loop", "timer_lateness"]
-    {
+    for hop in HOPS {
         let h = &a["latency_ns"][hop];
         assert!(h["run"]["count"].as_u64().unwrap() > 0, "{hop}: {a:#}");
         assert!(h["run"]["p99"].as_u64().unwrap() >= h["run"]["p50"].as_u64().unwrap(), "{hop}");
@@ -188,7 +196,16 @@ fn top_in_a_real_terminal_follows_the_run_through_a_detector_restart_and_quits_o
     let dir = run.dir().display().to_string();
     wait_until(Duration::from_secs(20), "the loop did not start", || run.dir().join("plant-0.live").exists());
     let tmux = Tmux { socket: format!("etcosim-{}", run.id.as_str()) };
-    let top = format!("{} top {dir}", env!("CARGO_BIN_EXE_etcosim"));
+    // top runs under a shell that writes its exit status to a file: tmux
+    // 3.3 shows no `pane_dead_status` for a process ended by a signal, and
+    // marks a pane dead before it has reaped it, so the file is the one
+    // reading that says both whether top has exited and how.
+    let status_file = run.dir().join("top.exit-status");
+    let top = format!(
+        "sh -c '\"$0\" top \"$1\"; echo $? > \"$2\"' {} {dir} {}",
+        env!("CARGO_BIN_EXE_etcosim"),
+        status_file.display()
+    );
     let started = tmux.cmd(&["new-session", "-d", "-s", "top", "-x", "120", "-y", "40", &top]);
     assert!(started.status.success(), "tmux: {}", String::from_utf8_lossy(&started.stderr));
     // Keep the pane after top exits, to read how it exited and what it left.
@@ -228,17 +245,23 @@ fn top_in_a_real_terminal_follows_the_run_through_a_detector_restart_and_quits_o
     });
 
     tmux.cmd(&["send-keys", "-t", "top", "q"]);
-    let mut dead = String::new();
-    wait_until(Duration::from_secs(5), "top did not exit on q", || {
-        dead = String::from_utf8_lossy(
-            &tmux.cmd(&["display-message", "-p", "-t", "top", "#{pane_dead} #{pane_dead_status}"]).stdout,
+    let mut status = String::new();
+    let waited = Instant::now();
+    while status.is_empty() && waited.elapsed() < Duration::from_secs(15) {
+        std::thread::sleep(Duration::from_millis(100));
+        status = std::fs::read_to_string(&status_file).unwrap_or_default().trim().to_string();
+    }
+    assert!(
+        !status.is_empty(),
+        "top did not exit within 15 s of q; tmux says {:?}; the screen:\n{}",
+        String::from_utf8_lossy(
+            &tmux.cmd(&["display-message", "-p", "-t", "top", "#{pane_dead} #{pane_dead_status}"]).stdout
         )
-        .trim()
-        .to_string();
-        // tmux may mark the pane dead a moment before it has the exit status.
-        dead.starts_with('1') && dead.split_whitespace().count() == 2
-    });
-    assert_eq!(dead, "1 0", "top's exit status");
+        .trim(),
+        tmux.screen()
+    );
+    // 128 + N would be signal N.
+    assert_eq!(status, "0", "top's exit status");
     // Out of the alternate screen: what top drew is gone.
     let left = tmux.screen();
     assert!(!left.contains("messages") && !left.contains("latency"), "the screen was not restored:\n{left}");
