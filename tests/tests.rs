@@ -5,6 +5,7 @@
 
 mod util;
 
+mod breakdown;
 mod cli;
 mod faults;
 mod leftovers;

@@ -176,6 +176,77 @@ impl<T> PerHop<T> {
     }
 }
 
+/// The stages of one hop (`latency_breakdown_ns.<hop>`), in ns: from the
+/// sender's read of its input to the receiver's read of the message.
+/// Per message `compute + publish + queue + wake = total` exactly; the
+/// means add up too (percentiles do not).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct HopStages {
+    /// Sender's read → its answer computed (core step, bookkeeping before the send).
+    pub compute: LatencySummary,
+    /// Computed → the sender's publish stamp (loan and fill of the sample).
+    pub publish: LatencySummary,
+    /// Publish stamp → receiver woken (the send, the notification, the scheduler).
+    pub queue: LatencySummary,
+    /// Receiver woken → message in hand.
+    pub wake: LatencySummary,
+    /// The sender's send call alone (sample filled → call returned), timed
+    /// by the sender: the sender's own share of `queue`, not joined per message.
+    pub send: LatencySummary,
+    /// Sender's read → receiver's read.
+    pub total: LatencySummary,
+    /// Messages whose stamps were missing or out of order, not in the figures.
+    pub skipped: u64,
+}
+
+/// `latency_breakdown_ns`: the stages of each hop of the loop.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct LatencyBreakdown {
+    /// Controller → plant (measured by the plant).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub controller_to_plant: Option<HopStages>,
+    /// Detector → controller (measured by the controller).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub detector_to_controller: Option<HopStages>,
+    /// Plant → detector (measured by the detector).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plant_to_detector: Option<HopStages>,
+}
+
+impl LatencyBreakdown {
+    /// The hops by name, in the loop's order.
+    pub fn iter(&self) -> [(&'static str, Option<&HopStages>); 3] {
+        [
+            (HOPS[0], self.plant_to_detector.as_ref()),
+            (HOPS[1], self.detector_to_controller.as_ref()),
+            (HOPS[2], self.controller_to_plant.as_ref()),
+        ]
+    }
+}
+
+/// What getrusage(RUSAGE_THREAD) counted over a process's handlings of one kind.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct HandlingUsage {
+    /// Handlings (messages; for the plant, ticks).
+    pub handled: u64,
+    /// Minor page faults.
+    pub minor_faults: u64,
+    /// Voluntary context switches.
+    pub voluntary_switches: u64,
+    /// Involuntary context switches.
+    pub involuntary_switches: u64,
+}
+
+/// `processes.<role>.tick_usage`: getrusage around each handling of a
+/// message, split into event ticks and quiet ticks.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TickUsage {
+    /// Handlings that put an event on the loop (the plant: ticks that took an update).
+    pub event: HandlingUsage,
+    /// The others.
+    pub quiet: HandlingUsage,
+}
+
 /// Ticks between a state sample and the application of its control.
 /// (Written as floats, as they always were.)
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -245,6 +316,9 @@ pub struct ProcessSummary {
     pub rss_samples_kib: Vec<(f64, u64)>,
     /// Status of the last incarnation.
     pub status: Option<String>,
+    /// getrusage around each handling, event and quiet ticks, over all incarnations.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tick_usage: Option<TickUsage>,
     /// Warnings the incarnations noted (`warning: …`).
     pub warnings: Vec<String>,
 }
@@ -378,6 +452,9 @@ pub struct Report {
     /// Latency percentiles per hop (process runs).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub latency_ns: Option<PerHop<LatencySummary>>,
+    /// The stages of each hop (process runs; see [`HopStages`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub latency_breakdown_ns: Option<LatencyBreakdown>,
     /// Ticks between a state sample and the application of its control (process runs).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub actuation_delay_ticks: Option<ActuationDelay>,

@@ -64,10 +64,24 @@ pub struct HopStamps {
     pub control_received_ns: u64,
 }
 
+/// When the sender of a message had its input in hand and when it had
+/// computed its answer (CLOCK_MONOTONIC ns; 0 = not stamped). With the
+/// message's publish stamp in [`HopStamps`] and the receiver's own wake and
+/// read stamps they split a hop into stages (the run's
+/// `latency_breakdown_ns`). For the plant, "read" is the start of the tick.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize)]
+pub struct StageStamps {
+    /// The sender had its input (the message it answers, or the tick) in hand.
+    pub read_ns: u64,
+    /// The sender had computed what it publishes; the publish starts.
+    pub computed_ns: u64,
+}
+
 /// Plant → detector, every tick: the state and what the plant knows of the tick.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize)]
-#[type_name("etcosim::StateSample/1")]
+#[type_name("etcosim::StateSample/2")]
 pub struct StateSample {
     /// Header (`seq` counts state samples).
     pub header: Header,
@@ -92,12 +106,14 @@ pub struct StateSample {
     pub applied_event: u64,
     /// Hop stamps (only `state_sent_ns` is set).
     pub stamps: HopStamps,
+    /// The sender's stage stamps.
+    pub stage: StageStamps,
 }
 
 /// Detector → controller, at each event `i`: the sampled state `x(t_i)`.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize)]
-#[type_name("etcosim::EventSample/1")]
+#[type_name("etcosim::EventSample/2")]
 pub struct EventSample {
     /// Header (`seq` counts events; `tick`, `t` are the triggering sample's).
     pub header: Header,
@@ -113,12 +129,14 @@ pub struct EventSample {
     pub x: [f64; MAX_STATE],
     /// Hop stamps up to `event_sent_ns`.
     pub stamps: HopStamps,
+    /// The sender's stage stamps.
+    pub stage: StageStamps,
 }
 
 /// Controller → plant: `u = k(x(t_i))` for event `i`.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, ZeroCopySend, serde::Serialize, serde::Deserialize)]
-#[type_name("etcosim::ControlUpdate/1")]
+#[type_name("etcosim::ControlUpdate/2")]
 pub struct ControlUpdate {
     /// Header (`seq` counts control updates; `tick`, `t` of the triggering sample).
     pub header: Header,
@@ -135,6 +153,8 @@ pub struct ControlUpdate {
     pub u: [f64; MAX_INPUT],
     /// Hop stamps up to `control_sent_ns`.
     pub stamps: HopStamps,
+    /// The sender's stage stamps.
+    pub stage: StageStamps,
 }
 
 /// Detector → plant, lockstep only: the verdict on one state sample.
@@ -226,10 +246,10 @@ mod tests {
         assert_eq!(std::mem::size_of::<HopStamps>(), 6 * 8);
         assert_eq!(
             std::mem::size_of::<StateSample>(),
-            40 + 16 + 8 * (MAX_STATE + MAX_OUTPUT + MAX_DIST + MAX_INPUT) + 8 + 48
+            40 + 16 + 8 * (MAX_STATE + MAX_OUTPUT + MAX_DIST + MAX_INPUT) + 8 + 48 + 16
         );
-        assert_eq!(std::mem::size_of::<EventSample>(), 40 + 16 + 8 + 8 * MAX_STATE + 48);
-        assert_eq!(std::mem::size_of::<ControlUpdate>(), 40 + 16 + 8 + 8 * MAX_INPUT + 48);
+        assert_eq!(std::mem::size_of::<EventSample>(), 40 + 16 + 8 + 8 * MAX_STATE + 48 + 16);
+        assert_eq!(std::mem::size_of::<ControlUpdate>(), 40 + 16 + 8 + 8 * MAX_INPUT + 48 + 16);
         assert_eq!(std::mem::size_of::<Verdict>(), 40 + 16);
     }
 

@@ -11,15 +11,15 @@ use crate::supervisor::Gap;
 use anyhow::{Context, Result};
 use etcosim_core::metrics::interval_stats;
 use etcosim_core::report::{
-    ActuationDelay, GapRecord, LatencySummary, MessageCounts, PerChannel, PerHop, ProcessSummary, Processes,
-    Report,
+    ActuationDelay, GapRecord, HandlingUsage, HopStages, LatencyBreakdown, LatencySummary, MessageCounts,
+    PerChannel, PerHop, ProcessSummary, Processes, Report, TickUsage,
 };
 use etcosim_runtime::config::Role;
 use etcosim_runtime::latency::{LatencyHistogram, SmallCounts};
 use etcosim_runtime::live::{Counter, LiveCounters, LiveSnapshot};
 use etcosim_runtime::part::{
     ChannelCounts, ControllerFigures, DetectorFigures, Histogram, PlantFigures, ProcessPart, RoleFigures,
-    StoredHistogram, read_parts, sort_parts,
+    StoredHistogram, UsageFigures, read_parts, sort_parts,
 };
 use etcosim_runtime::records::parse_vector;
 use std::collections::{BTreeMap, HashMap};
@@ -90,6 +90,65 @@ impl Parts {
     pub fn plant(&self) -> Option<&ProcessPart> {
         self.of(Role::Plant).last()
     }
+}
+
+/// The stages of the hop that ends at `role`, over its incarnations; the
+/// means are the exact sums over the count, so they add up to the total's.
+fn hop_stages(parts: &Parts, role: Role) -> Option<HopStages> {
+    let sender = match role {
+        Role::Detector => Role::Plant,
+        Role::Controller => Role::Detector,
+        Role::Plant => Role::Controller,
+    };
+    let mut send = LatencyHistogram::new();
+    for h in parts.of(sender).filter_map(|p| p.sends.as_ref()).filter_map(StoredHistogram::read) {
+        send.add(&h);
+    }
+    let mut hists: [LatencyHistogram; 5] = std::array::from_fn(|_| LatencyHistogram::new());
+    let mut sums = [0u64; 5];
+    let mut skipped = 0;
+    let mut any = false;
+    for b in parts.of(role).filter_map(|p| p.breakdown.as_ref()) {
+        any = true;
+        let stored = [&b.compute, &b.publish, &b.queue, &b.wake, &b.total];
+        for (h, s) in hists.iter_mut().zip(stored) {
+            if let Some(x) = s.read() {
+                h.add(&x);
+            }
+        }
+        for (sum, x) in sums.iter_mut().zip(b.sums_ns) {
+            *sum += x;
+        }
+        skipped += b.skipped;
+    }
+    if !any {
+        return None;
+    }
+    let [compute, publish, queue, wake, total] = std::array::from_fn(|i| {
+        let mut s = hists[i].summary();
+        if s.count > 0 {
+            s.mean = sums[i] as f64 / s.count as f64;
+        }
+        s
+    });
+    Some(HopStages { compute, publish, queue, wake, send: send.summary(), total, skipped })
+}
+
+/// getrusage around the handlings of `role`, over its incarnations.
+fn tick_usage(ps: &[&ProcessPart]) -> Option<TickUsage> {
+    let of = |f: &UsageFigures, into: &mut HandlingUsage| {
+        into.handled += f.handled;
+        into.minor_faults += f.minor_faults;
+        into.voluntary_switches += f.voluntary_switches;
+        into.involuntary_switches += f.involuntary_switches;
+    };
+    let mut out: Option<TickUsage> = None;
+    for u in ps.iter().filter_map(|p| p.tick_usage.as_ref()) {
+        let t = out.get_or_insert_with(TickUsage::default);
+        of(&u.event, &mut t.event);
+        of(&u.quiet, &mut t.quiet);
+    }
+    out
 }
 
 /// Messages `sent` by one end of a channel and `received` by the other.
@@ -353,6 +412,11 @@ pub fn fill_report(
         controller_to_plant: summary(Histogram::ControllerToPlant),
         loop_: summary(Histogram::Loop),
     });
+    report.latency_breakdown_ns = Some(LatencyBreakdown {
+        plant_to_detector: hop_stages(parts, Role::Detector),
+        detector_to_controller: hop_stages(parts, Role::Controller),
+        controller_to_plant: hop_stages(parts, Role::Plant),
+    });
     let mut delays = SmallCounts::new();
     for f in parts.plants() {
         delays.add(&SmallCounts::from_buckets(&f.actuation_delay_ticks));
@@ -411,6 +475,7 @@ pub fn fill_report(
             max_rss_kib: ps.iter().map(|p| p.usage.max_rss_kib).max().unwrap_or(0),
             rss_kib: ps.last().map(|p| p.usage.rss_kib),
             rss_samples_kib: ps.iter().flat_map(|p| p.rss_samples.iter().copied()).collect(),
+            tick_usage: tick_usage(&ps),
             warnings: ps
                 .iter()
                 .flat_map(|p| p.notes.iter().map(|(_, n)| n))

@@ -4,12 +4,13 @@
 use anyhow::{Context, Result};
 use etcosim_core::metrics::l2_certificate;
 use etcosim_core::paper::Row;
+use etcosim_core::report::LatencyBreakdown;
 use etcosim_core::scenario::Scenario;
 use etcosim_plot::{
-    ComparisonRow, ControlPlot, Format, IntervalHistogram, L2Curve, L2GainPlot, LogCountHistogram,
-    PercentileCurves, TableComparison, TrajectoryPlot, render_control, render_interval_histogram,
-    render_l2_gain, render_log_count_histogram, render_percentile_curves, render_table_comparison,
-    render_trajectory,
+    ComparisonRow, ControlPlot, Format, HopBar, IntervalHistogram, L2Curve, L2GainPlot, LogCountHistogram,
+    PercentileCurves, StageBreakdown, TableComparison, TrajectoryPlot, render_control,
+    render_interval_histogram, render_l2_gain, render_log_count_histogram, render_percentile_curves,
+    render_stage_breakdown, render_table_comparison, render_trajectory,
 };
 use std::path::Path;
 
@@ -37,9 +38,40 @@ pub struct RunSeries {
 /// buckets (low ns, high ns, count).
 pub type LatencySeries = (String, Vec<(f64, f64)>, Vec<(f64, f64, u64)>);
 
-/// The file stems [`run_plots`] writes (each as `.png` and `.svg`).
-pub const RUN_PLOTS: [&str; 6] =
-    ["trajectory", "control", "intervals", "l2_gain", "latency_percentiles", "latency_histogram"];
+/// The file stems [`run_plots`] and [`breakdown_plot`] write (each as `.png` and `.svg`).
+pub const RUN_PLOTS: [&str; 7] = [
+    "trajectory",
+    "control",
+    "intervals",
+    "l2_gain",
+    "latency_percentiles",
+    "latency_histogram",
+    "latency_breakdown",
+];
+
+/// Writes `latency_breakdown`: a bar per hop stacked from the means of its
+/// stages (`report.json`'s `latency_breakdown_ns`), the total's p50 and p99 beside it.
+pub fn breakdown_plot(dir: &Path, scenario: &str, b: &LatencyBreakdown) -> Result<()> {
+    let us = |ns: f64| ns / 1e3;
+    let hops = b
+        .iter()
+        .into_iter()
+        .filter_map(|(name, h)| h.filter(|h| h.total.count > 0).map(|h| (name, h)))
+        .map(|(name, h)| HopBar {
+            label: name.replace("_to_", " → "),
+            stages: [h.compute.mean, h.publish.mean, h.queue.mean, h.wake.mean].map(us),
+            total_p50_p99: Some((us(h.total.p50 as f64), us(h.total.p99 as f64))),
+        })
+        .collect();
+    let plot = StageBreakdown {
+        title: format!("{scenario}: where each hop's time goes (sender's read → receiver's read)"),
+        unit: "µs".into(),
+        hops,
+    };
+    render_stage_breakdown(&plot, dir, "latency_breakdown", &Format::ALL[..])
+        .context("plotting the latency breakdown")?;
+    Ok(())
+}
 
 /// The file stem of the figure `sim --monte-carlo` adds (`.png` and `.svg`).
 pub const MONTE_CARLO_PLOT: &str = "monte_carlo_min_intervals";

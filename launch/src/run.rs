@@ -263,6 +263,9 @@ pub fn assemble(
             .map(|(hop, h)| (hop.name().to_string(), h.percentile_curve(), h.log_buckets()))
             .collect();
         plots::run_plots(dir, scenario, &series, &latency)?;
+        if let Some(b) = &report.latency_breakdown_ns {
+            plots::breakdown_plot(dir, &scenario.name, b)?;
+        }
     }
     Ok(report)
 }

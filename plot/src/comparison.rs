@@ -159,26 +159,10 @@ impl Figure for TableComparison {
         if n == 0 {
             chart::annotate_empty(&mut chart, &x, &y, "no rows to compare")?;
         }
-        draw_header_legend(root)
+        // The two swatches at the right end of the title line (bars can reach
+        // any corner of the plotting area, so the legend stays outside it).
+        chart::draw_header_legend(root, &[("ours", OURS), ("paper", PAPER)], 30)
     }
-}
-
-/// The two swatches, "ours" and "paper", at the right end of the title line (bars can reach
-/// any corner of the plotting area, so the legend stays outside it).
-fn draw_header_legend<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>) -> DrawResult<DB> {
-    let (w, _) = root.dim_in_pixel();
-    let style = chart::font_at(LEGEND_SIZE, INK, HPos::Left, VPos::Center);
-    let entries = [("ours", OURS), ("paper", PAPER)];
-    let item_w = |name: &str| 22 + 6 + measure(LEGEND_SIZE, name).0 as i32 + 18;
-    let total: i32 = entries.iter().map(|(name, _)| item_w(name)).sum();
-    let mut x0 = w as i32 - 24 - total;
-    let y = 30;
-    for (name, color) in entries {
-        root.draw(&Rectangle::new([(x0, y - 8), (x0 + 22, y + 8)], color.mix(0.85).filled()))?;
-        root.draw(&Text::new(name, (x0 + 28, y), style.clone()))?;
-        x0 += item_w(name);
-    }
-    Ok(())
 }
 
 #[cfg(test)]

@@ -22,6 +22,7 @@
 //! or constant series give a labelled empty chart or a padded range, and no input panics.
 
 mod axis;
+mod breakdown;
 mod chart;
 mod comparison;
 pub mod gallery;
@@ -42,6 +43,7 @@ use plotters::drawing::{DrawingArea, DrawingAreaErrorKind, IntoDrawingArea};
 use plotters::prelude::{BitMapBackend, SVGBackend};
 use plotters::style::WHITE;
 
+pub use breakdown::{HopBar, STAGES, StageBreakdown, render_stage_breakdown};
 pub use comparison::{ComparisonRow, TableComparison, render_table_comparison};
 pub use histogram::{IntervalHistogram, render_interval_histogram};
 pub use l2gain::{L2Curve, L2GainPlot, render_l2_gain};

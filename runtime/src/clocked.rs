@@ -25,10 +25,20 @@
 //! | updates      | runtime | until the next deadline (realtime) or the verdict (lockstep): filter, sequence, loop and hop latency, `plant-controls.csv` |
 //! | `stop`       | runtime, role | end marker round the loop, drain, the part              |
 //!
+//! The latency breakdown ([`crate::breakdown`]): a tick is the plant's
+//! "read" (stamped when its work starts, after the timer), the state's
+//! publish is its "computed"; an update is "woken" when the wait for it
+//! returned (or the tick's publish or the previous update ended) and "read"
+//! when taken. getrusage(RUSAGE_THREAD) is read once a tick, after the
+//! state's publish: the window since the previous one holds the wait for
+//! updates, their handling, the timer and this tick's work; a tick whose
+//! window took an update (and whose work applied it) is an event tick.
+//!
 //! Where later features plug in: the state goes out through a [`Port`]
 //! (recording: issue 19), every update passes [`Clock::drain_controls`],
 //! and the transport is a type parameter.
 
+use crate::breakdown::{self, HopBreakdown, Stamped, ThreadUsage, TickUsage};
 use crate::config::{Mode, ProcessConfig, Role};
 use crate::exit::ProcessRun;
 use crate::interval_log::IntervalLog;
@@ -131,6 +141,15 @@ struct Clock<'c, 'p, T: Transport, C> {
     checkpoint: Checkpoint,
     /// CLOCK_MONOTONIC ns of tick 0's deadline.
     start_ns: u64,
+    /// The stages of the controller → plant hop.
+    stages: HopBreakdown,
+    /// getrusage of the ticks, event and quiet.
+    tick_usage: TickUsage,
+    /// getrusage after the last tick's publish, and the updates taken since.
+    tick_used: ThreadUsage,
+    tick_updates: u64,
+    /// When the wait for updates last returned (or the last handling ended).
+    woken: u64,
 }
 
 impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
@@ -174,6 +193,11 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
             live: LiveCounters::create(&config.out_dir, Role::Plant.name(), config.incarnation)?,
             checkpoint: Checkpoint::open(&config.out_dir)?,
             start_ns: 0,
+            stages: HopBreakdown::default(),
+            tick_usage: TickUsage::default(),
+            tick_used: ThreadUsage::default(),
+            tick_updates: 0,
+            woken: 0,
         })
     }
 
@@ -223,6 +247,7 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
         self.part.started_ns = now_ns().max(start);
         self.live.set(Counter::StartedNs, self.part.started_ns);
 
+        self.tick_used = ThreadUsage::now();
         for k in first_tick..ticks {
             if realtime {
                 // Usually the wait for updates already ran up to this deadline;
@@ -234,6 +259,7 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
             if stopping() {
                 return Err(StageError::InterruptedAt { tick: k });
             }
+            breakdown::begin_handling(now_ns());
             if k > first_tick {
                 self.model.advance(&self.switches);
                 self.switches.clear();
@@ -266,6 +292,11 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
             }
             self.publish_counters(k);
             let reached = self.publish_state(k)?;
+            let used = ThreadUsage::now();
+            self.tick_usage.add(self.tick_updates > 0, used.since(self.tick_used));
+            self.tick_used = used;
+            self.tick_updates = 0;
+            self.woken = now_ns();
             // The loop is broken while the detector or the controller is down:
             // the plant holds u and counts the tick as stale.
             if reached == 0 || controller_gone {
@@ -378,7 +409,9 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
         let until = grid.deadline(k + 1);
         loop {
             self.drain_controls(k, |recv| grid.fraction_of_tick(k, recv))?;
-            match self.control_rx.wait(Some(until), self.config.wait)? {
+            let waited = self.control_rx.wait(Some(until), self.config.wait)?;
+            self.woken = now_ns();
+            match waited {
                 WaitResult::Ready => continue,
                 WaitResult::DeadlinePassed | WaitResult::Shutdown => return Ok(()),
             }
@@ -416,7 +449,9 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
             if self.control_in.received() > before {
                 return Ok(());
             }
-            match self.control_rx.wait(Some(deadline), self.config.wait)? {
+            let waited = self.control_rx.wait(Some(deadline), self.config.wait)?;
+            self.woken = now_ns();
+            match waited {
                 WaitResult::Ready => {}
                 WaitResult::DeadlinePassed => return Err(silent("control update")),
                 WaitResult::Shutdown => return Err(StageError::InterruptedAt { tick: k }),
@@ -441,6 +476,7 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
             if c.header.flags & FLAG_LAST != 0 {
                 continue;
             }
+            self.stages.record(c.stage(), c.stamps.control_sent_ns, self.woken, recv);
             self.control_in.accept_from(c.header.incarnation, c.header.seq);
             recorder::record(Direction::Received, recv, &c);
             self.held_event = c.event_index;
@@ -453,6 +489,8 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
             record_since(&mut self.controller_to_plant, c.stamps.control_sent_ns, recv);
             self.actuation_delay.record(k.saturating_sub(c.header.tick));
             self.write_control_row(&c, k, f, recv)?;
+            self.tick_updates += 1;
+            self.woken = now_ns();
         }
         Ok(())
     }
@@ -540,6 +578,9 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
         };
         self.model.stop(&mut figures);
         self.part.figures = RoleFigures::Plant(figures);
+        self.part.breakdown = Some(self.stages.figures());
+        self.part.sends = Some(StoredHistogram::of(&breakdown::sends()));
+        self.part.tick_usage = Some(self.tick_usage.figures());
     }
 
     /// Stores the histograms in the live file, where a kill cannot take

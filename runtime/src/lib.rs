@@ -20,6 +20,8 @@
 //! - [`exit`]: how a process starts and ends (transport, part, exit code);
 //! - [`stage`]: the loop of the detector and the controller (the stage
 //!   runtime), around each role's core step;
+//! - [`breakdown`]: the stages of each hop (compute, publish, queue, wake)
+//!   and getrusage around each handling, split by event and quiet ticks;
 //! - [`clocked`]: the loop of the plant, the stage that keeps the clock,
 //!   around its model's tick;
 //! - [`usage`]: CPU time and resident memory of the current process;
@@ -31,6 +33,7 @@
 // and `[:ns]` are placeholders, not HTML or links.
 #![allow(rustdoc::invalid_html_tags, rustdoc::broken_intra_doc_links)]
 
+pub mod breakdown;
 pub mod clocked;
 pub mod config;
 pub mod duration;

@@ -78,6 +78,15 @@ impl Histogram {
         Histogram::ALL.into_iter().find(|h| h.name() == name)
     }
 
+    /// The hop that ends at `role` (the one its breakdown splits).
+    pub const fn ending_at(role: Role) -> Histogram {
+        match role {
+            Role::Plant => Histogram::ControllerToPlant,
+            Role::Detector => Histogram::PlantToDetector,
+            Role::Controller => Histogram::DetectorToController,
+        }
+    }
+
     /// The role that measures it.
     pub const fn role(self) -> Role {
         match self {
@@ -194,6 +203,49 @@ pub struct RecordingFigures {
     pub dropped: u64,
 }
 
+/// The stages of the hop that ends at a process (see [`crate::breakdown`]):
+/// one histogram per stage and the hop's total, with the exact sums.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct BreakdownFigures {
+    /// Sender's read → sender's computed.
+    pub compute: StoredHistogram,
+    /// Sender's computed → sender's publish stamp.
+    pub publish: StoredHistogram,
+    /// Publish stamp → receiver woken.
+    pub queue: StoredHistogram,
+    /// Receiver woken → receiver read.
+    pub wake: StoredHistogram,
+    /// Sender's read → receiver's read (the sum of the four).
+    pub total: StoredHistogram,
+    /// The exact sums of compute, publish, queue, wake and total, ns.
+    pub sums_ns: [u64; 5],
+    /// Messages whose stamps were missing or out of order (not recorded).
+    pub skipped: u64,
+}
+
+/// What getrusage(RUSAGE_THREAD) counted over some handlings of messages.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct UsageFigures {
+    /// Handlings (messages, or the plant's ticks).
+    pub handled: u64,
+    /// Minor page faults.
+    pub minor_faults: u64,
+    /// Voluntary context switches.
+    pub voluntary_switches: u64,
+    /// Involuntary context switches.
+    pub involuntary_switches: u64,
+}
+
+/// [`UsageFigures`] of the handlings that put an event on the loop and of the quiet ones.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct UsageSplit {
+    /// Event ticks: the detector published an event, the controller an
+    /// update, the plant took an update in the tick.
+    pub event: UsageFigures,
+    /// The other ticks.
+    pub quiet: UsageFigures,
+}
+
 /// What a process measured of its own role; the variant is the role.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum RoleFigures {
@@ -288,6 +340,13 @@ pub struct ProcessPart {
     pub histograms_cover_received: Option<u64>,
     /// What its recorder wrote (`--record`), `None` when it did not record.
     pub recording: Option<RecordingFigures>,
+    /// The stages of the hop that ends here (`None`: none measured).
+    pub breakdown: Option<BreakdownFigures>,
+    /// getrusage around each handling, split by event and quiet ticks.
+    pub tick_usage: Option<UsageSplit>,
+    /// How long its sends on the loop took, filled → returned (the hop
+    /// that starts here; see [`crate::breakdown`]).
+    pub sends: Option<StoredHistogram>,
     /// CPU time and memory at exit.
     pub usage: Usage,
     /// Resident memory over time: (s since start, KiB).
@@ -311,6 +370,9 @@ impl ProcessPart {
             figures: RoleFigures::empty(role),
             histograms_cover_received: None,
             recording: None,
+            breakdown: None,
+            tick_usage: None,
+            sends: None,
             usage: Usage::default(),
             rss_samples: Vec::new(),
             notes: Vec::new(),

@@ -25,10 +25,14 @@
 //! - recording and replay (issue 19): every data message a stage takes in
 //!   passes [`run_reactor`]'s receive step, and every one it sends passes
 //!   [`Port::publish`]; the recorder's ring is drained in the `idle` stage;
-//! - a per-stage latency breakdown (issue 15): the receive stamp is taken
-//!   once in [`run_reactor`] and handed to `process`; a stamp after
-//!   `process` returns closes the stage.
+//! - the per-stage latency breakdown (issue 15, [`crate::breakdown`]): the
+//!   runtime stamps when the wait returned (woken) and when a message was
+//!   taken (read), [`Port::publish`] stamps the computed instant and writes
+//!   the sender's stamps into the message, and getrusage(RUSAGE_THREAD) is
+//!   read once after each `process` (the window since the previous one
+//!   holds the wait, the wake-up and the handling of this message).
 
+use crate::breakdown::{self, HopBreakdown, Stamped, ThreadUsage, TickUsage};
 use crate::config::{ProcessConfig, Role};
 use crate::exit::ProcessRun;
 use crate::latency::LatencyHistogram;
@@ -98,13 +102,13 @@ pub struct StageContext<'c> {
 
 /// A sender owned by the runtime: numbers the data messages, counts those
 /// that reached no receiver and keeps the live `sent` counter.
-pub struct Port<T: Transport, M: Payload + Message + Recordable> {
+pub struct Port<T: Transport, M: Payload + Message + Recordable + Stamped> {
     tx: T::Sender<M>,
     out: Outbox,
     counter: Counter,
 }
 
-impl<T: Transport, M: Payload + Message + Recordable> Port<T, M> {
+impl<T: Transport, M: Payload + Message + Recordable + Stamped> Port<T, M> {
     /// Opens a sender on `channel`; `counter` is its live `sent` counter.
     pub fn open(transport: &T, channel: Channel, counter: Counter) -> Result<Self, IpcError> {
         Ok(Port { tx: transport.sender(channel.name())?, out: Outbox::default(), counter })
@@ -122,17 +126,34 @@ impl<T: Transport, M: Payload + Message + Recordable> Port<T, M> {
 
     /// Publishes one data message; `fill` gets the message and its sequence
     /// number. Returns how many receivers it reached.
+    ///
+    /// The call is the stage's "computed" instant; a message of the loop
+    /// also gets the read stamp of the message being handled
+    /// ([`breakdown::begin_handling`]) and marks the handling an event tick.
     #[inline]
     pub fn publish(
         &mut self,
         live: &LiveCounters,
         fill: impl FnOnce(&mut M, u64),
     ) -> Result<usize, IpcError> {
+        let computed_ns = if M::ON_LOOP { now_ns() } else { 0 };
         let seq = self.out.next_seq();
+        let mut filled_ns = 0;
         let reached = self.tx.send_with(|m| {
             fill(m, seq);
+            if let Some(st) = m.stage_mut() {
+                st.read_ns = breakdown::handling_read_ns();
+                st.computed_ns = computed_ns;
+            }
             recorder::record_sent(m);
+            if M::ON_LOOP {
+                filled_ns = now_ns();
+            }
         })?;
+        if M::ON_LOOP {
+            breakdown::record_send(now_ns().saturating_sub(filled_ns));
+            breakdown::note_published();
+        }
         if reached == 0 {
             self.out.missed();
         }
@@ -196,7 +217,7 @@ pub trait Reactor<T: Transport>: Sized {
     /// The hop that ends at this stage (the runtime measures it).
     const HOP: Histogram;
     /// The input message.
-    type In: Payload + Message + Recordable;
+    type In: Payload + Message + Recordable + Stamped;
 
     /// The stamp the sender set when it published `m` (the start of the hop).
     fn sent_ns(m: &Self::In) -> u64;
@@ -268,8 +289,13 @@ fn react<T: Transport, R: Reactor<T>>(
     let _recording = recorder::start(config, R::ROLE)?;
     let mut inbox = Inbox::default();
     let mut hop = LatencyHistogram::new();
+    let mut stages = HopBreakdown::default();
+    let mut tick_usage = TickUsage::default();
     let mut rss = RssSampler::new(part.started_ns);
     let mut ended = false;
+    // Woken: when the wait last returned, or the last handling ended.
+    let mut woken = now_ns();
+    let mut used = ThreadUsage::now();
     'run: loop {
         while let Some(m) = rx.try_receive()? {
             let recv = now_ns();
@@ -285,8 +311,14 @@ fn react<T: Transport, R: Reactor<T>>(
             ctx.live.set(R::RECEIVED, inbox.received());
             ctx.live.set(Counter::SequenceGaps, inbox.gaps());
             record_since(&mut hop, R::sent_ns(&m), recv);
+            stages.record(m.stage(), R::sent_ns(&m), woken, recv);
+            breakdown::begin_handling(recv);
             recorder::record(Direction::Received, recv, &m);
             stage.process(&m, recv, &mut Input { rx: &mut rx }, &ctx)?;
+            let now = ThreadUsage::now();
+            tick_usage.add(breakdown::published(), now.since(used));
+            used = now;
+            woken = now_ns();
         }
         if let Some(rss) = rss.maybe_sample(now_ns(), &mut part.rss_samples) {
             ctx.live.record_usage(now_ns(), rss);
@@ -299,10 +331,13 @@ fn react<T: Transport, R: Reactor<T>>(
             break;
         }
         match rx.wait(Some(now_ns() + SILENCE_SLICE_NS), config.wait)? {
-            WaitResult::Ready | WaitResult::DeadlinePassed => {}
+            WaitResult::Ready | WaitResult::DeadlinePassed => woken = now_ns(),
             WaitResult::Shutdown => break,
         }
     }
+    part.breakdown = Some(stages.figures());
+    part.sends = Some(StoredHistogram::of(&breakdown::sends()));
+    part.tick_usage = Some(tick_usage.figures());
     let stopped = stage.stop(&ctx);
     recorder::finish_into(part);
     // Recorded even if `stop` failed: what was measured is not lost with it.

@@ -1,0 +1,301 @@
+//! Where a hop's time goes: the stages of a message between two processes,
+//! and what the OS did to each process while it handled a message.
+//!
+//! Each process stamps, with CLOCK_MONOTONIC, four instants of every message
+//! it handles: **woken** (its wait returned), **read** (the message is in
+//! hand), **computed** (its answer is ready, the publish starts) and
+//! **published** (the stamp it writes into the loaned sample, its last act
+//! before the send). The sender's read and computed stamps travel in the
+//! message ([`StageStamps`]), its published stamp is the message's
+//! [`etcosim_core::wire::HopStamps`] entry, and the receiver adds its own
+//! woken and read stamps. The hop `X → Y` of the breakdown runs from X's
+//! read to Y's read, in four stages that add up to it exactly:
+//!
+//! | stage     | from                      | to                          | what is in it |
+//! |-----------|---------------------------|-----------------------------|---------------|
+//! | `compute` | X read                    | X computed                  | X's core step and bookkeeping before its send |
+//! | `publish` | X computed                | X published                 | loaning and filling the sample |
+//! | `queue`   | X published               | Y woken                     | the send itself (enqueue, notify), the scheduler until Y runs |
+//! | `wake`    | Y woken                   | Y read                      | Y's way from its wait to the message in hand |
+//!
+//! The sender also times its send call alone (from the filled sample to
+//! the call's return, [`record_send`]): the part of `queue` that is its own
+//! work (enqueue, notification) rather than the scheduler's. It is a
+//! histogram of its own, not joined per message.
+//!
+//! "Y woken" is the later of Y's return from its wait and X's published
+//! stamp: when the message was already waiting (Y did not block for it), Y's
+//! "woken" is the instant it started to look, and never before the message
+//! was stamped, so no stage is negative. For the plant, "read" is the start
+//! of the tick's work (after its timer). The `queue + wake` part is the hop
+//! the run always reported (`latency_ns.<hop>`, from the publish stamp);
+//! `compute` and `publish` are the sender's share added in front.
+
+use crate::latency::LatencyHistogram;
+use crate::part::{BreakdownFigures, StoredHistogram, UsageFigures, UsageSplit};
+use etcosim_core::wire::{ControlUpdate, EventSample, StageStamps, StateSample, Verdict};
+use std::cell::{Cell, RefCell};
+
+/// A message that carries its sender's [`StageStamps`].
+pub trait Stamped {
+    /// Whether the message is one of the loop's hops (a verdict is not).
+    const ON_LOOP: bool;
+    /// The sender's stage stamps (zeros if the message carries none).
+    fn stage(&self) -> StageStamps;
+    /// Where the sender writes them, if the message carries them.
+    fn stage_mut(&mut self) -> Option<&mut StageStamps>;
+}
+
+macro_rules! stamped {
+    ($($t:ty),*) => {$(
+        impl Stamped for $t {
+            const ON_LOOP: bool = true;
+            #[inline]
+            fn stage(&self) -> StageStamps {
+                self.stage
+            }
+            #[inline]
+            fn stage_mut(&mut self) -> Option<&mut StageStamps> {
+                Some(&mut self.stage)
+            }
+        }
+    )*};
+}
+stamped!(StateSample, EventSample, ControlUpdate);
+
+impl Stamped for Verdict {
+    const ON_LOOP: bool = false;
+    fn stage(&self) -> StageStamps {
+        StageStamps::default()
+    }
+    fn stage_mut(&mut self) -> Option<&mut StageStamps> {
+        None
+    }
+}
+
+thread_local! {
+    /// The read stamp of the message this thread's stage is handling (0: none).
+    static READ_NS: Cell<u64> = const { Cell::new(0) };
+    /// Whether handling it published on the loop (an event tick).
+    static PUBLISHED: Cell<bool> = const { Cell::new(false) };
+    /// How long this thread's sends on the loop took, sample filled → send returned.
+    static SEND: RefCell<LatencyHistogram> = RefCell::new(LatencyHistogram::new());
+}
+
+/// Records how long one send on the loop took (filled → returned).
+#[inline]
+pub fn record_send(ns: u64) {
+    SEND.with(|h| h.borrow_mut().record(ns));
+}
+
+/// This thread's send histogram so far ([`record_send`]).
+pub fn sends() -> LatencyHistogram {
+    SEND.with(|h| h.borrow().clone())
+}
+
+/// Marks the start of the handling of a message read at `read_ns` on this thread.
+#[inline]
+pub fn begin_handling(read_ns: u64) {
+    READ_NS.with(|c| c.set(read_ns));
+    PUBLISHED.with(|c| c.set(false));
+}
+
+/// The read stamp of the message being handled on this thread (0: none).
+#[inline]
+pub fn handling_read_ns() -> u64 {
+    READ_NS.with(Cell::get)
+}
+
+/// Notes that the message being handled caused a publish on the loop.
+#[inline]
+pub fn note_published() {
+    PUBLISHED.with(|c| c.set(true));
+}
+
+/// Whether the message being handled caused a publish on the loop.
+#[inline]
+pub fn published() -> bool {
+    PUBLISHED.with(Cell::get)
+}
+
+/// The stages of one hop, as the receiver measures them.
+#[derive(Clone, Debug)]
+pub struct HopBreakdown {
+    stages: [LatencyHistogram; 5],
+    sums: [u64; 5],
+    skipped: u64,
+}
+
+impl Default for HopBreakdown {
+    fn default() -> Self {
+        HopBreakdown { stages: std::array::from_fn(|_| LatencyHistogram::new()), sums: [0; 5], skipped: 0 }
+    }
+}
+
+impl HopBreakdown {
+    /// Records one message: the sender's stamps, its publish stamp, and when
+    /// the receiver was woken and read it. A message with a missing stamp or
+    /// stamps out of order (another clock, a predecessor's) is only counted.
+    #[inline]
+    pub fn record(&mut self, sender: StageStamps, published_ns: u64, woken_ns: u64, read_ns: u64) {
+        let StageStamps { read_ns: from, computed_ns } = sender;
+        if from == 0 || !(from <= computed_ns && computed_ns <= published_ns && published_ns <= read_ns) {
+            self.skipped += 1;
+            return;
+        }
+        let woken = woken_ns.clamp(published_ns, read_ns);
+        let stages = [
+            computed_ns - from,
+            published_ns - computed_ns,
+            woken - published_ns,
+            read_ns - woken,
+            read_ns - from,
+        ];
+        for ((h, sum), v) in self.stages.iter_mut().zip(&mut self.sums).zip(stages) {
+            h.record(v);
+            *sum += v;
+        }
+    }
+
+    /// Messages recorded.
+    pub fn len(&self) -> u64 {
+        self.stages[4].len()
+    }
+
+    /// Whether none was recorded.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// As a part carries it.
+    pub fn figures(&self) -> BreakdownFigures {
+        let [compute, publish, queue, wake, total] = self.stages.each_ref().map(StoredHistogram::of);
+        BreakdownFigures { compute, publish, queue, wake, total, sums_ns: self.sums, skipped: self.skipped }
+    }
+}
+
+/// Whether the processes read getrusage(RUSAGE_THREAD) once per handling
+/// (about 1 µs of CPU per call here): yes unless the environment has
+/// `ETCOSIM_TICK_USAGE=0` (inherited by the children of `etcosim run`).
+pub fn tick_usage_enabled() -> bool {
+    static ON: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *ON.get_or_init(|| std::env::var_os("ETCOSIM_TICK_USAGE").is_none_or(|v| v != "0"))
+}
+
+/// The counters of getrusage(RUSAGE_THREAD) the split keeps.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ThreadUsage {
+    /// Minor page faults.
+    pub minor_faults: u64,
+    /// Voluntary context switches.
+    pub voluntary_switches: u64,
+    /// Involuntary context switches.
+    pub involuntary_switches: u64,
+}
+
+impl ThreadUsage {
+    /// getrusage(RUSAGE_THREAD) of the calling thread (zeros if it failed
+    /// or [`tick_usage_enabled`] is off).
+    #[inline]
+    pub fn now() -> Self {
+        if !tick_usage_enabled() {
+            return ThreadUsage::default();
+        }
+        // SAFETY: getrusage writes into the zeroed struct we pass; RUSAGE_THREAD is valid on Linux.
+        let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+        if unsafe { libc::getrusage(libc::RUSAGE_THREAD, &mut ru) } != 0 {
+            return ThreadUsage::default();
+        }
+        ThreadUsage {
+            minor_faults: ru.ru_minflt as u64,
+            voluntary_switches: ru.ru_nvcsw as u64,
+            involuntary_switches: ru.ru_nivcsw as u64,
+        }
+    }
+
+    /// What happened between `before` and `self`.
+    #[inline]
+    pub fn since(self, before: ThreadUsage) -> ThreadUsage {
+        ThreadUsage {
+            minor_faults: self.minor_faults.saturating_sub(before.minor_faults),
+            voluntary_switches: self.voluntary_switches.saturating_sub(before.voluntary_switches),
+            involuntary_switches: self.involuntary_switches.saturating_sub(before.involuntary_switches),
+        }
+    }
+}
+
+/// What the OS did while a process handled messages (or ticks), split
+/// into those that put an event on the loop and the quiet ones.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct TickUsage {
+    event: UsageFigures,
+    quiet: UsageFigures,
+}
+
+impl TickUsage {
+    /// Adds one handling that took `used`; `event`: it put an event on the loop.
+    #[inline]
+    pub fn add(&mut self, event: bool, used: ThreadUsage) {
+        let f = if event { &mut self.event } else { &mut self.quiet };
+        f.handled += 1;
+        f.minor_faults += used.minor_faults;
+        f.voluntary_switches += used.voluntary_switches;
+        f.involuntary_switches += used.involuntary_switches;
+    }
+
+    /// As a part carries it.
+    pub fn figures(&self) -> UsageSplit {
+        UsageSplit { event: self.event, quiet: self.quiet }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sender(read_ns: u64, computed_ns: u64) -> StageStamps {
+        StageStamps { read_ns, computed_ns }
+    }
+
+    #[test]
+    fn the_stages_add_up_to_the_hop() {
+        let mut b = HopBreakdown::default();
+        // woken after the publish: it blocked and was woken.
+        b.record(sender(100, 150), 170, 400, 420);
+        // woken before the publish: it found the message waiting.
+        b.record(sender(1000, 1010), 1030, 900, 1100);
+        let f = b.figures();
+        assert_eq!(f.sums_ns, [50 + 10, 20 + 20, 230 + 0, 20 + 70, 320 + 100]);
+        assert_eq!(f.sums_ns[..4].iter().sum::<u64>(), f.sums_ns[4]);
+        assert_eq!(f.total.read().unwrap().len(), 2);
+        assert_eq!(f.skipped, 0);
+    }
+
+    #[test]
+    fn stamps_out_of_order_or_missing_are_counted_not_recorded() {
+        let mut b = HopBreakdown::default();
+        b.record(sender(0, 0), 170, 400, 420);
+        b.record(sender(200, 150), 170, 400, 420);
+        b.record(sender(100, 150), 500, 400, 420);
+        assert!(b.is_empty());
+        assert_eq!(b.figures().skipped, 3);
+    }
+
+    #[test]
+    fn thread_usage_counts_a_fault_on_fresh_memory() {
+        let before = ThreadUsage::now();
+        let mut v = vec![0u8; 64 << 20];
+        for i in (0..v.len()).step_by(4096) {
+            v[i] = 1;
+        }
+        std::hint::black_box(&v);
+        let used = ThreadUsage::now().since(before);
+        assert!(used.minor_faults >= 1000, "{used:?}");
+        let mut split = TickUsage::default();
+        split.add(true, used);
+        split.add(false, ThreadUsage::default());
+        let f = split.figures();
+        assert_eq!((f.event.handled, f.quiet.handled), (1, 1));
+        assert_eq!(f.event.minor_faults, used.minor_faults);
+    }
+}
