@@ -361,6 +361,26 @@ pub(crate) fn thin(piece: Vec<(f64, f64)>, lo: f64, hi: f64, columns: usize) -> 
     out
 }
 
+/// Colour swatches with their names at the right end of a line `y` pixels
+/// from the top (outside the plotting area, where bars cannot hide them).
+pub(crate) fn draw_header_legend<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    entries: &[(&str, RGBColor)],
+    y: i32,
+) -> Result<(), DrawError<DB>> {
+    let (w, _) = root.dim_in_pixel();
+    let style = font_at(LEGEND_SIZE, INK, HPos::Left, VPos::Center);
+    let item_w = |name: &str| 22 + 6 + measure(LEGEND_SIZE, name).0 as i32 + 18;
+    let total: i32 = entries.iter().map(|(name, _)| item_w(name)).sum();
+    let mut x0 = w as i32 - 24 - total;
+    for (name, color) in entries {
+        root.draw(&Rectangle::new([(x0, y - 8), (x0 + 22, y + 8)], color.mix(0.85).filled()))?;
+        root.draw(&Text::new(*name, (x0 + 28, y), style.clone()))?;
+        x0 += item_w(name);
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -394,24 +414,4 @@ mod tests {
         let short = vec![(0.0, 1.0), (1.0, 2.0)];
         assert_eq!(thin(short.clone(), 0.0, 1.0, 1), short);
     }
-}
-
-/// Colour swatches with their names at the right end of a line `y` pixels
-/// from the top (outside the plotting area, where bars cannot hide them).
-pub(crate) fn draw_header_legend<DB: DrawingBackend>(
-    root: &DrawingArea<DB, Shift>,
-    entries: &[(&str, RGBColor)],
-    y: i32,
-) -> Result<(), DrawError<DB>> {
-    let (w, _) = root.dim_in_pixel();
-    let style = font_at(LEGEND_SIZE, INK, HPos::Left, VPos::Center);
-    let item_w = |name: &str| 22 + 6 + measure(LEGEND_SIZE, name).0 as i32 + 18;
-    let total: i32 = entries.iter().map(|(name, _)| item_w(name)).sum();
-    let mut x0 = w as i32 - 24 - total;
-    for (name, color) in entries {
-        root.draw(&Rectangle::new([(x0, y - 8), (x0 + 22, y + 8)], color.mix(0.85).filled()))?;
-        root.draw(&Text::new(*name, (x0 + 28, y), style.clone()))?;
-        x0 += item_w(name);
-    }
-    Ok(())
 }

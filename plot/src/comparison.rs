@@ -11,8 +11,7 @@ use plotters::style::text_anchor::{HPos, VPos};
 use plotters::style::{Color, RGBColor};
 
 use crate::axis::{Axis, format_sig, positive_extent, usable};
-use crate::chart::{self, Frame, INK, LEGEND_SIZE};
-use crate::text::measure;
+use crate::chart::{self, Frame, INK};
 use crate::{DrawResult, Figure, Format, PlotError, render};
 
 /// Height of one row of bars, in pixels.
