@@ -25,10 +25,14 @@
 //! - recording and replay (issue 19): every data message a stage takes in
 //!   passes [`run_reactor`]'s receive step, and every one it sends passes
 //!   [`Port::publish`]; the recorder's ring is drained in the `idle` stage;
-//! - a per-stage latency breakdown (issue 15): the receive stamp is taken
-//!   once in [`run_reactor`] and handed to `process`; a stamp after
-//!   `process` returns closes the stage.
+//! - the per-stage latency breakdown (issue 15, [`crate::breakdown`]): the
+//!   runtime stamps when the wait returned (woken) and when a message was
+//!   taken (read), [`Port::publish`] stamps the computed instant and writes
+//!   the sender's stamps into the message, and getrusage(RUSAGE_THREAD) is
+//!   read once after each `process` (the window since the previous one
+//!   holds the wait, the wake-up and the handling of this message).
 
+use crate::breakdown::{self, HopBreakdown, Stamped, ThreadUsage, TickUsage};
 use crate::config::{ProcessConfig, Role};
 use crate::exit::ProcessRun;
 use crate::impair::{self, ImpairedSender};
@@ -99,14 +103,14 @@ pub struct StageContext<'c> {
 
 /// A sender owned by the runtime: numbers the data messages, counts those
 /// that reached no receiver and keeps the live `sent` counter.
-pub struct Port<T: Transport, M: Payload + Message + Recordable> {
+pub struct Port<T: Transport, M: Payload + Message + Recordable + Stamped> {
     /// The transport's sender, behind `--impair` (a pass-through without it).
     tx: ImpairedSender<M, T::Sender<M>>,
     out: Outbox,
     counter: Counter,
 }
 
-impl<T: Transport, M: Payload + Message + Recordable> Port<T, M> {
+impl<T: Transport, M: Payload + Message + Recordable + Stamped> Port<T, M> {
     /// Opens a sender on `channel`; `counter` is its live `sent` counter.
     pub fn open(transport: &T, channel: Channel, counter: Counter) -> Result<Self, IpcError> {
         let tx = ImpairedSender::for_thread(transport.sender(channel.name())?, channel);
@@ -125,18 +129,35 @@ impl<T: Transport, M: Payload + Message + Recordable> Port<T, M> {
 
     /// Publishes one data message; `fill` gets the message and its sequence
     /// number. Returns how many receivers it reached.
+    ///
+    /// The call is the stage's "computed" instant; a message of the loop
+    /// also gets the read stamp of the message being handled
+    /// ([`breakdown::begin_handling`]) and marks the handling an event tick.
     #[inline]
     pub fn publish(
         &mut self,
         live: &LiveCounters,
         fill: impl FnOnce(&mut M, u64),
     ) -> Result<usize, IpcError> {
+        let computed_ns = if M::ON_LOOP { now_ns() } else { 0 };
         let out = &mut self.out;
+        let mut filled_ns = 0;
         // The number is taken inside: a message dropped on purpose gets none.
         let reached = self.tx.send_with(|m| {
             fill(m, out.next_seq());
+            if let Some(st) = m.stage_mut() {
+                st.read_ns = breakdown::handling_read_ns();
+                st.computed_ns = computed_ns;
+            }
             recorder::record_sent(m);
+            if M::ON_LOOP {
+                filled_ns = now_ns();
+            }
         })?;
+        if M::ON_LOOP {
+            breakdown::record_send(now_ns().saturating_sub(filled_ns));
+            breakdown::note_published();
+        }
         if reached == 0 && !self.tx.dropped_last() {
             self.out.missed();
         }
@@ -218,7 +239,7 @@ pub trait Reactor<T: Transport>: Sized {
     /// The hop that ends at this stage (the runtime measures it).
     const HOP: Histogram;
     /// The input message.
-    type In: Payload + Message + Recordable;
+    type In: Payload + Message + Recordable + Stamped;
 
     /// The stamp the sender set when it published `m` (the start of the hop).
     fn sent_ns(m: &Self::In) -> u64;
@@ -299,8 +320,13 @@ fn react<T: Transport, R: Reactor<T>>(
     let _recording = recorder::start(config, R::ROLE)?;
     let mut inbox = Inbox::default();
     let mut hop = LatencyHistogram::new();
+    let mut stages = HopBreakdown::default();
+    let mut tick_usage = TickUsage::default();
     let mut rss = RssSampler::new(part.started_ns);
     let mut ended = false;
+    // Woken: when the wait last returned, or the last handling ended.
+    let mut woken = now_ns();
+    let mut used = ThreadUsage::now();
     'run: loop {
         while let Some(m) = rx.try_receive()? {
             let recv = now_ns();
@@ -316,8 +342,14 @@ fn react<T: Transport, R: Reactor<T>>(
             ctx.live.set(R::RECEIVED, inbox.received());
             ctx.live.set(Counter::SequenceGaps, inbox.gaps());
             record_since(&mut hop, R::sent_ns(&m), recv);
+            stages.record(m.stage(), R::sent_ns(&m), woken, recv);
+            breakdown::begin_handling(recv);
             recorder::record(Direction::Received, recv, &m);
             stage.process(&m, recv, &mut Input { rx: &mut rx }, &ctx)?;
+            let now = ThreadUsage::now();
+            tick_usage.add(breakdown::published(), now.since(used));
+            used = now;
+            woken = now_ns();
         }
         if let Some(rss) = rss.maybe_sample(now_ns(), &mut part.rss_samples) {
             ctx.live.record_usage(now_ns(), rss);
@@ -331,10 +363,13 @@ fn react<T: Transport, R: Reactor<T>>(
         }
         let due = stage.pump(now_ns())?.unwrap_or(u64::MAX);
         match rx.wait(Some((now_ns() + SILENCE_SLICE_NS).min(due)), config.wait)? {
-            WaitResult::Ready | WaitResult::DeadlinePassed => {}
+            WaitResult::Ready | WaitResult::DeadlinePassed => woken = now_ns(),
             WaitResult::Shutdown => break,
         }
     }
+    part.breakdown = Some(stages.figures());
+    part.sends = Some(StoredHistogram::of(&breakdown::sends()));
+    part.tick_usage = Some(tick_usage.figures());
     let stopped = stage.stop(&ctx);
     recorder::finish_into(part);
     // Recorded even if `stop` failed: what was measured is not lost with it.
