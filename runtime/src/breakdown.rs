@@ -265,7 +265,8 @@ mod tests {
         // woken before the publish: it found the message waiting.
         b.record(sender(1000, 1010), 1030, 900, 1100);
         let f = b.figures();
-        assert_eq!(f.sums_ns, [50 + 10, 20 + 20, 230 + 0, 20 + 70, 320 + 100]);
+        // The second message has no queue stage: it was waiting when looked for.
+        assert_eq!(f.sums_ns, [50 + 10, 20 + 20, 230, 20 + 70, 320 + 100]);
         assert_eq!(f.sums_ns[..4].iter().sum::<u64>(), f.sums_ns[4]);
         assert_eq!(f.total.read().unwrap().len(), 2);
         assert_eq!(f.skipped, 0);
