@@ -365,6 +365,9 @@ pub struct LauncherSetup {
     pub idle_poll: bool,
     /// Why `--idle-poll` was not granted.
     pub idle_poll_warning: Option<String>,
+    /// `--keep-warm`: the detector ran its event send on quiet ticks.
+    #[serde(default)]
+    pub keep_warm: bool,
     /// `--pin`.
     pub pin: Option<String>,
     /// `--restart`: `never` or `onfailure`.

@@ -35,6 +35,8 @@ struct DetectorStage<T: Transport> {
     detector: DetectorStep,
     config: ProcessConfig,
     lockstep: bool,
+    /// `--keep-warm` in realtime: quiet ticks run the event send unsent.
+    keep_warm: bool,
     event: Port<T, EventSample>,
     verdict: Port<T, Verdict>,
     records: RecordWriter,
@@ -68,6 +70,7 @@ impl<T: Transport> Reactor<T> for DetectorStage<T> {
             detector: DetectorStep::new(config.scenario.loop_model().rule),
             config: config.clone(),
             lockstep: config.mode == Mode::Lockstep,
+            keep_warm: config.keep_warm && config.mode == Mode::Realtime,
             event,
             verdict,
             records,
@@ -130,6 +133,8 @@ impl<T: Transport> Reactor<T> for DetectorStage<T> {
             })?;
             ctx.live.note_event(e.t);
             self.pending = Some((*e, s.header.seq, stamps, n));
+        } else if self.keep_warm {
+            self.event.warm()?;
         }
         if self.lockstep {
             self.verdict.publish(&ctx.live, |v: &mut Verdict, seq| {
@@ -219,6 +224,7 @@ mod tests {
             rt_priority: None,
             wait: WaitStrategy::Block,
             idle_poll: false,
+            keep_warm: true,
             transport: TransportKind::InProcess,
             connect_timeout: Duration::from_secs(10),
             hlog_interval: None,

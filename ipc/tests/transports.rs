@@ -239,6 +239,35 @@ fn bursts_keep_sequence_numbers() {
     }
 }
 
+/// `warm` runs the send path and sends nothing: ten thousand warms (far more
+/// than any sample pool) leave the receiver empty and the next real send
+/// goes through, so a warm gives its slot back.
+fn warming_sends_nothing(kind: TransportKind) {
+    let guard = RunGuard::new(&format!("warm-{}", kind.name()));
+    let local = LocalTransport::new(&guard.0);
+    let t = make(kind, &guard.0, "detector", &local);
+    with_transport!(&t, t => {
+        let mut rx = t.receiver::<EventSample>("event").unwrap();
+        let mut tx = t.sender::<EventSample>("event").unwrap();
+        tx.wait_connected(1, CONNECT).unwrap();
+        for _ in 0..10_000 {
+            tx.warm().unwrap();
+        }
+        assert!(rx.try_receive().unwrap().is_none(), "{kind}: a warm sent a message");
+        assert_eq!(tx.send_with(|m| m.header.seq = 7).unwrap(), 1, "{kind}");
+        assert_eq!(recv_one(&mut rx, WaitStrategy::Block).header.seq, 7, "{kind}");
+        tx.warm().unwrap();
+        assert!(rx.try_receive().unwrap().is_none(), "{kind}: a warm after a send sent a message");
+    });
+}
+
+#[test]
+fn warming_a_sender_sends_nothing_and_keeps_its_slots() {
+    for kind in TransportKind::ALL {
+        warming_sends_nothing(kind);
+    }
+}
+
 /// A receiver that does not keep up loses messages visibly: the sender never
 /// blocks, and the loss is a gap in the sequence numbers (iceoryx2 and the
 /// in-process channels overwrite the oldest, Unix sockets drop the newest).

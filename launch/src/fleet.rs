@@ -182,6 +182,7 @@ pub fn launch_fleet(
         wait: flags.wait.to_string(),
         idle_poll: poll_idle.is_some(),
         idle_poll_warning: idle_warning,
+        keep_warm: flags.keep_warm,
         pin: flags.pin.as_ref().map(|p| p.to_string()),
         rt_priority: flags.rt_priority,
         restart: format!("{:?}", args.restart).to_lowercase(),

@@ -160,6 +160,7 @@ pub fn replay_live(
         rt_priority: flags.rt_priority,
         wait: flags.wait,
         idle_poll: false,
+        keep_warm: flags.keep_warm,
         transport: flags.transport,
         connect_timeout: Duration::from_secs_f64(flags.connect_timeout.0),
         hlog_interval: None,
@@ -288,6 +289,7 @@ fn loop_flags(
         rt_priority: setup.as_ref().and_then(|s| s.rt_priority),
         wait: options.wait.or(recorded_wait).unwrap_or(WaitStrategy::Block),
         idle_poll: false,
+        keep_warm: setup.as_ref().is_none_or(|s| s.keep_warm),
         transport,
         connect_timeout: etcosim_runtime::duration::Seconds(
             options.connect_timeout.map_or(10.0, |d| d.as_secs_f64()),

@@ -81,6 +81,8 @@ pub struct ProcessConfig {
     pub wait: WaitStrategy,
     /// Hold a 0 µs CPU-latency request for the process's life.
     pub idle_poll: bool,
+    /// Keep the event path warm on quiet ticks (`--keep-warm`).
+    pub keep_warm: bool,
     /// Transport.
     pub transport: TransportKind,
     /// Start-up timeout.
@@ -136,6 +138,7 @@ impl ProcessArgs {
             rt_priority: flags.rt_priority,
             wait: flags.wait,
             idle_poll: flags.idle_poll,
+            keep_warm: flags.keep_warm,
             transport: flags.transport,
             connect_timeout: Duration::from_secs_f64(flags.connect_timeout.0),
             hlog_interval: flags.hlog_interval.map(|s| Duration::from_secs_f64(s.0)),

@@ -84,6 +84,13 @@ pub struct LoopFlags {
     /// busy vCPUs); root only, falls back with a warning.
     #[arg(long)]
     pub idle_poll: bool,
+    /// Keep the event path warm (on|off, default on): on each quiet tick the
+    /// detector runs its event send without sending (iceoryx2: loans an event
+    /// sample and gives it back), so that an event after a quiet stretch does
+    /// not find that code and memory cold. Costs the detector 2–4 µs of CPU
+    /// a tick (0.2–0.4 % of a core at 1 kHz here).
+    #[arg(long, default_value = "on", value_parser = clap::builder::BoolishValueParser::new(), action = clap::ArgAction::Set)]
+    pub keep_warm: bool,
     /// Transport between the processes: iceoryx2 (shared memory) or uds (Unix
     /// domain sockets, the copying baseline).
     #[arg(long, default_value = "iceoryx2", value_parser = NamedFlag::<TransportKind>::new())]
@@ -126,6 +133,7 @@ impl LoopFlags {
         if self.idle_poll {
             v.push("--idle-poll".into());
         }
+        v.extend(["--keep-warm".into(), if self.keep_warm { "on" } else { "off" }.into()]);
         v.extend(["--transport".into(), self.transport.to_string()]);
         v.extend(["--connect-timeout".into(), seconds_arg(self.connect_timeout)]);
         if let Some(h) = self.hlog_interval {

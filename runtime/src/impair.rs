@@ -223,6 +223,10 @@ impl<T: Payload, S: Sender<T>> Sender<T> for ImpairedSender<T, S> {
         self.inner.receiver_count()
     }
 
+    fn warm(&mut self) -> Result<(), IpcError> {
+        self.inner.warm()
+    }
+
     fn wait_connected(&mut self, min_receivers: usize, timeout: Duration) -> Result<usize, IpcError> {
         self.inner.wait_connected(min_receivers, timeout)
     }

@@ -122,6 +122,13 @@ impl<T: Transport, M: Payload + Message + Recordable + Stamped> Port<T, M> {
         self.tx.wait_connected(n, timeout).map(|_| ())
     }
 
+    /// Runs the send path without sending ([`etcosim_ipc::Sender::warm`]):
+    /// for a port that is quiet most of the time.
+    #[inline]
+    pub fn warm(&mut self) -> Result<(), IpcError> {
+        self.tx.warm()
+    }
+
     /// Sends the start-up greeting once a receiver is connected.
     pub fn greet(&mut self, run_hash: u64, timeout: Duration) -> Result<(), IpcError> {
         greet(self.tx.inner_mut(), run_hash, timeout)

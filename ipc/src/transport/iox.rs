@@ -316,6 +316,17 @@ impl<T: Payload> Sender<T> for Iox2Sender<T> {
         self.publish(sample)
     }
 
+    fn warm(&mut self) -> Result<(), IpcError> {
+        let mut sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| IpcError::backend(KIND, "loan a sample on", &self.endpoint, e))?;
+        sample.payload_mut().write(T::default());
+        // Dropped unsent: the slot goes back to the publisher's pool.
+        drop(sample);
+        Ok(())
+    }
+
     fn receiver_count(&mut self) -> Result<usize, IpcError> {
         // Connect to subscribers that appeared since the last send, so the
         // count is what the next send reaches. A failure here (a dead

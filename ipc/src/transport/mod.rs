@@ -227,6 +227,15 @@ pub trait Sender<T: Payload> {
     /// How many receivers are connected now (a message sent now reaches that many).
     fn receiver_count(&mut self) -> Result<usize, IpcError>;
 
+    /// Runs the sender's side of a send without sending: with iceoryx2 a
+    /// slot is loaned, written and given back, so that a message after a
+    /// long quiet stretch finds the loan path and the slot in cache. Sends
+    /// nothing and counts nothing. The default, for transports whose send
+    /// is a system call on a copy, does nothing.
+    fn warm(&mut self) -> Result<(), IpcError> {
+        Ok(())
+    }
+
     /// Waits until at least `min_receivers` receivers are connected; returns
     /// their number, or [`IpcError::NotConnected`] after `timeout`, or
     /// [`IpcError::ShutdownRequested`]. Polls every millisecond (a start-up
