@@ -617,12 +617,21 @@ pub fn simulate_adaptive_rules(
     if rules.is_empty() {
         return Vec::new();
     }
-    match model.plant.dims().n {
-        1 => adaptive_in::<1>(model, rules, x0, opts),
-        2 => adaptive_in::<2>(model, rules, x0, opts),
-        3 => adaptive_in::<3>(model, rules, x0, opts),
-        4 => adaptive_in::<4>(model, rules, x0, opts),
-        _ => adaptive_in::<{ crate::MAX_STATE }>(model, rules, x0, opts),
+    // One copy of the simulator per paper plant, so that its right-hand side
+    // is inlined into the stages (the same arithmetic, without the dispatch
+    // and the padded entries); other plants go through `PlantModel`.
+    let n = model.plant.dims().n;
+    match &model.plant {
+        PlantModel::Example1(p) if n == 1 => adaptive_in::<1, _>(p, model, rules, x0, opts),
+        PlantModel::Example2(p) if n == 2 => adaptive_in::<2, _>(p, model, rules, x0, opts),
+        PlantModel::Example3(p) if n == 2 => adaptive_in::<2, _>(p, model, rules, x0, opts),
+        plant => match n {
+            1 => adaptive_in::<1, _>(plant, model, rules, x0, opts),
+            2 => adaptive_in::<2, _>(plant, model, rules, x0, opts),
+            3 => adaptive_in::<3, _>(plant, model, rules, x0, opts),
+            4 => adaptive_in::<4, _>(plant, model, rules, x0, opts),
+            _ => adaptive_in::<{ crate::MAX_STATE }, _>(plant, model, rules, x0, opts),
+        },
     }
 }
 
@@ -653,7 +662,7 @@ struct StageDisturbance<'a> {
 }
 
 impl<'a> StageDisturbance<'a> {
-    fn new(plant: &PlantModel, disturbance: &'a Disturbance) -> Self {
+    fn new<P: Plant>(plant: &P, disturbance: &'a Disturbance) -> Self {
         let wave = match *disturbance {
             Disturbance::BoundCos { amplitude, omega, phase } => Some((amplitude, Wave::new(omega, phase))),
             Disturbance::BoundSin { amplitude, omega, phase } => {
@@ -665,7 +674,7 @@ impl<'a> StageDisturbance<'a> {
     }
 
     #[inline(always)]
-    fn eval(&self, plant: &PlantModel, t: f64, x: &State) -> Dist {
+    fn eval<P: Plant>(&self, plant: &P, t: f64, x: &State) -> Dist {
         match &self.wave {
             Some((amplitude, wave)) => {
                 self.direction * (amplitude * plant.disturbance_bound(x) * wave.cos(t))
@@ -674,7 +683,6 @@ impl<'a> StageDisturbance<'a> {
         }
     }
 }
-
 /// `cos(ωt + φ)` at the stage times of a run, which advance in small steps:
 /// one `sin_cos` at an anchor time `t_a`, then the angle-addition formula
 /// with Taylor polynomials of `cos δ` and `sin δ` for `δ = ω(t − t_a)`,
@@ -727,8 +735,8 @@ impl Wave {
 /// without `energies` the quadrature integrands are left at zero (and `z` is
 /// not evaluated).
 #[inline]
-fn held_rate_in<'a, const N: usize>(
-    plant: &'a PlantModel,
+fn held_rate_in<'a, const N: usize, P: Plant>(
+    plant: &'a P,
     disturbance: &'a StageDisturbance<'a>,
     u: Input,
     energies: bool,
@@ -758,8 +766,8 @@ struct Lane<'a, const N: usize> {
 }
 
 /// What every lane of one [`adaptive_in`] call shares.
-struct LaneContext<'m, const N: usize> {
-    model: &'m LoopModel,
+struct LaneContext<'m, const N: usize, P> {
+    plant: &'m P,
     rules: &'m [RuleModel],
     controller: ControllerStep,
     tol: Tolerance,
@@ -767,19 +775,43 @@ struct LaneContext<'m, const N: usize> {
     kinks: bool,
 }
 
-fn adaptive_in<const N: usize>(
+/// A member whose state condition holds in a step: the sub-interval
+/// `(lo, hi]` the scan found it in, and its margin at both ends (`None` at
+/// `lo` where the scan did not evaluate it).
+#[derive(Clone, Copy, Debug)]
+struct Crossing {
+    member: usize,
+    lo: f64,
+    hi: f64,
+    margin_lo: Option<f64>,
+    margin_hi: f64,
+}
+
+/// Buffers the steps of one [`adaptive_in`] call reuse, so that a step
+/// allocates nothing.
+#[derive(Default)]
+struct Scratch {
+    /// Members still being scanned in a step, with their margin at the
+    /// left end of the current sub-interval.
+    pending: Vec<(usize, Option<f64>)>,
+    /// Members whose state condition holds in the step.
+    crossing: Vec<Crossing>,
+}
+
+fn adaptive_in<const N: usize, P: Plant>(
+    plant: &P,
     model: &LoopModel,
     rules: &[RuleModel],
     x0: State,
     opts: &AdaptiveOptions,
 ) -> Vec<AdaptiveOutcome> {
-    let cx = LaneContext::<N> {
-        model,
+    let cx = LaneContext::<N, P> {
+        plant,
         rules,
         controller: ControllerStep::new(model.controller.clone()),
         tol: Tolerance { rtol: opts.rtol, atol: 1e-300, h_max: opts.h_max },
         opts,
-        kinks: scales_with_bound(&model.disturbance) && model.plant.disturbance_bound_switch(&x0).is_some(),
+        kinks: scales_with_bound(&model.disturbance) && plant.disturbance_bound_switch(&x0).is_some(),
     };
     let mut outs: Vec<AdaptiveOutcome> =
         rules.iter().map(|_| AdaptiveOutcome { event_times: vec![0.0], ..Default::default() }).collect();
@@ -790,24 +822,27 @@ fn adaptive_in<const N: usize>(
         h: opts.h_max.min(1e-3),
         last: LastEvent { t: 0.0, x: x0, index: 0 },
         u: cx.controller.on_event(&x0),
-        disturbance: StageDisturbance::new(&model.plant, &model.disturbance),
+        disturbance: StageDisturbance::new(plant, &model.disturbance),
     }];
+    let mut scratch = Scratch::default();
     while let Some(lane) = lanes.pop() {
-        run_lane(&cx, lane, &mut lanes, &mut outs);
+        run_lane(&cx, lane, &mut lanes, &mut outs, &mut scratch);
     }
     outs
 }
 
 /// Runs one lane until its members' runs end, or until they part: rules
 /// that have different deadlines or find a crossing in a step the others do
-/// not go on in lanes of their own, pushed onto `lanes`.
-fn run_lane<'a, const N: usize>(
-    cx: &LaneContext<'_, N>,
+/// not go on in lanes of their own, pushed onto `lanes`. A lane of one rule
+/// goes on from its own crossings in place.
+fn run_lane<'a, const N: usize, P: Plant>(
+    cx: &LaneContext<'_, N, P>,
     lane: Lane<'a, N>,
     lanes: &mut Vec<Lane<'a, N>>,
     outs: &mut [AdaptiveOutcome],
+    scratch: &mut Scratch,
 ) {
-    let (model, opts, tol) = (cx.model, cx.opts, &cx.tol);
+    let (opts, tol) = (cx.opts, &cx.tol);
     let Lane { mut members, mut t, mut x, mut h, mut last, mut u, disturbance } = lane;
     'events: while t < opts.horizon {
         let deadline_of =
@@ -826,7 +861,7 @@ fn run_lane<'a, const N: usize>(
             return;
         }
         let deadline = f64::from_bits(first);
-        let f = held_rate_in::<N>(&model.plant, &disturbance, u, opts.energies);
+        let f = held_rate_in::<N, P>(cx.plant, &disturbance, u, opts.energies);
         let mut k = f(t, &x);
         loop {
             let to_deadline = deadline - t;
@@ -838,7 +873,7 @@ fn run_lane<'a, const N: usize>(
             // it (the attempt's dense output places it) rather than let the
             // step control shrink the step around it.
             if cx.kinks
-                && let Some(t_kink) = find_kink(model, &x, &a.dense, t, t + step)
+                && let Some(t_kink) = find_kink(cx.plant, &x, &a.dense, t, t + step)
             {
                 landing = false;
                 at_kink = true;
@@ -870,28 +905,24 @@ fn run_lane<'a, const N: usize>(
             // scanned at interior points of the dense output too: thresholds
             // like |x|/3 dip to zero when a component passes through zero, and
             // a crossing that opens and closes within one step must not be missed.
-            let crossing: Vec<(usize, (f64, f64))> = members
-                .iter()
-                .filter_map(|&m| scan_for_crossing(&cx.rules[m], &last, &a.dense, t, t_new).map(|b| (m, b)))
-                .collect();
-            if !crossing.is_empty() {
-                for &(m, bracket) in &crossing {
+            scan_for_crossings(cx.rules, &members, &last, &a.dense, (t, t_new), scratch);
+            if !scratch.crossing.is_empty() {
+                let alone = members.len() == 1;
+                for c in &scratch.crossing {
+                    let m = c.member;
                     // Each crossing rule goes on alone from its event, with the
-                    // disturbance as it stands after this step.
-                    let own = disturbance.clone();
+                    // disturbance as it stands after this step: a lane of one
+                    // rule in place, any other in a lane of its own.
+                    let own = (!alone).then(|| disturbance.clone());
                     let (t_star, x_star, dq) = {
-                        let fm = held_rate_in::<N>(&model.plant, &own, u, opts.energies);
-                        locate_crossing(
-                            &fm,
-                            &cx.rules[m],
-                            &last,
-                            (t, &x, &k),
-                            &a,
-                            bracket,
-                            tol,
-                            opts.time_tol,
-                            opts.energies,
-                        )
+                        let at = (t, &x, &k);
+                        let locate = |fm: &dyn Fn(f64, &SVector<f64, N>) -> Rate<N, 2>| {
+                            locate_crossing(fm, &cx.rules[m], &last, at, &a, c, tol, opts.time_tol, opts.energies)
+                        };
+                        match &own {
+                            None => locate(&f),
+                            Some(own) => locate(&held_rate_in::<N, P>(cx.plant, own, u, opts.energies)),
+                        }
                     };
                     let out = &mut outs[m];
                     out.z_energy += dq[0];
@@ -905,17 +936,26 @@ fn run_lane<'a, const N: usize>(
                     }
                     let xp = padded(&x_star);
                     out.event_times.push(t_star);
-                    lanes.push(Lane {
-                        members: vec![m],
-                        t: t_star,
-                        x: x_star,
-                        h: h.max(1e-6),
-                        last: LastEvent { t: t_star, x: xp, index: last.index + 1 },
-                        u: cx.controller.on_event(&xp),
-                        disturbance: own,
-                    });
+                    let next_last = LastEvent { t: t_star, x: xp, index: last.index + 1 };
+                    let next_u = cx.controller.on_event(&xp);
+                    match own {
+                        None => {
+                            (t, x, h, last, u) = (t_star, x_star, h.max(1e-6), next_last, next_u);
+                            continue 'events;
+                        }
+                        Some(own) => lanes.push(Lane {
+                            members: vec![m],
+                            t: t_star,
+                            x: x_star,
+                            h: h.max(1e-6),
+                            last: next_last,
+                            u: next_u,
+                            disturbance: own,
+                        }),
+                    }
                 }
-                members.retain(|m| crossing.iter().all(|(c, _)| c != m));
+                let crossing = &scratch.crossing;
+                members.retain(|m| crossing.iter().all(|c| c.member != *m));
                 if members.is_empty() {
                     return;
                 }
@@ -962,14 +1002,14 @@ fn scales_with_bound(d: &Disturbance) -> bool {
 /// kink), or `None` if it keeps its sign at the scan points. A kink within
 /// 1e-6 of the step from either end is left to the step control: straddling
 /// it costs next to nothing, and stopping there would only add tiny steps.
-fn find_kink<const N: usize>(
-    model: &LoopModel,
+fn find_kink<const N: usize, P: Plant>(
+    plant: &P,
     x0: &SVector<f64, N>,
     dense: &dopri5::Dense<N>,
     t0: f64,
     t1: f64,
 ) -> Option<f64> {
-    let side = |y: &SVector<f64, N>| model.plant.disturbance_bound_switch(&padded(y)).map(|s| s > 0.0);
+    let side = |y: &SVector<f64, N>| plant.disturbance_bound_switch(&padded(y)).map(|s| s > 0.0);
     let start = side(x0)?;
     let span = t1 - t0;
     let (mut lo, mut hi) = (t0, None);
@@ -1001,59 +1041,98 @@ fn find_kink<const N: usize>(
 /// Points per step at which the margin is checked on the dense output.
 const SCAN_POINTS: u32 = 4;
 
-/// The first sub-interval `[lo, hi]` of the step `[t0, t1]` at whose right end
-/// the rule's state condition holds, if any.
-fn scan_for_crossing<const N: usize>(
-    rule: &RuleModel,
+/// For each of `members`, the first sub-interval `(lo, hi]` of the step
+/// `[t0, t1]` at whose right end its rule's state condition holds, if any,
+/// into `scratch.crossing` (a rule without a state condition never
+/// crosses). The state at a scan point is interpolated once for all members.
+fn scan_for_crossings<const N: usize>(
+    rules: &[RuleModel],
+    members: &[usize],
     last: &LastEvent,
     dense: &dopri5::Dense<N>,
-    t0: f64,
-    t1: f64,
-) -> Option<(f64, f64)> {
+    (t0, t1): (f64, f64),
+    scratch: &mut Scratch,
+) {
+    let Scratch { pending, crossing } = scratch;
+    crossing.clear();
+    let point = |j: u32| if j == SCAN_POINTS { t1 } else { t0 + (t1 - t0) * (j as f64 / SCAN_POINTS as f64) };
+    if let [m] = *members {
+        // One rule (most lanes): the same scan without the bookkeeping.
+        let (rule, mut lo, mut at_lo) = (&rules[m], t0, None);
+        for j in 1..=SCAN_POINTS {
+            let tj = point(j);
+            if tj > last.t {
+                match rule.margin(tj, &padded(&dense.eval(tj)), last) {
+                    None => return,
+                    Some(v) if v >= 0.0 => {
+                        crossing.push(Crossing { member: m, lo, hi: tj, margin_lo: at_lo, margin_hi: v });
+                        return;
+                    }
+                    Some(v) => at_lo = Some(v),
+                }
+            }
+            lo = tj;
+        }
+        return;
+    }
+    pending.clear();
+    pending.extend(members.iter().map(|&m| (m, None)));
     let mut lo = t0;
     for j in 1..=SCAN_POINTS {
-        let tj = if j == SCAN_POINTS { t1 } else { t0 + (t1 - t0) * (j as f64 / SCAN_POINTS as f64) };
+        if pending.is_empty() {
+            return;
+        }
+        let tj = point(j);
         if tj > last.t {
-            let m = rule.margin(tj, &padded(&dense.eval(tj)), last)?;
-            if m >= 0.0 {
-                return Some((lo, tj));
-            }
+            let x = padded(&dense.eval(tj));
+            pending.retain_mut(|(m, at_lo)| match rules[*m].margin(tj, &x, last) {
+                None => false,
+                Some(v) if v >= 0.0 => {
+                    crossing.push(Crossing { member: *m, lo, hi: tj, margin_lo: *at_lo, margin_hi: v });
+                    false
+                }
+                Some(v) => {
+                    *at_lo = Some(v);
+                    true
+                }
+            });
         }
         lo = tj;
     }
-    None
 }
 
 /// Finds the first instant in the bracket `(lo, hi]` of the step from
 /// `(t0, x0)` where the margin reaches zero, on the dense output, and the
 /// state there (with the quadrature increments from `t0` if `energies`).
 #[allow(clippy::too_many_arguments)]
-fn locate_crossing<const N: usize, F>(
-    f: &F,
+fn locate_crossing<const N: usize>(
+    f: &dyn Fn(f64, &SVector<f64, N>) -> Rate<N, 2>,
     rule: &RuleModel,
     last: &LastEvent,
     (t0, x0, k0): (f64, &SVector<f64, N>, &Rate<N, 2>),
     step: &dopri5::Attempt<N, 2>,
-    (lo, hi): (f64, f64),
+    bracket: &Crossing,
     tol: &Tolerance,
     time_tol: f64,
     energies: bool,
-) -> (f64, SVector<f64, N>, [f64; 2])
-where
-    F: Fn(f64, &SVector<f64, N>) -> Rate<N, 2>,
-{
+) -> (f64, SVector<f64, N>, [f64; 2]) {
     let margin = |t: f64| -> f64 {
         let x = padded(&step.dense.eval(t));
         rule.margin(t, &x, last).unwrap_or(-1.0)
     };
-    let (mut a, mut b) = (lo, hi);
-    let (mut fa, mut fb) = (margin(a), margin(b));
-    if fa >= 0.0 || lo <= last.t {
-        // The margin is already non-negative at the start of the step (only
-        // possible right after a reset at the origin); fall back to bisection
-        // on the right half-open interval.
-        fa = -1.0;
-    }
+    let (mut a, mut b) = (bracket.lo, bracket.hi);
+    let mut fb = bracket.margin_hi;
+    // The margin is non-negative at the start of the step only right after a
+    // reset at the origin; there, and where the bracket starts at the last
+    // event (where the error is zero), false position starts from −1.
+    let mut fa = if a <= last.t {
+        -1.0
+    } else {
+        match bracket.margin_lo.unwrap_or_else(|| margin(a)) {
+            v if v >= 0.0 => -1.0,
+            v => v,
+        }
+    };
     // Illinois false position, with bisection as a safeguard.
     let mut side = 0i8;
     for _ in 0..200 {
@@ -1085,7 +1164,7 @@ where
     // tolerance like the step itself; the quadratures, which the dense output
     // does not carry, come from a fresh step to the instant when they are wanted.
     let t_star = b;
-    let dq = if energies { dopri5::attempt(f, t0, x0, k0, t_star - t0, tol).dq } else { [0.0; 2] };
+    let dq = if energies { dopri5::attempt(&f, t0, x0, k0, t_star - t0, tol).dq } else { [0.0; 2] };
     (t_star, step.dense.eval(t_star), dq)
 }
 
@@ -1237,15 +1316,15 @@ mod tests {
         let stage = StageDisturbance::new(&m.plant, &m.disturbance);
         let x0 = nalgebra::Vector2::new(0.6, -0.3);
         let u = ControllerStep::new(m.controller.clone()).on_event(&padded(&x0));
-        let f = held_rate_in::<2>(&m.plant, &stage, u, false);
+        let f = held_rate_in::<2, _>(&m.plant, &stage, u, false);
         let tol = Tolerance { rtol: 1e-8, atol: 1e-300, h_max: 0.2 };
         let a = dopri5::attempt(&f, 0.0, &x0, &f(0.0, &x0), 0.1, &tol);
         let switch = |t: f64| m.plant.disturbance_bound_switch(&padded(&a.dense.eval(t))).unwrap();
         assert!(switch(0.0) > 0.0 && switch(0.1) < 0.0);
-        let t_kink = find_kink(&m, &x0, &a.dense, 0.0, 0.1).expect("a kink inside the step");
+        let t_kink = find_kink(&m.plant, &x0, &a.dense, 0.0, 0.1).expect("a kink inside the step");
         assert!(switch(t_kink) <= 0.0 && switch(t_kink - 1e-12) > 0.0, "{t_kink}");
         // No kink: no cut.
-        assert_eq!(find_kink(&m, &x0, &a.dense, 0.0, 0.5 * t_kink), None);
+        assert_eq!(find_kink(&m.plant, &x0, &a.dense, 0.0, 0.5 * t_kink), None);
     }
 
     #[test]
