@@ -20,7 +20,7 @@ use crate::impair::{EventPath, HeldUpdates, Impairment};
 use crate::ode::dopri5::{self, Tolerance};
 use crate::ode::rk4::{self, Rate};
 use crate::plant::{Plant, PlantModel};
-use crate::rule::{LastEvent, RuleModel, TriggerRule, deadline_reached};
+use crate::rule::{LastEvent, RuleModel, StateBounds, TriggerRule, deadline_reached};
 use crate::{Dist, Input, Output, State};
 use nalgebra::SVector;
 
@@ -917,7 +917,17 @@ fn run_lane<'a, const N: usize, P: Plant>(
                     let (t_star, x_star, dq) = {
                         let at = (t, &x, &k);
                         let locate = |fm: &dyn Fn(f64, &SVector<f64, N>) -> Rate<N, 2>| {
-                            locate_crossing(fm, &cx.rules[m], &last, at, &a, c, tol, opts.time_tol, opts.energies)
+                            locate_crossing(
+                                fm,
+                                &cx.rules[m],
+                                &last,
+                                at,
+                                &a,
+                                c,
+                                tol,
+                                opts.time_tol,
+                                opts.energies,
+                            )
                         };
                         match &own {
                             None => locate(&f),
@@ -1056,8 +1066,16 @@ fn scan_for_crossings<const N: usize>(
     let Scratch { pending, crossing } = scratch;
     crossing.clear();
     let point = |j: u32| if j == SCAN_POINTS { t1 } else { t0 + (t1 - t0) * (j as f64 / SCAN_POINTS as f64) };
+    // A rule whose margin is bounded below zero over the whole step would
+    // find nothing at the scan points: it is not scanned.
+    let (centre, radius) = dense.bounds();
+    let bounds = StateBounds { centre: padded(&centre), radius: padded(&radius) };
+    let quiet = |m: usize| rules[m].quiet_over((t0, t1), &bounds, last);
     if let [m] = *members {
         // One rule (most lanes): the same scan without the bookkeeping.
+        if quiet(m) {
+            return;
+        }
         let (rule, mut lo, mut at_lo) = (&rules[m], t0, None);
         for j in 1..=SCAN_POINTS {
             let tj = point(j);
@@ -1076,7 +1094,7 @@ fn scan_for_crossings<const N: usize>(
         return;
     }
     pending.clear();
-    pending.extend(members.iter().map(|&m| (m, None)));
+    pending.extend(members.iter().filter(|&&m| !quiet(m)).map(|&m| (m, None)));
     let mut lo = t0;
     for j in 1..=SCAN_POINTS {
         if pending.is_empty() {

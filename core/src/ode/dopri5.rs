@@ -72,6 +72,15 @@ pub struct Dense<const N: usize> {
 }
 
 impl<const N: usize> Dense<N> {
+    /// Componentwise bounds of the interpolant over the whole step: its
+    /// value at the start and, for each entry, the sum of the magnitudes
+    /// of the other coefficients (`θ` and `1 − θ` lie in `[0, 1]`).
+    #[inline]
+    pub fn bounds(&self) -> (SVector<f64, N>, SVector<f64, N>) {
+        let r = &self.r;
+        (r[0], r[1].abs() + r[2].abs() + r[3].abs() + r[4].abs())
+    }
+
     /// The interpolated state at time `t` (within the step).
     #[inline]
     pub fn eval(&self, t: f64) -> SVector<f64, N> {

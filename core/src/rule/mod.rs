@@ -40,6 +40,16 @@ pub struct LastEvent {
     pub index: u64,
 }
 
+/// Componentwise bounds on the state over an interval of time:
+/// `|x_j − centre_j| ≤ radius_j` for every entry `j`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StateBounds {
+    /// The centre of the box.
+    pub centre: State,
+    /// Its half-widths, `≥ 0`.
+    pub radius: State,
+}
+
 /// A triggering rule, evaluated at each sample.
 pub trait TriggerRule {
     /// The state condition's margin at `(t, x)`: `≥ 0` when the inequality holds.
@@ -94,6 +104,19 @@ impl RuleModel {
     /// Whether the paper's L2-gain guarantee applies to this rule.
     pub fn has_l2_guarantee(&self) -> bool {
         matches!(self, RuleModel::Paper(_))
+    }
+}
+
+impl RuleModel {
+    /// Whether the state condition certainly does not hold at any time in
+    /// `span` and any state in `bounds` after `last`; `false` when the rule
+    /// cannot tell (only the paper's rules bound their margins).
+    #[inline]
+    pub fn quiet_over(&self, span: (f64, f64), bounds: &StateBounds, last: &LastEvent) -> bool {
+        match self {
+            RuleModel::Paper(r) => r.quiet_over(span, bounds, last),
+            RuleModel::Periodic(_) | RuleModel::Relative(_) => false,
+        }
     }
 }
 

@@ -26,7 +26,7 @@
 //! (see [`PaperDesign`]). Margins are written in a division-free form so that
 //! they stay finite at `x = 0`.
 
-use super::{LastEvent, TriggerRule};
+use super::{LastEvent, StateBounds, TriggerRule};
 use crate::State;
 use crate::plant::{norm_2, norm_inf_2};
 
@@ -177,6 +177,74 @@ impl PaperDesign {
         }
     }
 
+    /// An upper bound of [`PaperDesign::margin`] over all states in `bounds`
+    /// and all perturbations `p ≥ p_lo`, with the size of the terms it
+    /// compares (for a rounding allowance); `None` where the design's
+    /// constants break the monotonicity the bound relies on. Each threshold
+    /// is nondecreasing in `|x|` and in `p`, the error weight nondecreasing
+    /// in `|x|`, so the bound takes the largest error and weight and the
+    /// smallest threshold the box allows.
+    pub fn margin_upper_bound(&self, bounds: &StateBounds, x_last: &State, p_lo: f64) -> Option<(f64, f64)> {
+        let (c0, c1) = (bounds.centre[0], bounds.centre[1]);
+        let (d0, d1) = (bounds.radius[0], bounds.radius[1]);
+        match *self {
+            PaperDesign::Example1 { c, lambda, k, form } => {
+                if !(c >= 0.0 && lambda > -1.0 && k >= 0.0) {
+                    return None;
+                }
+                let e_hi = (x_last[0] - c0).abs() + d0;
+                let (r_lo, r_hi) = (((c0.abs() - d0).max(0.0)), c0.abs() + d0);
+                Some(match form {
+                    PerturbationForm::Additive => (e_hi, (c * r_lo + p_lo) / (1.0 + lambda)),
+                    PerturbationForm::Lyapunov => {
+                        ((1.0 + lambda) * k * r_hi * e_hi, c * k * r_lo * r_lo + p_lo)
+                    }
+                })
+                .map(|(pos, neg)| (pos - neg, pos + neg))
+            }
+            PaperDesign::Example2 { c, lambda, l_f, l_k, c2, form } => {
+                let alpha = lambda * (EXAMPLE2_P_NORM + 2.0 * c2) * l_f * l_k / (2.0 * 5f64.sqrt());
+                if !(c >= 0.0 && alpha >= 0.0) {
+                    return None;
+                }
+                let e_hi = (x_last[1] - c1).abs() + d1;
+                let (norm_c, norm_d) = ((c0 * c0 + c1 * c1).sqrt(), (d0 * d0 + d1 * d1).sqrt());
+                let (r_lo, r_hi) = ((norm_c - norm_d).max(0.0), norm_c + norm_d);
+                let (a_lo, a_hi) = (alpha * r_lo, alpha * r_hi);
+                let c_sigma_lo = c * r_lo * r_lo / 2.0;
+                let threshold = match form {
+                    // r·(sqrt(c/2 + α²) − α): nondecreasing in r.
+                    PerturbationForm::Additive => ((c_sigma_lo + a_lo * a_lo).sqrt() - a_lo) + p_lo,
+                    PerturbationForm::Lyapunov => (c_sigma_lo + p_lo + a_lo * a_lo).sqrt() - a_hi,
+                };
+                let pos = 5f64.sqrt() * e_hi;
+                Some((pos - threshold, pos + threshold.abs()))
+            }
+            PaperDesign::Example3 { c, lambda, l_f, a, b, form } => {
+                if !(c >= 0.0 && lambda * l_f >= 0.0 && a >= 0.0 && b >= 0.0) {
+                    return None;
+                }
+                let (x0, x1) = (x_last[0] - c0, x_last[1] - c1);
+                let e_hi = (x0 * x0 + x1 * x1).sqrt() + (d0 * d0 + d1 * d1).sqrt();
+                let (norm_c, norm_d) = (c0.abs().max(c1.abs()), d0.max(d1));
+                let (r_lo, r_hi) = ((norm_c - norm_d).max(0.0), norm_c + norm_d);
+                let (r2_lo, r2_hi) = (r_lo * r_lo, r_hi * r_hi);
+                let d_hi = 1.0 + 2.0 * lambda * l_f * (1.0 + a * r2_hi);
+                let (pos, neg) = match form {
+                    PerturbationForm::Additive => {
+                        let m_lo = (b + a * b * r2_lo).min(0.25);
+                        (2f64.sqrt() * d_hi * e_hi, c * r_lo * m_lo + p_lo)
+                    }
+                    PerturbationForm::Lyapunov => {
+                        let sigma_bar_lo = (b * r2_lo + a * b * r2_lo * r2_lo).min(r2_lo / 4.0);
+                        (2f64.sqrt() * r_hi * d_hi * e_hi, c * sigma_bar_lo + p_lo)
+                    }
+                };
+                Some((pos - neg, pos + neg))
+            }
+        }
+    }
+
     /// The design constant `c`.
     pub fn c(&self) -> f64 {
         match *self {
@@ -251,6 +319,21 @@ impl Perturbation {
     }
 }
 
+impl Perturbation {
+    /// A lower bound of [`Perturbation::value`] over `t ∈ [t0, t1]` after
+    /// event `last_index`; `None` for a schedule that is not nonincreasing in `t`.
+    #[inline]
+    pub fn lower_bound(&self, (_t0, t1): (f64, f64), last_index: u64) -> Option<f64> {
+        match *self {
+            Perturbation::Static | Perturbation::Discrete { .. } => Some(self.value(t1, last_index)),
+            Perturbation::Continuous { kappa, zeta } if kappa >= 0.0 && zeta >= 0.0 => {
+                Some(self.value(t1, last_index))
+            }
+            Perturbation::Continuous { .. } => None,
+        }
+    }
+}
+
 /// `κ̂·θ^i/i!` for `i = 0, 1, …`, computed as a running product (no overflow of
 /// `θ^i` or `i!` separately), up to the first index where it underflows to zero.
 pub fn discrete_weights(kappa_hat: f64, theta: f64) -> Box<[f64]> {
@@ -274,6 +357,22 @@ pub struct PaperRule {
     pub perturbation: Perturbation,
 }
 
+impl PaperRule {
+    /// Whether the state condition certainly does not hold at any time in
+    /// `span` and any state in `bounds` (`false`: it may, or the bound
+    /// cannot tell). The bound must clear zero by far more than the
+    /// rounding of [`PaperDesign::margin`], so that a `true` here never
+    /// hides a margin that evaluates to `≥ 0`.
+    #[inline]
+    pub fn quiet_over(&self, span: (f64, f64), bounds: &StateBounds, last: &LastEvent) -> bool {
+        let Some(p_lo) = self.perturbation.lower_bound(span, last.index) else { return false };
+        match self.design.margin_upper_bound(bounds, &last.x, p_lo) {
+            Some((upper, size)) => upper < -1e-9 * size,
+            None => false,
+        }
+    }
+}
+
 impl TriggerRule for PaperRule {
     #[inline]
     fn margin(&self, t: f64, x: &State, last: &LastEvent) -> Option<f64> {
@@ -293,6 +392,7 @@ impl TriggerRule for PaperRule {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::rule::StateBounds;
     use crate::state_from;
 
     fn last(t: f64, x: &[f64], index: u64) -> LastEvent {
@@ -453,6 +553,70 @@ mod tests {
         assert!(close(ex3(PerturbationForm::Additive).margin(&o, &ol, 0.2), 0.224264068711929));
         assert!(close(ex3(PerturbationForm::Lyapunov).margin(&o, &ol, 0.2), -0.2));
         assert!(ex3(PerturbationForm::Lyapunov).margin(&o, &ol, 0.0).is_finite());
+    }
+
+    /// The bound that lets the adaptive simulator skip a step's scan: where
+    /// it says "quiet", no state in the box (corners, centre, random points)
+    /// and no time in the span has a margin `≥ 0`; and it does say so for
+    /// boxes well inside the quiet region, so the skip is not vacuous.
+    #[test]
+    fn a_quiet_bound_never_hides_a_crossing() {
+        let mut rng = crate::rng::Xoshiro256::seed(17);
+        let designs = [
+            PaperDesign::Example1 { c: 0.5, lambda: 0.5, k: 1.0, form: PerturbationForm::Additive },
+            PaperDesign::Example1 { c: 0.5, lambda: 0.5, k: 1.0, form: PerturbationForm::Lyapunov },
+            ex2(PerturbationForm::Additive),
+            ex2(PerturbationForm::Lyapunov),
+            ex3(PerturbationForm::Additive),
+            ex3(PerturbationForm::Lyapunov),
+        ];
+        let schedules = [
+            Perturbation::Static,
+            Perturbation::Continuous { kappa: 0.3, zeta: 1.6 },
+            Perturbation::discrete(0.5, 2.0, 1.0),
+        ];
+        let (mut quiet, mut checked) = (0, 0);
+        for design in &designs {
+            for perturbation in &schedules {
+                let rule = PaperRule { design: design.clone(), perturbation: perturbation.clone() };
+                for _ in 0..4000 {
+                    let scale = 10f64.powf(rng.uniform(-3.0, 0.5));
+                    let v = |rng: &mut crate::rng::Xoshiro256| rng.uniform(-scale, scale);
+                    let centre = state_from(&[v(&mut rng), v(&mut rng)]);
+                    let spread = 10f64.powf(rng.uniform(-4.0, 0.0));
+                    let radius = state_from(&[spread * v(&mut rng).abs(), spread * v(&mut rng).abs()]);
+                    let x_last = state_from(&[centre[0] + 0.3 * v(&mut rng), centre[1] + 0.3 * v(&mut rng)]);
+                    let l = last(0.5, x_last.as_slice(), 3);
+                    let span = (0.6, 0.6 + rng.uniform(0.0, 0.3));
+                    let bounds = StateBounds { centre, radius };
+                    if !rule.quiet_over(span, &bounds, &l) {
+                        continue;
+                    }
+                    quiet += 1;
+                    for j in 0..16 {
+                        let pick = |i: usize, rng: &mut crate::rng::Xoshiro256| match j {
+                            0..4 => centre[i] + radius[i] * if (j >> i) & 1 == 0 { -1.0 } else { 1.0 },
+                            4 => centre[i],
+                            _ => centre[i] + radius[i] * rng.uniform(-1.0, 1.0),
+                        };
+                        let x = state_from(&[pick(0, &mut rng), pick(1, &mut rng)]);
+                        let t = span.0 + (span.1 - span.0) * rng.next_f64();
+                        for t in [span.0, t, span.1] {
+                            checked += 1;
+                            let m = rule.margin(t, &x, &l).unwrap();
+                            assert!(m < 0.0, "{design:?} {perturbation:?}: margin {m} at t={t}, x={x:?}");
+                        }
+                    }
+                }
+            }
+        }
+        assert!(quiet > 10_000 && checked > 100_000, "quiet {quiet} of 72000, {checked} points");
+        // A box around the last sample, far smaller than the threshold: quiet.
+        let rule = PaperRule { design: ex3(PerturbationForm::Additive), perturbation: Perturbation::Static };
+        let near = StateBounds { centre: state_from(&[0.2, -0.5]), radius: state_from(&[1e-4, 1e-4]) };
+        assert!(rule.quiet_over((1.0, 1.1), &near, &last(0.9, &[0.2, -0.5], 1)));
+        // The same box with the last sample far away: the error may exceed the threshold.
+        assert!(!rule.quiet_over((1.0, 1.1), &near, &last(0.9, &[0.9, 0.4], 1)));
     }
 
     /// With a fixed error at x = 0 the additive rule fires when the decaying
