@@ -2,7 +2,8 @@
 //! RK4 step with 10 substeps + detector + controller), one RK4 step, one rule
 //! evaluation per rule, postcard encode/decode of a report record, and one
 //! of the paper's tables reproduced end to end (`reproduce/table2`: Example
-//! 2's three rules × 100 initial conditions, adaptive, on all cores).
+//! 2's three rules × 100 initial conditions, adaptive, on all cores;
+//! `reproduce/table3`: the same for Example 3, the bulk of `reproduce`).
 //!
 //! `cargo bench -p bench --bench core` prints the time per iteration; the
 //! "tick" group is the ns per closed-loop tick quoted in the README.
@@ -120,6 +121,15 @@ fn paper_table(c: &mut Criterion) {
     g.bench_function("table2", |b| {
         b.iter(|| {
             let out = reproduce_tables(black_box(&[2]), &opts, &|| {});
+            assert_eq!(out.rows.len(), 9);
+            out.steps
+        })
+    });
+    // Example 3, the table that dominates `reproduce` (about 70 % of its
+    // steps: the static rule's 3950 events per run, the stiff x1 mode).
+    g.bench_function("table3", |b| {
+        b.iter(|| {
+            let out = reproduce_tables(black_box(&[3]), &opts, &|| {});
             assert_eq!(out.rows.len(), 9);
             out.steps
         })
