@@ -174,12 +174,14 @@ impl HopBreakdown {
     }
 }
 
-/// Whether the processes read getrusage(RUSAGE_THREAD) once per handling
-/// (about 1 µs of CPU per call here): yes unless the environment has
-/// `ETCOSIM_TICK_USAGE=0` (inherited by the children of `etcosim run`).
+/// Whether the processes read getrusage(RUSAGE_THREAD) once per handling:
+/// only with `ETCOSIM_TICK_USAGE=1` in the environment (inherited by the
+/// children of `etcosim run`). Off by default: the call is a system call of
+/// about 1 µs on every message of every process, and in `bench loop` it
+/// made the in-process loop 4–5 µs slower (the split then reads zeros).
 pub fn tick_usage_enabled() -> bool {
     static ON: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
-    *ON.get_or_init(|| std::env::var_os("ETCOSIM_TICK_USAGE").is_none_or(|v| v != "0"))
+    *ON.get_or_init(|| std::env::var_os("ETCOSIM_TICK_USAGE").is_some_and(|v| v == "1"))
 }
 
 /// The counters of getrusage(RUSAGE_THREAD) the split keeps.
@@ -194,13 +196,19 @@ pub struct ThreadUsage {
 }
 
 impl ThreadUsage {
-    /// getrusage(RUSAGE_THREAD) of the calling thread (zeros if it failed
-    /// or [`tick_usage_enabled`] is off).
+    /// getrusage(RUSAGE_THREAD) of the calling thread if
+    /// [`tick_usage_enabled`], zeros otherwise.
     #[inline]
     pub fn now() -> Self {
         if !tick_usage_enabled() {
             return ThreadUsage::default();
         }
+        Self::read()
+    }
+
+    /// getrusage(RUSAGE_THREAD) of the calling thread, whether or not
+    /// [`tick_usage_enabled`] (zeros if the call failed).
+    pub fn read() -> Self {
         // SAFETY: getrusage writes into the zeroed struct we pass; RUSAGE_THREAD is valid on Linux.
         let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
         if unsafe { libc::getrusage(libc::RUSAGE_THREAD, &mut ru) } != 0 {
@@ -284,13 +292,13 @@ mod tests {
 
     #[test]
     fn thread_usage_counts_a_fault_on_fresh_memory() {
-        let before = ThreadUsage::now();
+        let before = ThreadUsage::read();
         let mut v = vec![0u8; 64 << 20];
         for i in (0..v.len()).step_by(4096) {
             v[i] = 1;
         }
         std::hint::black_box(&v);
-        let used = ThreadUsage::now().since(before);
+        let used = ThreadUsage::read().since(before);
         assert!(used.minor_faults >= 1000, "{used:?}");
         let mut split = TickUsage::default();
         split.add(true, used);
