@@ -48,7 +48,7 @@ pub use transport::{
     AnyBitPattern, Iox2Transport, LocalTransport, Payload, Receiver, Sender, Transport, TransportKind,
     UdsTransport,
 };
-pub use wait::{WaitResult, WaitStrategy};
+pub use wait::{PollWindow, WaitResult, WaitStrategy, WindowOutcome};
 
 /// The `ZeroCopySend` trait and its derive macro, for payload types of
 /// one's own (`#[derive(etcosim_ipc::ZeroCopySend)]` with

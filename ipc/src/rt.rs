@@ -176,6 +176,24 @@ pub fn lock_memory() -> Result<(), RtError> {
     Ok(())
 }
 
+/// Whether senders yield the CPU between handing a message over and
+/// notifying its receivers ([`set_yield_before_notify`]).
+static YIELD_BEFORE_NOTIFY: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Makes the senders of this process yield the CPU between handing a
+/// message over and notifying its receivers (iceoryx2: between the sample's
+/// send and the notifier's system call), for receivers that poll on the
+/// sender's core (`--wait predictive`).
+pub fn set_yield_before_notify(on: bool) {
+    YIELD_BEFORE_NOTIFY.store(on, std::sync::atomic::Ordering::Relaxed);
+}
+
+/// See [`set_yield_before_notify`].
+#[inline]
+pub fn yield_before_notify() -> bool {
+    YIELD_BEFORE_NOTIFY.load(std::sync::atomic::Ordering::Relaxed)
+}
+
 /// Gives the CPU to another runnable thread of the same priority
 /// (`sched_yield`): what the plant does when it catches up after a stall, so
 /// the detector on the same core takes what is queued.

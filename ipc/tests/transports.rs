@@ -15,7 +15,7 @@ use etcosim_core::wire::{EventSample, FLAG_LAST, StateSample};
 use etcosim_ipc::cleanup::{leftover_files, leftover_sockets, remove_run, run_nodes};
 use etcosim_ipc::clock::now_ns;
 use etcosim_ipc::{
-    AnyBitPattern, Iox2Transport, IpcError, LocalTransport, Receiver, RunId, Sender, Transport,
+    AnyBitPattern, Iox2Transport, IpcError, LocalTransport, PollWindow, Receiver, RunId, Sender, Transport,
     TransportKind, UdsTransport, WaitResult, WaitStrategy, ZeroCopySend,
 };
 
@@ -537,7 +537,12 @@ fn deadline_is_kept(kind: TransportKind) {
         // A sender exists but is silent (for UDS the receiver is then connected).
         let _tx = t.sender::<StateSample>("state").unwrap();
         let mut rx = t.receiver::<StateSample>("state").unwrap();
-        let strategies = [WaitStrategy::Block, WaitStrategy::SpinThenBlock { spin_ns: 100_000 }, WaitStrategy::BusyPoll];
+        let strategies = [
+            WaitStrategy::Block,
+            WaitStrategy::SpinThenBlock { spin_ns: 100_000 },
+            WaitStrategy::BusyPoll,
+            WaitStrategy::Predictive { window_ns: 50_000 },
+        ];
         for strategy in strategies {
             let mut late = Vec::new();
             for _ in 0..20 {
@@ -601,6 +606,79 @@ fn wakes_on_data(kind: TransportKind) {
         assert!(rx.try_receive().unwrap().is_none());
     });
     sender.join().unwrap();
+}
+
+/// A predictive wait: blocks before its window, polls inside it (bounded),
+/// blocks after it until the deadline; data sent inside the window is a hit,
+/// data waiting before the wait returns at once without polling.
+fn polls_only_in_the_window(kind: TransportKind) {
+    let guard = RunGuard::new(&format!("window-{}", kind.name()));
+    let run = guard.0.clone();
+    let local = LocalTransport::new(&run);
+    let (run2, local2) = (run.clone(), local.clone());
+    let (go_tx, go_rx) = std::sync::mpsc::channel::<u64>();
+    let (done_tx, done_rx) = std::sync::mpsc::channel::<()>();
+    let sender = std::thread::spawn(move || {
+        let t = make(kind, &run2, "timed", &local2);
+        with_transport!(&t, t => {
+            let mut tx = t.sender::<StateSample>("state").unwrap();
+            tx.wait_connected(1, CONNECT).unwrap();
+            // Each instruction: send at (absolute ns), 0 = send now.
+            while let Ok(at) = go_rx.recv() {
+                while now_ns() < at {
+                    std::thread::sleep(Duration::from_micros(20));
+                }
+                let sent = now_ns();
+                tx.send_with(|m| m.stamps.state_sent_ns = sent).unwrap();
+            }
+            done_rx.recv().ok();
+        })
+    });
+    let t = make(kind, &run, "aimed", &local);
+    with_transport!(&t, t => {
+        let mut rx = t.receiver::<StateSample>("state").unwrap();
+        rx.wait_connected(1, CONNECT).unwrap();
+        // 1. Nothing comes: the wait polls its window, no longer, and ends at the deadline.
+        let t0 = now_ns();
+        let window = PollWindow { from_ns: t0 + 1_000_000, until_ns: t0 + 1_300_000 };
+        let (r, o) = rx.wait_in_window(window, Some(t0 + 3_000_000)).unwrap();
+        let woke = now_ns();
+        assert_eq!(r, WaitResult::DeadlinePassed, "{kind}");
+        assert!(woke >= t0 + 3_000_000, "{kind}: returned before the deadline");
+        assert!(!o.hit, "{kind}: a hit without data");
+        assert!(o.polled_ns <= 300_000 + 50_000_000, "{kind}: polled {} ns for a 300 µs window", o.polled_ns);
+        assert!(o.woke_late_ns.is_some(), "{kind}: the block before the window did not end by its timer");
+        // 2. Data sent inside the window is taken while polling (or, on a
+        //    machine so loaded that the sender ran late, the window polled to its end).
+        let t1 = now_ns();
+        let window = PollWindow { from_ns: t1 + 2_000_000, until_ns: t1 + 4_000_000 };
+        go_tx.send(t1 + 2_300_000).unwrap();
+        let (r, o) = rx.wait_in_window(window, Some(t1 + 1_000_000_000)).unwrap();
+        assert_eq!(r, WaitResult::Ready, "{kind}");
+        assert!(rx.try_receive().unwrap().is_some(), "{kind}: Ready without data");
+        assert!(o.hit || o.polled_ns >= 1_500_000, "{kind}: neither a hit nor a full window: {o:?}");
+        // 3. Data already waiting: ready at once, no poll.
+        go_tx.send(0).unwrap();
+        let t2 = now_ns();
+        while !rx.poll_ready().unwrap() {
+            assert!(now_ns() - t2 < 5_000_000_000, "{kind}: the message never came");
+            std::thread::sleep(Duration::from_micros(50));
+        }
+        let now = now_ns();
+        let (r, o) = rx.wait_in_window(PollWindow { from_ns: now + 1_000_000, until_ns: now + 2_000_000 }, None).unwrap();
+        assert_eq!((r, o.polled_ns, o.hit), (WaitResult::Ready, 0, false), "{kind}");
+        assert!(rx.try_receive().unwrap().is_some());
+    });
+    drop(go_tx);
+    done_tx.send(()).ok();
+    sender.join().unwrap();
+}
+
+#[test]
+fn predictive_waits_poll_only_in_their_window() {
+    for kind in TransportKind::ALL {
+        polls_only_in_the_window(kind);
+    }
 }
 
 #[test]

@@ -48,7 +48,7 @@ use crate::clock::now_ns;
 use crate::error::IpcError;
 use crate::names::RunId;
 use crate::shutdown::shutdown_requested;
-use crate::wait::{WaitResult, WaitStrategy, wait_on};
+use crate::wait::{PollWindow, WaitResult, WaitStrategy, WindowOutcome, wait_on, wait_window};
 
 /// A message type every transport can carry: plain, fixed-size, pointer-free
 /// `#[repr(C)]` data with a `Default` (the zero-copy send starts from it)
@@ -302,6 +302,17 @@ pub trait Receiver<T: Payload> {
         strategy: WaitStrategy,
     ) -> Result<WaitResult, IpcError> {
         wait_on(self, Some(deadline_ns), strategy, false)
+    }
+
+    /// Waits as [`Receiver::wait`], polling only inside `window` (the
+    /// predictive wait, [`crate::wait::wait_window`]); also says how late the
+    /// window opened and how long it polled.
+    fn wait_in_window(
+        &mut self,
+        window: PollWindow,
+        deadline_ns: Option<u64>,
+    ) -> Result<(WaitResult, WindowOutcome), IpcError> {
+        wait_window(self, window, deadline_ns, true)
     }
 }
 
