@@ -53,6 +53,8 @@ fn the_breakdown_adds_up_to_each_hop() {
             _ => 2000,
         };
         assert_eq!(handled, expected, "{role}: {u}");
+        // Only the predictive wait polls and reports its polls.
+        assert!(r["processes"][role].get("poll").is_none(), "{role}: {}", r["processes"][role]);
         for kind in ["event", "quiet"] {
             for key in ["minor_faults", "voluntary_switches", "involuntary_switches"] {
                 assert!(u[kind][key].is_u64(), "{role}.{kind}.{key}: {u}");

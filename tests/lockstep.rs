@@ -6,8 +6,13 @@ use crate::util::{Run, assert_success, leading_columns};
 /// columns (`index,tick,t,x…,u…`) line by line, as text: both write floats in
 /// their shortest round-trip form, so equal text is equal bits.
 fn lockstep_equals_sim(scenario: &str, n: usize, m: usize) {
+    lockstep_with_wait_equals_sim(scenario, n, m, "block");
+}
+
+/// The same with the processes waiting as `wait` says.
+fn lockstep_with_wait_equals_sim(scenario: &str, n: usize, m: usize, wait: &str) {
     let run = Run::new("ls");
-    let out = run.etcosim(&["run", scenario, "--mode", "lockstep", "--duration", "10s"]);
+    let out = run.etcosim(&["run", scenario, "--mode", "lockstep", "--duration", "10s", "--wait", wait]);
     assert_success(&out, &format!("lockstep run of {scenario}"));
     let sim = tempfile::tempdir().unwrap();
     let out = crate::util::etcosim()
@@ -28,6 +33,13 @@ fn lockstep_equals_sim(scenario: &str, n: usize, m: usize) {
     assert_eq!(report["mode"], "lockstep");
     assert_eq!(report["events"]["count"], report["ideal"]["events"]["count"]);
     assert!(run.leftovers().is_empty(), "{scenario}: leftovers {:?}", run.leftovers());
+}
+
+/// `--wait predictive` has no grid to aim at in lockstep: it blocks, and
+/// the result is still `sim`'s bit for bit.
+#[test]
+fn lockstep_under_the_predictive_wait_equals_sim() {
+    lockstep_with_wait_equals_sim("example1-static", 1, 1, "predictive");
 }
 
 #[test]

@@ -12,6 +12,7 @@ mod fleet;
 mod impair;
 mod leftovers;
 mod lockstep;
+mod predictive;
 mod realtime;
 mod record;
 mod report_keys;

@@ -40,7 +40,8 @@ use etcosim_core::report::{LatencySummary, Processes};
 use etcosim_core::wire::StateSample;
 use etcosim_ipc::clock::{now_ns, sleep_until_ns};
 use etcosim_ipc::rt::{AwakeSpinner, thread_cpu_ns};
-use etcosim_ipc::{LocalTransport, RunId, TransportKind};
+use etcosim_ipc::wait::DEFAULT_PREDICTIVE_WINDOW_NS;
+use etcosim_ipc::{LocalTransport, RunId, TransportKind, WaitStrategy};
 use etcosim_launch::role::run_role_with;
 use etcosim_launch::run::{RunArgs, launch};
 use etcosim_runtime::config::{Role, prepare};
@@ -117,6 +118,8 @@ pub struct LoopSpec {
     /// Hold a 0 µs PM QoS CPU-latency request during the run (what
     /// `etcosim run --idle-poll` does): idle CPUs poll instead of halting.
     pub idle_poll: bool,
+    /// How the processes wait (`--wait`).
+    pub wait: WaitStrategy,
 }
 
 impl LoopSpec {
@@ -184,11 +187,58 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
                     rt_priority: None,
                     awake_cpu: None,
                     idle_poll: false,
+                    wait: WaitStrategy::Block,
+                });
+            }
+        }
+    }
+    // Each wait strategy on both rules, over iceoryx2 at the first rate:
+    // blocking and predictive on split cores (plant alone on one, detector
+    // and controller on the other: the placement `--wait predictive` is
+    // built for), spin-then-block on one core, busy-poll on split cores.
+    if let Some(&rate_hz) = plan.rates.first() {
+        let waits = [
+            (WaitStrategy::Block, Placement::SplitCores),
+            (WaitStrategy::SpinThenBlock { spin_ns: plan.spin_ns }, Placement::SameCore),
+            (WaitStrategy::BusyPoll, Placement::SplitCores),
+            (WaitStrategy::Predictive { window_ns: DEFAULT_PREDICTIVE_WINDOW_NS }, Placement::SplitCores),
+        ];
+        for rule in [Rule::EveryTick, Rule::Paper] {
+            for (wait, placement) in waits {
+                v.push(LoopSpec {
+                    transport: BenchTransport::Iceoryx2,
+                    rule,
+                    rate_hz,
+                    duration_s: plan.loop_duration_s,
+                    placement,
+                    rt_priority: None,
+                    awake_cpu: None,
+                    idle_poll: false,
+                    wait,
                 });
             }
         }
     }
     if plan.variants {
+        // The predictive wait with the privileged settings, at every variant
+        // rate and at 20 kHz.
+        let best_rates: Vec<u32> =
+            plan.rates.iter().copied().filter(|r| plan.variant_rates().contains(r) || *r == 20_000).collect();
+        for rate_hz in best_rates {
+            for rule in [Rule::EveryTick, Rule::Paper] {
+                v.push(LoopSpec {
+                    transport: BenchTransport::Iceoryx2,
+                    rule,
+                    rate_hz,
+                    duration_s: plan.variant_duration_s,
+                    placement: Placement::SplitCores,
+                    rt_priority: Some(plan.rt_priority),
+                    awake_cpu: None,
+                    idle_poll: true,
+                    wait: WaitStrategy::Predictive { window_ns: DEFAULT_PREDICTIVE_WINDOW_NS },
+                });
+            }
+        }
         for (placement, rt) in [(Placement::SameCore, Some(plan.rt_priority)), (Placement::Unpinned, None)] {
             for rate_hz in plan.variant_rates() {
                 for transport in BenchTransport::ALL {
@@ -201,6 +251,7 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
                         rt_priority: rt,
                         awake_cpu: None,
                         idle_poll: false,
+                        wait: WaitStrategy::Block,
                     });
                 }
             }
@@ -217,6 +268,7 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
                     rt_priority: Some(plan.rt_priority),
                     awake_cpu: Some(plan.first_cpu),
                     idle_poll: false,
+                    wait: WaitStrategy::Block,
                 });
             }
         }
@@ -238,6 +290,7 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
                         rt_priority,
                         awake_cpu: None,
                         idle_poll: true,
+                        wait: WaitStrategy::Block,
                     });
                 }
             }
@@ -378,11 +431,12 @@ pub fn measure(spec: &LoopSpec, scratch: &Path) -> Vec<Row> {
     let run_id = RunId::unique(&format!("bench-loop-{}", spec.transport.short()))
         .unwrap_or_else(|_| RunId::new("bench-loop").expect("a valid literal run id"));
     let dir = scratch.join(format!(
-        "{}-{}hz-{}-{}-{}",
+        "{}-{}hz-{}-{}-{}-{}",
         spec.rule.name(),
         spec.rate_hz,
         spec.placement.slug(),
         spec.sched_slug(),
+        spec.wait.name(),
         spec.transport.name()
     ));
     let _ = std::fs::remove_dir_all(&dir);
@@ -424,7 +478,7 @@ pub fn measure(spec: &LoopSpec, scratch: &Path) -> Vec<Row> {
                 Part::Loop,
                 metric.name(),
                 spec.transport,
-                "block",
+                spec.wait.name(),
                 spec.placement,
                 &spec.sched(),
                 "StateSample → EventSample → ControlUpdate",
@@ -540,15 +594,23 @@ fn common_args(spec: &LoopSpec, scenario: String, dir: &Path) -> Vec<String> {
         "--rate".into(),
         spec.rate_hz.to_string(),
         "--wait".into(),
-        "block".into(),
+        spec.wait.to_string(),
         "--out".into(),
         dir.display().to_string(),
         "--hlog-interval".into(),
         "1s".into(),
     ];
     a.insert(0, scenario);
-    if spec.placement == Placement::SameCore {
-        a.extend(["--pin".into(), "same".into()]);
+    match spec.placement {
+        Placement::SameCore => a.extend(["--pin".into(), "same".into()]),
+        Placement::SplitCores => {
+            // Plant on the first allowed CPU, detector and controller on the second.
+            let allowed = etcosim_ipc::rt::current_affinity().unwrap_or_default();
+            if let Some(plan) = etcosim_runtime::config::PinPlan::split(&allowed) {
+                a.extend(["--pin".into(), plan.to_string()]);
+            }
+        }
+        Placement::Unpinned => {}
     }
     if let Some(p) = spec.rt_priority {
         a.extend(["--rt-priority".into(), p.to_string()]);
@@ -594,6 +656,9 @@ fn run_processes(spec: &LoopSpec, run_id: &RunId, scratch: &Path, dir: &Path) ->
                 "cpu_s": p.cpu_s,
                 "rss_kib": sampled,
                 "ru_maxrss_kib": p.max_rss_kib,
+                "poll_percent": p.poll.as_ref().map(|q| crate::results::round3(q.polled_percent)),
+                "poll_hits": p.poll.as_ref().map(|q| q.hits),
+                "poll_windows": p.poll.as_ref().map(|q| q.windows),
             }),
         );
         for w in &p.warnings {
@@ -824,6 +889,7 @@ fn sibling<'a>(rows: &'a [Row], of: &Row, metric: &str) -> Option<&'a Row> {
             && r.transport == of.transport
             && r.placement == of.placement
             && r.sched == of.sched
+            && r.wait == of.wait
             && r.rule == of.rule
             && r.rate_hz == of.rate_hz
     })
@@ -832,7 +898,7 @@ fn sibling<'a>(rows: &'a [Row], of: &Row, metric: &str) -> Option<&'a Row> {
 /// The loop tables: per rule × placement × scheduler, loop latency, then the
 /// per-hop, timer and resource details; then the bare-timer baseline.
 pub fn print(out: &mut String, rows: &[Row], timers: &[TimerBaseline], machine: &Machine, plan: &Plan) {
-    let (a, _) = machine.cpu_pair();
+    let (a, b) = machine.cpu_pair();
     tables::heading(
         out,
         "loop: plant → detector → controller → plant, three processes (crossbeam: three threads of one process)",
@@ -853,17 +919,23 @@ pub fn print(out: &mut String, rows: &[Row], timers: &[TimerBaseline], machine: 
             "the launcher (this process, unpinned) polls its children every 10 ms".into(),
         ],
     );
-    let mut groups: Vec<(Option<String>, Placement, String)> = Vec::new();
+    let mut groups: Vec<(Option<String>, Placement, String, String)> = Vec::new();
     for r in rows.iter().filter(|r| r.metric == "loop") {
-        let key = (r.rule.clone(), r.placement, r.sched.clone());
+        let key = (r.rule.clone(), r.placement, r.sched.clone(), r.wait.clone());
         if !groups.contains(&key) {
             groups.push(key);
         }
     }
-    for (rule, placement, sched) in groups {
+    for (rule, placement, sched, wait) in groups {
         let mut group: Vec<&Row> = rows
             .iter()
-            .filter(|r| r.metric == "loop" && r.rule == rule && r.placement == placement && r.sched == sched)
+            .filter(|r| {
+                r.metric == "loop"
+                    && r.rule == rule
+                    && r.placement == placement
+                    && r.sched == sched
+                    && r.wait == wait
+            })
             .collect();
         group.sort_by_key(|r| (r.rate_hz, r.transport));
         let rule_text = match rule.as_deref() {
@@ -872,7 +944,23 @@ pub fn print(out: &mut String, rows: &[Row], timers: &[TimerBaseline], machine: 
         };
         let pin = match placement {
             Placement::SameCore => format!("all three pinned to CPU {a} (--pin same)"),
-            _ => "unpinned".to_string(),
+            Placement::SplitCores => match b {
+                Some(b) => format!("plant on CPU {a}, detector and controller on CPU {b}"),
+                None => "split (one CPU only: unpinned)".to_string(),
+            },
+            Placement::Unpinned => "unpinned".to_string(),
+        };
+        let wait_text = match wait.as_str() {
+            "block" => "block (ppoll until data)".to_string(),
+            "spin-then-block" => format!("spin-then-block ({} µs spin, then ppoll)", plan.spin_ns / 1000),
+            "busy-poll" => "busy-poll (spin until data or the deadline; 100 ms cap without one)".to_string(),
+            "predictive" => format!(
+                "predictive (ppoll until just before the message is due on the plant's grid, then poll \
+                 with sched_yield for {} µs after it; the plant polls {} µs after each publish)",
+                DEFAULT_PREDICTIVE_WINDOW_NS / 1000,
+                DEFAULT_PREDICTIVE_WINDOW_NS / 1000
+            ),
+            other => other.to_string(),
         };
         let awake = if sched.ends_with("core kept awake") {
             format!(
@@ -896,10 +984,7 @@ pub fn print(out: &mut String, rows: &[Row], timers: &[TimerBaseline], machine: 
         };
         let _ = writeln!(out);
         let _ = writeln!(out, "-- {} · rule: {rule_text}", machine.short());
-        let _ = writeln!(
-            out,
-            "   placement: {pin} · scheduler: {sched_text}{awake} · wait: block (ppoll until data)"
-        );
+        let _ = writeln!(out, "   placement: {pin} · scheduler: {sched_text}{awake} · wait: {wait_text}");
         let label = |r: &Row| format!("{} Hz", r.rate_hz.unwrap_or(0));
         tables::latency_table(out, "loop", &group, &label);
         let _ = writeln!(
@@ -1020,7 +1105,24 @@ mod tests {
         let Command::All(o) = Cli::try_parse_from(["bench", "all"]).unwrap().command else { panic!() };
         let plan = Plan::from_options(&o);
         let s = specs(&plan);
-        assert_eq!(s.len(), 2 * 4 * 3 + 2 * 2 * 3 + 3 + 2 * 3 * 3);
+        // Headline, each wait strategy on both rules at 1 kHz, the predictive
+        // wait's best settings on both rules at 1, 10 and 20 kHz, then the variants.
+        assert_eq!(s.len(), 2 * 4 * 3 + 2 * 4 + 2 * 3 + 2 * 2 * 3 + 3 + 2 * 3 * 3);
+        for rule in [Rule::EveryTick, Rule::Paper] {
+            for wait in ["block", "spin-then-block", "busy-poll", "predictive"] {
+                assert!(
+                    s.iter().any(|x| x.rule == rule && x.rate_hz == 1000 && x.wait.name() == wait),
+                    "{wait} {rule:?}"
+                );
+            }
+            for rate in [1000, 10_000, 20_000] {
+                assert!(s.iter().any(|x| x.rule == rule
+                    && x.rate_hz == rate
+                    && x.wait.name() == "predictive"
+                    && x.sched_slug() == "fifo-poll"
+                    && x.placement == Placement::SplitCores));
+            }
+        }
         for rate in [1000, 10_000] {
             let poll = |rule: Rule, slug: &str| {
                 s.iter().any(|x| x.idle_poll && x.rate_hz == rate && x.rule == rule && x.sched_slug() == slug)

@@ -49,8 +49,134 @@ fn loop_row<'a>(rows: &'a [Row], rule: &str, rate: u32, sched: &str) -> Option<&
             && r.rule.as_deref() == Some(rule)
             && r.rate_hz == Some(rate)
             && r.placement == Placement::SameCore
+            && r.wait == "block"
             && r.extra.get("sched_slug").and_then(Value::as_str) == Some(sched)
     })
+}
+
+/// An iceoryx2 loop row of any wait strategy and placement.
+fn loop_row_of<'a>(
+    rows: &'a [Row],
+    metric: &str,
+    rule: &str,
+    rate: u32,
+    sched: &str,
+    wait: &str,
+    placement: Placement,
+) -> Option<&'a Row> {
+    find(rows, |r| {
+        r.part == Part::Loop
+            && r.transport == BenchTransport::Iceoryx2
+            && r.metric == metric
+            && r.rule.as_deref() == Some(rule)
+            && r.rate_hz == Some(rate)
+            && r.placement == placement
+            && r.wait == wait
+            && r.extra.get("sched_slug").and_then(Value::as_str) == Some(sched)
+    })
+}
+
+/// Issue 15's targets: the rare-event ratio, the loop against its hops,
+/// and the predictive wait's latency, CPU and high rates.
+fn rare_event_targets(rows: &[Row], out: &mut Vec<Target>) {
+    for (wait, placement, sched, reference) in [
+        ("block", Placement::SameCore, "other", ""),
+        ("block", Placement::SplitCores, "other", " (reference: split cores)"),
+        ("predictive", Placement::SplitCores, "other", " (predictive, split cores)"),
+        ("predictive", Placement::SplitCores, "fifo-poll", " (predictive, SCHED_FIFO, idle CPUs polling)"),
+    ] {
+        let t = format!("iceoryx2 loop 1 kHz, {wait}: paper's rule p50 / every-tick p50 ≤ 1.2{reference}");
+        let get = |rule| loop_row_of(rows, "loop", rule, 1000, sched, wait, placement);
+        match (get("paper"), get("every-tick")) {
+            (Some(p), Some(e)) => {
+                let (pp, ep) = (p.summary().p50, e.summary().p50);
+                let ratio = pp as f64 / ep.max(1) as f64;
+                out.push(Target {
+                    target: t,
+                    measured: format!("{} µs / {} µs = {ratio:.2}", us(pp), us(ep)),
+                    met: Some(ratio <= 1.2),
+                    row: Some(p.id()),
+                });
+            }
+            _ if reference.is_empty() => out.push(not_measured(t)),
+            _ => {}
+        }
+    }
+    // The loop against three hops paced at the same rate (one ping per
+    // tick, same core, blocking): what the loop would be if each hop cost
+    // only its transport.
+    let t = "iceoryx2 loop every-tick 1 kHz, pinned, block: p50 ≤ 1.3 × 3 paced one-way hop p50".to_string();
+    let paced = find(rows, |r| {
+        r.part == Part::Hop
+            && r.transport == BenchTransport::Iceoryx2
+            && r.metric == "one_way"
+            && r.wait == "block"
+            && r.placement == Placement::SameCore
+            && r.rate_hz == Some(1000)
+    });
+    out.push(match (loop_row(rows, "every-tick", 1000, "other"), paced) {
+        (Some(l), Some(h)) => {
+            let (lp, hp) = (l.summary().p50, h.summary().p50);
+            let ratio = lp as f64 / (3 * hp).max(1) as f64;
+            Target {
+                target: t,
+                measured: format!("{} µs / (3 × {} µs) = {ratio:.2}", us(lp), us(hp)),
+                met: Some(ratio <= 1.3),
+                row: Some(l.id()),
+            }
+        }
+        _ => not_measured(t),
+    });
+    for (sched, reference) in [("other", ""), ("fifo-poll", " (SCHED_FIFO, idle CPUs polling)")] {
+        let t = format!(
+            "iceoryx2 loop paper 1 kHz, predictive, split cores: p50 ≤ 10 µs, p99 ≤ 60 µs, each process ≤ 10 % of a core{reference}"
+        );
+        match loop_row_of(rows, "loop", "paper", 1000, sched, "predictive", Placement::SplitCores) {
+            Some(r) => {
+                let s = r.summary();
+                let cpu = |role: &str| {
+                    r.extra.get("processes").and_then(|p| p[role]["cpu_percent"].as_f64()).unwrap_or(f64::NAN)
+                };
+                let cpus = ["plant", "detector", "controller"].map(cpu);
+                let worst = cpus.iter().copied().fold(0.0_f64, f64::max);
+                out.push(Target {
+                    target: t,
+                    measured: format!(
+                        "p50 {} µs, p99 {} µs, CPU {:.1}/{:.1}/{:.1} %",
+                        us(s.p50),
+                        us(s.p99),
+                        cpus[0],
+                        cpus[1],
+                        cpus[2]
+                    ),
+                    met: Some(s.p50 <= 10_000 && s.p99 <= 60_000 && worst <= 10.0),
+                    row: Some(r.id()),
+                });
+            }
+            None if reference.is_empty() => out.push(not_measured(t)),
+            None => {}
+        }
+    }
+    for rate in [10_000, 20_000] {
+        for rule in ["every-tick", "paper"] {
+            let t = format!(
+                "iceoryx2 loop {rule} {} kHz, predictive, SCHED_FIFO, idle CPUs polling: overruns ≤ 1 %, nothing lost",
+                rate / 1000
+            );
+            if let Some(r) =
+                loop_row_of(rows, "loop", rule, rate, "fifo-poll", "predictive", Placement::SplitCores)
+            {
+                let pct = r.extra.get("overrun_percent").and_then(Value::as_f64).unwrap_or(f64::NAN);
+                let lost = r.extra.get("messages_lost").and_then(Value::as_u64).unwrap_or(u64::MAX);
+                out.push(Target {
+                    target: t,
+                    measured: format!("{pct:.2} % overruns, {lost} lost"),
+                    met: Some(pct <= 1.0 && lost == 0),
+                    row: Some(r.id()),
+                });
+            }
+        }
+    }
 }
 
 fn not_measured(target: String) -> Target {
@@ -177,6 +303,7 @@ pub fn evaluate(rows: &[Row], bare_timer_cpu_1khz: impl Fn(&str) -> Option<f64>)
             None => {}
         }
     }
+    rare_event_targets(rows, &mut out);
     // The 64 KiB payload twice: handed on with only its header touched (the
     // transfer alone), and written and read whole on every hop (transfer plus
     // the work on the data, which zero copy cannot remove); each in both

@@ -89,6 +89,7 @@ fn a_quick_run_writes_the_documented_results_and_leaves_nothing_behind() {
     assert!(!rows.is_empty());
     let mut seen = BTreeSet::new();
     let mut run_ids = BTreeSet::new();
+    let ids: BTreeSet<&str> = rows.iter().filter_map(|r| r["id"].as_str()).collect();
     for r in rows {
         for k in CONTRACT_KEYS {
             assert!(r.get(k).is_some(), "row without {k}: {r}");
@@ -97,7 +98,10 @@ fn a_quick_run_writes_the_documented_results_and_leaves_nothing_behind() {
         let transport = r["transport"].as_str().unwrap();
         assert!(["hop", "loop", "payload"].contains(&part), "{r}");
         assert!(["iceoryx2", "uds", "crossbeam"].contains(&transport), "{r}");
-        assert!(["block", "spin-then-block", "busy-poll"].contains(&r["wait"].as_str().unwrap()), "{r}");
+        assert!(
+            ["block", "spin-then-block", "busy-poll", "predictive"].contains(&r["wait"].as_str().unwrap()),
+            "{r}"
+        );
         assert!(["same-core", "split-cores", "unpinned"].contains(&r["placement"].as_str().unwrap()), "{r}");
         match part {
             "loop" => assert!(r["rate_hz"].as_u64().is_some_and(|v| v > 0), "{r}"),
@@ -119,7 +123,14 @@ fn a_quick_run_writes_the_documented_results_and_leaves_nothing_behind() {
             );
             assert!(r["cpu_percent"].as_f64().is_some_and(|c| c >= 0.0), "{r}");
         }
-        if transport == "iceoryx2" && count > 0 && r["metric"] != "timer_lateness" {
+        // Every iceoryx2 row that has a Unix-socket twin (the loop's
+        // wait-strategy rows run over iceoryx2 alone) is compared with it.
+        let twin = r["id"].as_str().unwrap_or_default().replace("iceoryx2", "uds");
+        if transport == "iceoryx2"
+            && count > 0
+            && r["metric"] != "timer_lateness"
+            && ids.contains(twin.as_str())
+        {
             assert!(r["ratio_to"]["uds"]["p50"].is_number(), "iceoryx2 row without a ratio to uds: {r}");
         }
         let hgrm = out_dir.join(r["hgrm"].as_str().expect("hgrm path"));
@@ -132,6 +143,19 @@ fn a_quick_run_writes_the_documented_results_and_leaves_nothing_behind() {
     for part in ["hop", "loop", "payload"] {
         for t in ["iceoryx2", "uds", "crossbeam"] {
             assert!(seen.contains(&(part.to_string(), t.to_string())), "no {part} row over {t}");
+        }
+    }
+    // The loop under each wait strategy, both rules (issue 15).
+    for rule in ["every-tick", "paper"] {
+        for wait in ["block", "spin-then-block", "busy-poll", "predictive"] {
+            assert!(
+                rows.iter().any(|r| r["part"] == "loop"
+                    && r["metric"] == "loop"
+                    && r["rule"] == rule
+                    && r["wait"] == wait
+                    && r["count"].as_u64().is_some_and(|c| c > 0)),
+                "no loop row measured under {wait}, {rule}"
+            );
         }
     }
     let paced = rows

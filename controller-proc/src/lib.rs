@@ -35,6 +35,9 @@ struct ControllerStage<T: Transport> {
     m: usize,
     incarnation: u32,
     control: Port<T, ControlUpdate>,
+    /// `--keep-warm`: the state of the last event, for the quiet ticks'
+    /// warm-up of the law (`None`: not warming).
+    warm_x: Option<etcosim_core::State>,
     /// Events taken since the last wait, and how many each drain found.
     drained: u64,
     queue_depth: SmallCounts,
@@ -57,6 +60,7 @@ impl<T: Transport> Reactor<T> for ControllerStage<T> {
             m: config.scenario.plant.m(),
             incarnation: config.incarnation,
             control: Port::open(transport, Channel::Control, Counter::ControlSent)?,
+            warm_x: config.keep_warm.then(etcosim_core::State::zeros),
             drained: 0,
             queue_depth: SmallCounts::new(),
         })
@@ -75,7 +79,11 @@ impl<T: Transport> Reactor<T> for ControllerStage<T> {
         ctx: &StageContext<'_>,
     ) -> Result<(), StageError> {
         self.drained += 1;
-        let u = self.controller.on_event(&unpack(&e.x, e.n));
+        let x = unpack(&e.x, e.n);
+        let u = self.controller.on_event(&x);
+        if let Some(w) = &mut self.warm_x {
+            *w = x;
+        }
         let (m, incarnation) = (self.m, self.incarnation);
         self.control.publish(&ctx.live, |c: &mut ControlUpdate, seq| {
             c.header = e.header;
@@ -97,6 +105,16 @@ impl<T: Transport> Reactor<T> for ControllerStage<T> {
         // Updates are sparse: drop a killed plant's connection within a
         // second rather than at the next event (see the detector).
         self.control.refresh_connections();
+    }
+
+    fn quiet(&mut self) -> Result<(), StageError> {
+        // Between events (`--wait predictive` calls this once a quiet tick):
+        // run the law and the control send unsent, so an event finds them warm.
+        if let Some(x) = &self.warm_x {
+            std::hint::black_box(self.controller.on_event(std::hint::black_box(x)));
+            self.control.warm()?;
+        }
+        Ok(())
     }
 
     fn pump(&mut self, now_ns: u64) -> Result<Option<u64>, etcosim_ipc::IpcError> {

@@ -247,6 +247,32 @@ pub struct TickUsage {
     pub quiet: HandlingUsage,
 }
 
+/// `processes.<role>.poll`: what `--wait predictive` cost and gained (the
+/// windows it polled, aimed at the instants its messages were due).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PollFigures {
+    /// Windows polled.
+    pub windows: u64,
+    /// Windows in which the message came (the rest ended by blocking).
+    pub hits: u64,
+    /// Time spent polling, s.
+    pub polled_s: f64,
+    /// That time as % of the run's wall-clock time (of one core).
+    pub polled_percent: f64,
+    /// Lead of the last window: how long before the earliest arrival it opened, ns.
+    pub lead_ns: f64,
+}
+
+impl PollFigures {
+    /// Adds another incarnation's windows (the lead is the last one's).
+    pub fn add(&mut self, other: &PollFigures) {
+        self.windows += other.windows;
+        self.hits += other.hits;
+        self.polled_s += other.polled_s;
+        self.lead_ns = other.lead_ns;
+    }
+}
+
 /// Ticks between a state sample and the application of its control.
 /// (Written as floats, as they always were.)
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
@@ -319,6 +345,9 @@ pub struct ProcessSummary {
     /// getrusage around each handling, event and quiet ticks, over all incarnations.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tick_usage: Option<TickUsage>,
+    /// `--wait predictive`: the poll windows, over all incarnations.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub poll: Option<PollFigures>,
     /// Warnings the incarnations noted (`warning: …`).
     pub warnings: Vec<String>,
 }

@@ -12,7 +12,7 @@ use anyhow::{Context, Result};
 use etcosim_core::metrics::interval_stats;
 use etcosim_core::report::{
     ActuationDelay, GapRecord, HandlingUsage, HopStages, LatencyBreakdown, LatencySummary, MessageCounts,
-    PerChannel, PerHop, ProcessSummary, Processes, Report, TickUsage,
+    PerChannel, PerHop, PollFigures, ProcessSummary, Processes, Report, TickUsage,
 };
 use etcosim_runtime::config::Role;
 use etcosim_runtime::latency::{LatencyHistogram, SmallCounts};
@@ -479,6 +479,12 @@ pub fn fill_report(
             rss_kib: ps.last().map(|p| p.usage.rss_kib),
             rss_samples_kib: ps.iter().flat_map(|p| p.rss_samples.iter().copied()).collect(),
             tick_usage: tick_usage(&ps),
+            poll: ps.iter().filter_map(|p| p.poll.as_ref()).fold(None, |acc: Option<PollFigures>, p| {
+                let mut a = acc.unwrap_or_default();
+                a.add(p);
+                a.polled_percent = if wall_s > 0.0 { 100.0 * a.polled_s / wall_s } else { 0.0 };
+                Some(a)
+            }),
             warnings: ps
                 .iter()
                 .flat_map(|p| p.notes.iter().map(|(_, n)| n))

@@ -146,7 +146,7 @@ pub fn launch(args: &RunArgs, on_poll: &mut dyn FnMut(&mut Supervisor)) -> Resul
         idle_poll,
         idle_poll_warning: idle_warning,
         keep_warm: flags.keep_warm,
-        pin: flags.pin.as_ref().map(|p| p.to_string()),
+        pin: flags.effective_pin().as_ref().map(|p| p.to_string()),
         rt_priority: flags.rt_priority,
         restart: format!("{:?}", args.restart).to_lowercase(),
         cpus: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),

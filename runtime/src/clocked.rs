@@ -47,6 +47,7 @@ use crate::latency::{LatencyHistogram, SmallCounts};
 use crate::live::{Checkpoint, Counter, LiveCounters, PlantCheckpoint};
 use crate::pacing::Pacer;
 use crate::part::{Histogram, PlantFigures, ProcessPart, RoleFigures, StoredHistogram};
+use crate::predict::Poller;
 use crate::recorder::{self, Direction};
 use crate::records::{PLANT_CONTROLS_HEADER, RecordWriter, write_vector};
 use crate::session::{Inbox, await_greeting, counts, record_since, stopping};
@@ -57,7 +58,7 @@ use etcosim_core::report::Divergence;
 use etcosim_core::wire::{ControlUpdate, FLAG_EVENT, FLAG_HELLO, FLAG_LAST, Message, StateSample, Verdict};
 use etcosim_core::{Input, MAX_INPUT};
 use etcosim_ipc::clock::now_ns;
-use etcosim_ipc::{Channel, IpcError, Receiver, Transport, WaitResult};
+use etcosim_ipc::{Channel, IpcError, PollWindow, Receiver, Transport, WaitResult};
 use std::io::Write;
 use std::time::Duration;
 
@@ -157,6 +158,8 @@ struct Clock<'c, 'p, T: Transport, C> {
     tick_updates: u64,
     /// When the wait for updates last returned (or the last handling ended).
     woken: u64,
+    /// `--wait predictive`: the poll for a reply right after each publish.
+    poller: Option<Poller>,
 }
 
 impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
@@ -208,6 +211,7 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
             tick_used: ThreadUsage::default(),
             tick_updates: 0,
             woken: 0,
+            poller: Poller::for_config(config),
         })
     }
 
@@ -422,11 +426,21 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
     fn collect_updates(&mut self, k: u64) -> Result<(), StageError> {
         let grid = self.pacer.grid();
         let until = grid.deadline(k + 1);
+        // `--wait predictive`: a reply, if the state makes an event, comes
+        // within a few hops of the publish that just happened: poll for it there.
+        let published = now_ns();
+        let mut aimed = self
+            .poller
+            .as_ref()
+            .map(|p| PollWindow { from_ns: published, until_ns: published + p.window_ns() });
         loop {
             self.drain_controls(k, |recv| grid.fraction_of_tick(k, recv))?;
             // States held back by `--impair` leave when due: the wait ends then.
             let wake = self.state.pump(now_ns())?.map_or(until, |due| due.min(until));
-            let waited = self.control_rx.wait(Some(wake), self.config.wait)?;
+            let waited = match (aimed.take(), &mut self.poller) {
+                (Some(w), Some(p)) => p.wait_in(&mut self.control_rx, w, Some(wake))?,
+                _ => self.control_rx.wait(Some(wake), self.config.wait)?,
+            };
             self.woken = now_ns();
             match waited {
                 WaitResult::Ready => continue,
@@ -620,6 +634,7 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
         self.part.breakdown = Some(self.stages.figures());
         self.part.sends = Some(StoredHistogram::of(&breakdown::sends()));
         self.part.tick_usage = Some(self.tick_usage.figures());
+        self.part.poll = self.poller.as_ref().map(|p| p.figures());
     }
 
     /// Stores the histograms in the live file, where a kill cannot take

@@ -124,7 +124,7 @@ impl ProcessArgs {
         }
         scenario.validate()?;
         let impair = flags.impairment(&scenario, flags.mode).map_err(ConfigError::Argument)?;
-        let pin = flags.pin;
+        let pin = flags.effective_pin();
         if let (Some(plan), Ok(allowed)) = (&pin, rt::current_affinity()) {
             plan.check_available(&allowed).map_err(ConfigError::Argument)?;
         }
@@ -182,6 +182,17 @@ impl PinPlan {
             per.push((role, PinSpec::parse(cpus).map_err(|e| e.to_string())?));
         }
         Ok(PinPlan::PerRole(per))
+    }
+
+    /// The placement of `--wait predictive`: the plant on the first CPU of
+    /// `allowed`, the detector and controller on the second; `None` with fewer than two.
+    pub fn split(allowed: &[usize]) -> Option<PinPlan> {
+        let (&a, &b) = (allowed.first()?, allowed.get(1)?);
+        Some(PinPlan::PerRole(vec![
+            (Role::Plant, PinSpec::Cpus(vec![a])),
+            (Role::Detector, PinSpec::Cpus(vec![b])),
+            (Role::Controller, PinSpec::Cpus(vec![b])),
+        ]))
     }
 
     /// Checks that every CPU named exists in `allowed` (the affinity the
@@ -328,7 +339,11 @@ pub fn prepare(config: &ProcessConfig, role: Role) -> Vec<String> {
         }
     }
     if let Some(base) = config.rt_priority {
-        let prio = base + role.priority_offset();
+        // Predictive polls yield between checks, which under SCHED_FIFO
+        // reaches only threads of the same priority: a poller above its
+        // core's neighbour would hold that core for its whole window.
+        let offset = if config.wait.predictive_window_ns().is_some() { 0 } else { role.priority_offset() };
+        let prio = base + offset;
         if let Err(e) = rt::set_fifo_priority(prio) {
             warnings.push(format!("--rt-priority: SCHED_FIFO {prio}: {e}; running with SCHED_OTHER"));
         }
@@ -357,6 +372,9 @@ mod tests {
     #[test]
     fn pin_plans_parse() {
         assert_eq!(PinPlan::parse("same").unwrap(), PinPlan::All(PinSpec::Same));
+        // The predictive placement: plant alone, detector and controller together.
+        assert_eq!(PinPlan::split(&[2, 5, 7]).unwrap().to_string(), "plant=2,detector=5,controller=5");
+        assert_eq!(PinPlan::split(&[0]), None);
         assert!(PinPlan::parse("same").unwrap().check_available(&[0, 1]).is_ok());
         let err = PinPlan::parse("plant=0,detector=7").unwrap().check_available(&[0, 1]).unwrap_err();
         assert!(err.contains("--pin value") && err.contains("CPU 7") && err.contains("[0, 1]"), "{err}");

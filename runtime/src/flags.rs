@@ -74,7 +74,12 @@ pub struct LoopFlags {
     /// SCHED_FIFO priority base N (plant N, detector N+1, controller N+2); falls back with a warning.
     #[arg(long, value_parser = clap::value_parser!(i32).range(1..=97))]
     pub rt_priority: Option<i32>,
-    /// How the processes wait: block, spin-then-block[:ns] or busy-poll.
+    /// How the processes wait: block, spin-then-block[:ns], busy-poll, or
+    /// predictive[:ns] (realtime: each process polls only where its message
+    /// is due on the plant's deadline grid, for ns after it, default 50 µs;
+    /// without --pin it puts the plant on one CPU and the detector and
+    /// controller on another, and under --rt-priority gives all three the
+    /// same priority so that polls on a shared core yield to each other).
     #[arg(long, default_value = "block", value_parser = NamedFlag::<WaitStrategy>::new())]
     pub wait: WaitStrategy,
     /// Keep idle CPUs polling instead of halting (a 0 µs PM QoS request on
@@ -88,7 +93,9 @@ pub struct LoopFlags {
     /// detector runs its event send without sending (iceoryx2: loans an event
     /// sample and gives it back), so that an event after a quiet stretch does
     /// not find that code and memory cold. Costs the detector 2–4 µs of CPU
-    /// a tick (0.2–0.4 % of a core at 1 kHz here).
+    /// a tick (0.2–0.4 % of a core at 1 kHz here). Under --wait predictive
+    /// the controller does the same with its law and control send after each
+    /// poll window that passed without an event.
     #[arg(long, default_value = "on", value_parser = clap::builder::BoolishValueParser::new(), action = clap::ArgAction::Set)]
     pub keep_warm: bool,
     /// Transport between the processes: iceoryx2 (shared memory) or uds (Unix
@@ -116,6 +123,20 @@ pub struct LoopFlags {
 }
 
 impl LoopFlags {
+    /// Where the processes are pinned: `--pin` as given; without it, under
+    /// `--wait predictive` on two or more CPUs, the plant alone on the first
+    /// and the detector and controller on the second (the placement the
+    /// predictive wait is built for: each poll has a core to itself or
+    /// yields it); otherwise unpinned.
+    pub fn effective_pin(&self) -> Option<PinPlan> {
+        if self.pin.is_some() {
+            return self.pin.clone();
+        }
+        self.wait.predictive_window_ns()?;
+        let allowed = etcosim_ipc::rt::current_affinity().ok()?;
+        PinPlan::split(&allowed)
+    }
+
     /// The flags that parse back into these values: every flag with a
     /// default, and each optional one that is set.
     pub fn to_args(&self) -> Vec<String> {
@@ -347,7 +368,9 @@ mod tests {
         }
         let wait = parse(&strings(&["--wait", "nope"])).unwrap_err().to_string();
         assert!(
-            wait.contains("\"block\", \"spin-then-block\", \"spin-then-block:<ns>\" or \"busy-poll\""),
+            wait.contains(
+                "\"block\", \"spin-then-block\", \"spin-then-block:<ns>\", \"busy-poll\", \"predictive\" or \"predictive:<ns>\""
+            ),
             "{wait}"
         );
         let transport = parse(&strings(&["--transport", "tcp"])).unwrap_err().to_string();

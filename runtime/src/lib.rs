@@ -45,6 +45,7 @@ pub mod latency;
 pub mod live;
 pub mod pacing;
 pub mod part;
+pub mod predict;
 pub mod recorder;
 pub mod records;
 pub mod session;

@@ -354,6 +354,8 @@ pub struct ProcessPart {
     /// How long its sends on the loop took, filled → returned (the hop
     /// that starts here; see [`crate::breakdown`]).
     pub sends: Option<StoredHistogram>,
+    /// `--wait predictive`: its poll windows (`None`: it did not poll).
+    pub poll: Option<etcosim_core::report::PollFigures>,
     /// CPU time and memory at exit.
     pub usage: Usage,
     /// Resident memory over time: (s since start, KiB).
@@ -380,6 +382,7 @@ impl ProcessPart {
             breakdown: None,
             tick_usage: None,
             sends: None,
+            poll: None,
             usage: Usage::default(),
             rss_samples: Vec::new(),
             notes: Vec::new(),

@@ -10,8 +10,8 @@
 //! | connect      | runtime | opens the input, waits until it is connected                 |
 //! | `start`      | role    | waits for its receivers and greets the plant                 |
 //! | receive      | runtime | drains the input, drops other runs' messages and greetings, stops at the end marker |
-//! | bookkeeping  | runtime | sequence numbers, live counters, the hop histogram           |
 //! | `process`    | role    | the core step on one data message; maybe publishes           |
+//! | bookkeeping  | runtime | sequence numbers, live counters, the hop histogram (after `process`: off the path to the next stage) |
 //! | `idle`       | role    | once a second between messages, after the usage sample and the hop's store in the live file |
 //! | wait         | runtime | blocks on the input (with the configured wait strategy)      |
 //! | `stop`       | role    | end marker down the loop, flushes                            |
@@ -39,6 +39,7 @@ use crate::impair::{self, ImpairedSender};
 use crate::latency::LatencyHistogram;
 use crate::live::{Counter, LiveCounters};
 use crate::part::{ChannelCounts, Histogram, ProcessPart, RoleFigures, StoredHistogram};
+use crate::predict::Poller;
 use crate::recorder::{self, Direction, Recordable};
 use crate::session::{Inbox, Outbox, RssSampler, counts, greet, record_since, send_end, stopping};
 use etcosim_core::wire::{FLAG_HELLO, FLAG_LAST, Message, run_id_hash};
@@ -164,6 +165,10 @@ impl<T: Transport, M: Payload + Message + Recordable + Stamped> Port<T, M> {
         if M::ON_LOOP {
             breakdown::record_send(now_ns().saturating_sub(filled_ns));
             breakdown::note_published();
+            if crate::predict::active() {
+                // A receiver polling on this core runs now, not after our records.
+                etcosim_ipc::rt::yield_cpu();
+            }
         }
         if reached == 0 && !self.tx.dropped_last() {
             self.out.missed();
@@ -271,6 +276,14 @@ pub trait Reactor<T: Transport>: Sized {
     /// Once a second, between messages, after the runtime's usage sample.
     fn idle(&mut self) {}
 
+    /// Under `--wait predictive`, after a poll window passed without a
+    /// message: a quiet tick for this stage. A stage with `--keep-warm` runs
+    /// its path here without sending, so that the next message finds its
+    /// code and memory warm.
+    fn quiet(&mut self) -> Result<(), StageError> {
+        Ok(())
+    }
+
     /// Sends what its ports hold back on purpose (`--impair`) and is due at
     /// `now_ns` ([`Port::pump`]); returns when the next is due. The runtime
     /// calls it before every wait and ends the wait by then. A role with
@@ -330,6 +343,8 @@ fn react<T: Transport, R: Reactor<T>>(
     let mut stages = HopBreakdown::default();
     let mut tick_usage = TickUsage::default();
     let mut rss = RssSampler::new(part.started_ns);
+    // `--wait predictive`: poll where the next message is due on the plant's grid.
+    let mut poller = Poller::for_config(config);
     let mut ended = false;
     // Woken: when the wait last returned, or the last handling ended.
     let mut woken = now_ns();
@@ -346,13 +361,21 @@ fn react<T: Transport, R: Reactor<T>>(
                 break 'run;
             }
             inbox.accept_from(h.incarnation, h.seq);
-            ctx.live.set(R::RECEIVED, inbox.received());
-            ctx.live.set(Counter::SequenceGaps, inbox.gaps());
-            record_since(&mut hop, R::sent_ns(&m), recv);
-            stages.record(m.stage(), R::sent_ns(&m), woken, recv);
             breakdown::begin_handling(recv);
             recorder::record(Direction::Received, recv, &m);
             stage.process(&m, recv, &mut Input { rx: &mut rx }, &ctx)?;
+            // The bookkeeping of the message comes after its handling: what
+            // the stage sends on does not wait for histograms and counters.
+            ctx.live.set(R::RECEIVED, inbox.received());
+            ctx.live.set(Counter::SequenceGaps, inbox.gaps());
+            let (tick, sent) = (m.header().tick, R::sent_ns(&m));
+            record_since(&mut hop, sent, recv);
+            if let Some(p) = &mut poller {
+                // When it was sent, not when it was taken: a message that
+                // woke us from a block was taken late by the wake-up itself.
+                p.observe(tick, sent);
+            }
+            stages.record(m.stage(), sent, woken, recv);
             let now = ThreadUsage::now();
             tick_usage.add(breakdown::published(), now.since(used));
             used = now;
@@ -369,7 +392,15 @@ fn react<T: Transport, R: Reactor<T>>(
             break;
         }
         let due = stage.pump(now_ns())?.unwrap_or(u64::MAX);
-        match rx.wait(Some((now_ns() + SILENCE_SLICE_NS).min(due)), config.wait)? {
+        let deadline = Some((now_ns() + SILENCE_SLICE_NS).min(due));
+        let (waited, quiet) = match &mut poller {
+            Some(p) => p.wait(&mut rx, deadline)?,
+            None => (rx.wait(deadline, config.wait)?, false),
+        };
+        if quiet {
+            stage.quiet()?;
+        }
+        match waited {
             WaitResult::Ready | WaitResult::DeadlinePassed => woken = now_ns(),
             WaitResult::Shutdown => break,
         }
@@ -377,6 +408,7 @@ fn react<T: Transport, R: Reactor<T>>(
     part.breakdown = Some(stages.figures());
     part.sends = Some(StoredHistogram::of(&breakdown::sends()));
     part.tick_usage = Some(tick_usage.figures());
+    part.poll = poller.map(|p| p.figures());
     let stopped = stage.stop(&ctx);
     recorder::finish_into(part);
     // Recorded even if `stop` failed: what was measured is not lost with it.

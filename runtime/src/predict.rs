@@ -1,0 +1,306 @@
+//! When the next message of the loop is due, for `--wait predictive`: pure
+//! bookkeeping, no clock of its own (the caller passes instants in).
+//!
+//! The plant's ticks sit on a deadline grid of a known period, and every
+//! message of the loop carries the tick it belongs to and when its sender
+//! published it. A message of tick `k` published at `sent` has the offset
+//! `sent − k·period` (the send stamp, not the receive time: a message that
+//! woke a blocked receiver was taken late by the wake-up, and a floor
+//! learnt from that would keep the window after the message for ever); the
+//! earliest offset seen is when messages of this channel can first arrive
+//! after their tick's deadline (the plant's timer and work before the publish, the hops
+//! before this one). [`ArrivalPredictor`] keeps that floor, creeping up
+//! slowly so that it follows a grid that moved (a restarted plant resumes
+//! on its predecessor's grid, so in practice it does not), and aims a
+//! [`PollWindow`] at the next tick: from the floor minus the lead (how late
+//! this process's own timer wakes: a decaying maximum of what it measured)
+//! to the floor plus the window. The lead follows the 90th percentile of
+//! this process's own timer lateness (measured at every window it opened).
+
+use crate::config::{Mode, ProcessConfig};
+use etcosim_core::report::PollFigures;
+use etcosim_ipc::clock::now_ns;
+use etcosim_ipc::{IpcError, Payload, PollWindow, Receiver, WaitResult, WaitStrategy, WindowOutcome};
+
+/// How much the floor rises per message when nothing earlier comes, as a
+/// fraction of the period (10⁻⁴: 100 ns a tick at 1 kHz; a grid shift of a
+/// whole period is followed in 10 000 ticks).
+const CREEP: f64 = 1e-4;
+/// The lead before the first measurement: 30 µs (SCHED_OTHER wake-ups with
+/// a 1 ns timer slack on the project's VM, `iceoryx2-notes.md`).
+pub const INITIAL_LEAD_NS: f64 = 30_000.0;
+/// The lead never drops below 2 µs: the poll starts a little before the
+/// earliest arrival even on a timer that wakes on time.
+pub const MIN_LEAD_NS: f64 = 2_000.0;
+/// Nor rises above 200 µs: a timer that late (a stalled vCPU) is not planned for.
+pub const MAX_LEAD_NS: f64 = 200_000.0;
+/// The lead tracks this quantile of the measured lateness: a window opened
+/// a little late still catches a message that comes after its earliest.
+const LEAD_QUANTILE: f64 = 0.9;
+/// Step of the quantile estimate per measurement, ns.
+const LEAD_STEP_NS: f64 = 500.0;
+
+/// The floor of a channel's arrival offsets on the plant's grid, and the
+/// lateness of this process's timer: where to poll for the next message.
+#[derive(Clone, Debug)]
+pub struct ArrivalPredictor {
+    period_ns: f64,
+    /// The earliest arrival offset after a tick's deadline (ns), if seen.
+    floor_ns: Option<f64>,
+    /// An estimate of the [`LEAD_QUANTILE`] of the measured wake-up lateness (ns).
+    late_ns: f64,
+    /// Ticks of the last message seen.
+    last_tick: Option<u64>,
+}
+
+impl ArrivalPredictor {
+    /// A predictor for a grid of `period_ns` (the plant's tick, in wall ns).
+    pub fn new(period_ns: f64) -> Self {
+        ArrivalPredictor { period_ns, floor_ns: None, late_ns: INITIAL_LEAD_NS, last_tick: None }
+    }
+
+    /// A message of tick `tick` was sent at `sent_ns`.
+    pub fn observe(&mut self, tick: u64, sent_ns: u64) {
+        let offset = sent_ns as f64 - tick as f64 * self.period_ns;
+        self.floor_ns = Some(match self.floor_ns {
+            Some(f) => (f + CREEP * self.period_ns).min(offset),
+            None => offset,
+        });
+        self.last_tick = Some(self.last_tick.map_or(tick, |t| t.max(tick)));
+    }
+
+    /// The wait before a window ended by its timer `late_ns` after the
+    /// window opened. (A stochastic quantile estimate: up by 9 steps when
+    /// later than the estimate, down by one otherwise.)
+    pub fn woke_late(&mut self, late_ns: u64) {
+        if late_ns as f64 > self.late_ns {
+            self.late_ns += LEAD_STEP_NS * LEAD_QUANTILE / (1.0 - LEAD_QUANTILE);
+        } else {
+            self.late_ns -= LEAD_STEP_NS;
+        }
+        self.late_ns = self.late_ns.clamp(MIN_LEAD_NS, MAX_LEAD_NS);
+    }
+
+    /// How long before the earliest arrival a window opens now.
+    pub fn lead_ns(&self) -> f64 {
+        self.late_ns.clamp(MIN_LEAD_NS, MAX_LEAD_NS)
+    }
+
+    /// The earliest arrival offset after a tick's deadline, once a message was seen.
+    pub fn floor_ns(&self) -> Option<f64> {
+        self.floor_ns
+    }
+
+    /// The window for the first tick after the last one seen whose window
+    /// has not closed at `now_ns`: from its earliest arrival minus the lead
+    /// to `window_ns` after that arrival. `None` until a message was seen.
+    pub fn next_window(&self, now_ns: u64, window_ns: u64) -> Option<PollWindow> {
+        let floor = self.floor_ns?;
+        let next = self.last_tick? + 1;
+        let due = |k: u64| floor + k as f64 * self.period_ns;
+        // The first tick whose window is still open (the caller may be late).
+        let closes = |k: u64| due(k) + window_ns as f64;
+        let mut k = next;
+        if closes(k) <= now_ns as f64 {
+            k = (((now_ns as f64 - window_ns as f64 - floor) / self.period_ns).floor() as u64 + 1).max(next);
+            while closes(k) <= now_ns as f64 {
+                k += 1;
+            }
+        }
+        let at = due(k);
+        let from = (at - self.lead_ns()).max(0.0) as u64;
+        Some(PollWindow { from_ns: from, until_ns: (at + window_ns as f64) as u64 })
+    }
+}
+
+/// Whether this process waits predictively (set by [`Poller::for_config`]).
+static ACTIVE: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Whether this process runs `--wait predictive` in realtime: its loop
+/// messages are then followed by a `sched_yield` ([`crate::stage::Port::publish`]),
+/// so that a receiver polling on the same core takes the message before
+/// the sender goes on with its records.
+#[inline]
+pub fn active() -> bool {
+    ACTIVE.load(std::sync::atomic::Ordering::Relaxed)
+}
+
+/// The predictive wait of one input of a process: the predictor, the
+/// window length and what the windows cost.
+#[derive(Clone, Debug)]
+pub struct Poller {
+    predictor: ArrivalPredictor,
+    window_ns: u64,
+    windows: u64,
+    hits: u64,
+    polled_ns: u64,
+}
+
+impl Poller {
+    /// A poller when the process runs `--wait predictive` in realtime (in
+    /// lockstep there is no grid to aim at: it blocks).
+    pub fn for_config(config: &ProcessConfig) -> Option<Poller> {
+        let window_ns = config.wait.predictive_window_ns()?;
+        if config.mode != Mode::Realtime {
+            return None;
+        }
+        let t = &config.scenario.timing;
+        ACTIVE.store(true, std::sync::atomic::Ordering::Relaxed);
+        etcosim_ipc::rt::set_yield_before_notify(true);
+        Some(Poller::new(t.h() * 1e9 / t.realtime_factor, window_ns))
+    }
+
+    /// A poller on a grid of `period_ns` with windows `window_ns` long after the due instant.
+    pub fn new(period_ns: f64, window_ns: u64) -> Self {
+        Poller { predictor: ArrivalPredictor::new(period_ns), window_ns, windows: 0, hits: 0, polled_ns: 0 }
+    }
+
+    /// A message of tick `tick` was sent at `sent_ns`.
+    #[inline]
+    pub fn observe(&mut self, tick: u64, sent_ns: u64) {
+        self.predictor.observe(tick, sent_ns);
+    }
+
+    /// The window's length after the due instant, ns.
+    pub fn window_ns(&self) -> u64 {
+        self.window_ns
+    }
+
+    /// Waits for the next message until `deadline_ns`, or until the end of
+    /// the window aimed at the next tick once a message was seen (blocking
+    /// before it). Returns the result and whether a window passed empty
+    /// (a quiet tick: the caller waits again for the next one).
+    pub fn wait<M: Payload, R: Receiver<M>>(
+        &mut self,
+        rx: &mut R,
+        deadline_ns: Option<u64>,
+    ) -> Result<(WaitResult, bool), IpcError> {
+        let Some(w) = self.predictor.next_window(now_ns(), self.window_ns) else {
+            return Ok((rx.wait(deadline_ns, WaitStrategy::Block)?, false));
+        };
+        if deadline_ns.is_some_and(|d| d <= w.from_ns) {
+            return Ok((rx.wait(deadline_ns, WaitStrategy::Block)?, false));
+        }
+        let until = deadline_ns.map_or(w.until_ns, |d| d.min(w.until_ns));
+        let result = self.wait_in(rx, w, Some(until))?;
+        let empty = result == WaitResult::DeadlinePassed && until == w.until_ns;
+        Ok((result, empty))
+    }
+
+    /// Waits polling in `window` (a window the caller aimed itself, e.g. the
+    /// plant's right after its publish), counting what it cost.
+    pub fn wait_in<M: Payload, R: Receiver<M>>(
+        &mut self,
+        rx: &mut R,
+        window: PollWindow,
+        deadline_ns: Option<u64>,
+    ) -> Result<WaitResult, IpcError> {
+        let (result, outcome): (WaitResult, WindowOutcome) = rx.wait_in_window(window, deadline_ns)?;
+        if let Some(late) = outcome.woke_late_ns {
+            self.predictor.woke_late(late);
+        }
+        if outcome.polled_ns > 0 || outcome.hit {
+            self.windows += 1;
+            self.hits += u64::from(outcome.hit);
+            self.polled_ns += outcome.polled_ns;
+        }
+        Ok(result)
+    }
+
+    /// What the windows cost (the merge sets the percentage of the run's wall time).
+    pub fn figures(&self) -> PollFigures {
+        PollFigures {
+            windows: self.windows,
+            hits: self.hits,
+            polled_s: self.polled_ns as f64 * 1e-9,
+            polled_percent: 0.0,
+            lead_ns: self.predictor.lead_ns(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const P: f64 = 1_000_000.0;
+
+    #[test]
+    fn no_window_before_the_first_message() {
+        let p = ArrivalPredictor::new(P);
+        assert_eq!(p.next_window(0, 50_000), None);
+        assert_eq!(p.floor_ns(), None);
+    }
+
+    #[test]
+    fn the_window_opens_a_lead_before_the_earliest_arrival_of_the_next_tick() {
+        let mut p = ArrivalPredictor::new(P);
+        // Tick k arrives 120 µs after its deadline (grid origin 10 ms), then one 100 µs after.
+        p.observe(3, 10_000_000 + 3 * 1_000_000 + 120_000);
+        p.observe(4, 10_000_000 + 4 * 1_000_000 + 100_000);
+        let floor = p.floor_ns().unwrap();
+        assert!((floor - (10_000_000.0 + 100_000.0)).abs() < 1.0, "{floor}");
+        let w = p.next_window(14_200_000, 50_000).unwrap();
+        let due = 10_000_000 + 5 * 1_000_000 + 100_000;
+        assert_eq!(w.from_ns, due - INITIAL_LEAD_NS as u64);
+        assert_eq!(w.until_ns, due + 50_000);
+    }
+
+    #[test]
+    fn the_floor_creeps_up_when_arrivals_come_later() {
+        let mut p = ArrivalPredictor::new(P);
+        p.observe(0, 100_000);
+        for k in 1..=100 {
+            p.observe(k, k * 1_000_000 + 300_000);
+        }
+        let floor = p.floor_ns().unwrap();
+        // 100 messages × 100 ns of creep, never above the later arrivals.
+        assert!((floor - (100_000.0 + 100.0 * 100.0)).abs() < 1.0, "{floor}");
+        for k in 101..=10_000 {
+            p.observe(k, k * 1_000_000 + 300_000);
+        }
+        assert!((p.floor_ns().unwrap() - 300_000.0).abs() < 1.0);
+    }
+
+    #[test]
+    fn a_late_caller_gets_the_next_window_still_open() {
+        let mut p = ArrivalPredictor::new(P);
+        p.observe(0, 100_000);
+        // Tick 1's window is [1.07 ms, 1.15 ms]; at 1.12 ms it is still open.
+        let w = p.next_window(1_120_000, 50_000).unwrap();
+        assert_eq!(w.until_ns, 1_150_000);
+        // At 1.2 ms it has closed: tick 2's.
+        let w = p.next_window(1_200_000, 50_000).unwrap();
+        assert_eq!(w.until_ns, 2_150_000);
+        // Far behind (a stall of 5 ticks): the first window after now.
+        let w = p.next_window(6_500_000, 50_000).unwrap();
+        assert_eq!(w.until_ns, 7_150_000);
+        assert!(w.from_ns > 6_500_000);
+    }
+
+    #[test]
+    fn the_lead_follows_the_90th_percentile_of_the_timer_and_is_bounded() {
+        let mut p = ArrivalPredictor::new(P);
+        assert_eq!(p.lead_ns(), INITIAL_LEAD_NS);
+        // Lateness 10 µs 19 times in 20, 100 µs once: the 90th percentile is
+        // 10 µs, and the estimate stays within a few steps of it.
+        for i in 0..20_000 {
+            p.woke_late(if i % 20 == 0 { 100_000 } else { 10_000 });
+        }
+        let lead = p.lead_ns();
+        assert!((5_000.0..=20_000.0).contains(&lead), "{lead}");
+        // Always 80 µs late: it climbs there.
+        for _ in 0..2_000 {
+            p.woke_late(80_000);
+        }
+        assert!((75_000.0..=85_000.0).contains(&p.lead_ns()), "{}", p.lead_ns());
+        for _ in 0..20_000 {
+            p.woke_late(10_000_000);
+        }
+        assert_eq!(p.lead_ns(), MAX_LEAD_NS);
+        for _ in 0..20_000 {
+            p.woke_late(0);
+        }
+        assert_eq!(p.lead_ns(), MIN_LEAD_NS);
+    }
+}
