@@ -132,7 +132,15 @@ impl<T: Transport> Reactor<T> for DetectorStage<T> {
                 stamps = m.stamps;
             })?;
             ctx.live.note_event(e.t);
-            self.pending = Some((*e, s.header.seq, stamps, n));
+            if etcosim_runtime::predict::active() {
+                // The publish yielded to the controller polling on this core,
+                // which has the event by now: the record costs nobody a wait.
+                write_event_record(&mut self.records, e, s.header.seq, &stamps, n)?;
+            } else {
+                // Written at the next sample: on one core, work after the send
+                // delays the controller the send just woke.
+                self.pending = Some((*e, s.header.seq, stamps, n));
+            }
         } else if self.keep_warm {
             self.event.warm()?;
         }
