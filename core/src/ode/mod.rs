@@ -4,11 +4,16 @@
 //!   tick grid uses (in `sim`, `lockstep` and `realtime` alike), so every mode
 //!   computes the same numbers. Extra scalar integrands (`∫|z|²`, `∫|w|²`) are
 //!   integrated in the same stages, so the L2 integrals are fourth-order too.
-//! - [`dopri5`]: the Dormand–Prince 5(4) pair with step-size control and a
+//! - [`tsit5`]: the Tsitouras 5(4) pair with step-size control and a
 //!   fourth-order continuous extension, used by `reproduce` to integrate from
-//!   event to event and to locate events between steps.
+//!   event to event and to locate events between steps. Its steps are about
+//!   1.1–1.2 times as long as Dormand–Prince's at one tolerance, and more
+//!   accurate even so (see the module).
+//! - [`dopri5`]: the Dormand–Prince 5(4) pair, which the adaptive simulator
+//!   used before; its [`dopri5::Tolerance`] and step-size control are shared.
 //!
 //! Both are allocation-free and work on fixed-size nalgebra vectors.
 
 pub mod dopri5;
 pub mod rk4;
+pub mod tsit5;
