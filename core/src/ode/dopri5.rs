@@ -103,11 +103,44 @@ pub struct Tolerance {
 
 impl Tolerance {
     /// Step-size factor after a step with scaled error `err` (classical
-    /// controller with safety factor 0.9, growth limited to `[0.2, 5]`).
+    /// controller with safety factor 0.9, growth limited to `[0.2, 5]`):
+    /// `0.9·err^(−1/5)`, with the root from [`inv_fifth_root`] rather than
+    /// `powf` (a tenth of the work, and a step-size factor needs no last bit).
     #[inline]
     pub fn factor(&self, err: f64) -> f64 {
-        if err == 0.0 { 5.0 } else { (0.9 * err.powf(-0.2)).clamp(0.2, 5.0) }
+        // Outside (ERR_GROW, ERR_SHRINK) the clamp decides (and a NaN stays NaN).
+        if err <= ERR_GROW {
+            5.0
+        } else if err >= ERR_SHRINK {
+            0.2
+        } else if err.is_nan() {
+            err
+        } else {
+            (0.9 * inv_fifth_root(err)).clamp(0.2, 5.0)
+        }
     }
+}
+
+/// Below this scaled error the step grows by the most allowed, 5:
+/// `0.9·err^(−1/5) ≥ 5` for `err ≤ (0.9/5)⁵`.
+const ERR_GROW: f64 = 0.000_188_956_8;
+/// Above this the step shrinks by the most allowed, 0.2: `(0.9/0.2)⁵`.
+const ERR_SHRINK: f64 = 1_845.281_25;
+
+/// `x^(−1/5)` for a normal positive `x`, to a few units in the last place:
+/// a first guess from the bits of `x` (its exponent and mantissa divided by
+/// −5 as one integer, the constant chosen for the smallest worst error, 3 %),
+/// then four Newton steps on `y⁻⁵ = x`, `y ← y·(6 − x·y⁵)/5`, each of which
+/// about squares the relative error (3e-3, 3e-5, 2e-9, then the rounding).
+#[inline]
+pub fn inv_fifth_root(x: f64) -> f64 {
+    const GUESS: u64 = 0x4cb8_a8b9_9999_9999;
+    let mut y = f64::from_bits(GUESS - x.to_bits() / 5);
+    for _ in 0..4 {
+        let y2 = y * y;
+        y *= (6.0 - x * y2 * y2 * y) * 0.2;
+    }
+    y
 }
 
 /// Attempts one step of size `h` from `(t, y)`, given the rate `k1` at `(t, y)`.
@@ -189,6 +222,24 @@ mod tests {
             h = (h * tol.factor(a.err)).min(tol.h_max);
         }
         ((y[0] - exact(t_end)).abs(), steps, elapsed)
+    }
+
+    #[test]
+    fn the_fifth_root_is_powf_to_a_few_ulps_and_the_factor_clamps() {
+        let tol = Tolerance { rtol: 1e-8, atol: 1e-300, h_max: 1.0 };
+        let mut x = 1e-6;
+        while x < 1e4 {
+            let (ours, libm) = (inv_fifth_root(x), x.powf(-0.2));
+            assert!((ours - libm).abs() <= 4.0 * f64::EPSILON * libm, "x = {x}: {ours} vs {libm}");
+            let classical = (0.9 * x.powf(-0.2)).clamp(0.2, 5.0);
+            assert!((tol.factor(x) - classical).abs() <= 4.0 * f64::EPSILON * classical, "x = {x}");
+            x *= 1.013;
+        }
+        assert_eq!(tol.factor(0.0), 5.0);
+        assert_eq!(tol.factor(f64::INFINITY), 0.2);
+        assert!(tol.factor(f64::NAN).is_nan());
+        assert_eq!(tol.factor(ERR_GROW), 5.0);
+        assert_eq!(tol.factor(ERR_SHRINK), 0.2);
     }
 
     #[test]
