@@ -17,8 +17,9 @@
 use crate::controller::{Controller, ControllerModel};
 use crate::disturbance::Disturbance;
 use crate::impair::{EventPath, HeldUpdates, Impairment};
-use crate::ode::dopri5::{self, Tolerance};
+use crate::ode::dopri5::Tolerance;
 use crate::ode::rk4::{self, Rate};
+use crate::ode::tsit5 as pair;
 use crate::plant::{Plant, PlantModel};
 use crate::rule::{LastEvent, RuleModel, StateBounds, TriggerRule, deadline_reached};
 use crate::{Dist, Input, Output, State};
@@ -867,7 +868,7 @@ fn run_lane<'a, const N: usize, P: Plant>(
             let to_deadline = deadline - t;
             let mut landing = h >= to_deadline * (1.0 - 1e-12);
             let mut step = if landing { to_deadline } else { h };
-            let mut a = dopri5::attempt(&f, t, &x, &k, step, tol);
+            let mut a = pair::attempt(&f, t, &x, &k, step, tol);
             let mut at_kink = false;
             // A kink of the disturbance bound inside the step: end the step on
             // it (the attempt's dense output places it) rather than let the
@@ -878,7 +879,7 @@ fn run_lane<'a, const N: usize, P: Plant>(
                 landing = false;
                 at_kink = true;
                 step = t_kink - t;
-                a = dopri5::attempt(&f, t, &x, &k, step, tol);
+                a = pair::attempt(&f, t, &x, &k, step, tol);
             }
             if !(a.err <= 1.0) {
                 if step < 1e-14 * t.abs().max(1.0) {
@@ -1008,41 +1009,68 @@ fn scales_with_bound(d: &Disturbance) -> bool {
 
 /// The first instant in `(t0, t1)` at which the plant's
 /// [`Plant::disturbance_bound_switch`] changes sign on the dense output of a
-/// step, located by bisection to 1e-12 of the step (on the far side of the
-/// kink), or `None` if it keeps its sign at the scan points. A kink within
-/// 1e-6 of the step from either end is left to the step control: straddling
-/// it costs next to nothing, and stopping there would only add tiny steps.
+/// step, located to 1e-12 of the step (on the far side of the kink), or
+/// `None` if it keeps its sign at the scan points. A step whose dense output
+/// stays in a box where the plant says the switch keeps its sign
+/// ([`Plant::disturbance_bound_switch_steady`]) is not scanned: the scan
+/// would find nothing there. A kink within 1e-6 of the step from either end
+/// is left to the step control: straddling it costs next to nothing, and
+/// stopping there would only add tiny steps.
 fn find_kink<const N: usize, P: Plant>(
     plant: &P,
     x0: &SVector<f64, N>,
-    dense: &dopri5::Dense<N>,
+    dense: &pair::Dense<N>,
     t0: f64,
     t1: f64,
 ) -> Option<f64> {
-    let side = |y: &SVector<f64, N>| plant.disturbance_bound_switch(&padded(y)).map(|s| s > 0.0);
-    let start = side(x0)?;
+    let switch = |y: &SVector<f64, N>| plant.disturbance_bound_switch(&padded(y));
+    let s0 = switch(x0)?;
+    let (centre, radius) = dense.bounds();
+    if plant.disturbance_bound_switch_steady(&padded(&centre), &padded(&radius)) {
+        return None;
+    }
+    let start = s0 > 0.0;
     let span = t1 - t0;
-    let (mut lo, mut hi) = (t0, None);
+    let (mut lo, mut s_lo) = (t0, s0);
+    let mut hi = None;
     for j in 1..=SCAN_POINTS {
         let tj = t0 + span * (j as f64 / SCAN_POINTS as f64);
-        if side(&dense.eval(tj))? != start {
-            hi = Some(tj);
+        let s = switch(&dense.eval(tj))?;
+        if (s > 0.0) != start {
+            hi = Some((tj, s));
             break;
         }
-        lo = tj;
+        (lo, s_lo) = (tj, s);
     }
-    let mut hi = hi?;
-    // At most 40 halvings: 1e-12 of the step, or fewer where the times run
-    // out of bits (the midpoint of two neighbouring floats is one of them).
-    for _ in 0..40 {
-        let mid = 0.5 * (lo + hi);
-        if hi - lo <= 1e-12 * span || mid <= lo || mid >= hi {
+    let (mut hi, mut s_hi) = hi?;
+    // Illinois false position on the switch (a few evaluations where
+    // halving took forty), bisection where it leaves the bracket; at most
+    // 60 evaluations, fewer where the times run out of bits.
+    let mut kept = 0i8;
+    for _ in 0..60 {
+        if hi - lo <= 1e-12 * span {
             break;
         }
-        if side(&dense.eval(mid))? != start {
-            hi = mid;
+        let mut mid = hi - s_hi * (hi - lo) / (s_hi - s_lo);
+        if !(mid > lo && mid < hi) {
+            mid = 0.5 * (lo + hi);
+            if mid <= lo || mid >= hi {
+                break;
+            }
+        }
+        let s = switch(&dense.eval(mid))?;
+        if (s > 0.0) != start {
+            (hi, s_hi) = (mid, s);
+            if kept == 1 {
+                s_lo *= 0.5;
+            }
+            kept = 1;
         } else {
-            lo = mid;
+            (lo, s_lo) = (mid, s);
+            if kept == -1 {
+                s_hi *= 0.5;
+            }
+            kept = -1;
         }
     }
     (hi - t0 > 1e-6 * span && t1 - hi > 1e-6 * span).then_some(hi)
@@ -1059,7 +1087,7 @@ fn scan_for_crossings<const N: usize>(
     rules: &[RuleModel],
     members: &[usize],
     last: &LastEvent,
-    dense: &dopri5::Dense<N>,
+    dense: &pair::Dense<N>,
     (t0, t1): (f64, f64),
     scratch: &mut Scratch,
 ) {
@@ -1128,7 +1156,7 @@ fn locate_crossing<const N: usize>(
     rule: &RuleModel,
     last: &LastEvent,
     (t0, x0, k0): (f64, &SVector<f64, N>, &Rate<N, 2>),
-    step: &dopri5::Attempt<N, 2>,
+    step: &pair::Attempt<N, 2>,
     bracket: &Crossing,
     tol: &Tolerance,
     time_tol: f64,
@@ -1182,7 +1210,7 @@ fn locate_crossing<const N: usize>(
     // tolerance like the step itself; the quadratures, which the dense output
     // does not carry, come from a fresh step to the instant when they are wanted.
     let t_star = b;
-    let dq = if energies { dopri5::attempt(&f, t0, x0, k0, t_star - t0, tol).dq } else { [0.0; 2] };
+    let dq = if energies { pair::attempt(&f, t0, x0, k0, t_star - t0, tol).dq } else { [0.0; 2] };
     (t_star, step.dense.eval(t_star), dq)
 }
 
@@ -1336,7 +1364,7 @@ mod tests {
         let u = ControllerStep::new(m.controller.clone()).on_event(&padded(&x0));
         let f = held_rate_in::<2, _>(&m.plant, &stage, u, false);
         let tol = Tolerance { rtol: 1e-8, atol: 1e-300, h_max: 0.2 };
-        let a = dopri5::attempt(&f, 0.0, &x0, &f(0.0, &x0), 0.1, &tol);
+        let a = pair::attempt(&f, 0.0, &x0, &f(0.0, &x0), 0.1, &tol);
         let switch = |t: f64| m.plant.disturbance_bound_switch(&padded(&a.dense.eval(t))).unwrap();
         assert!(switch(0.0) > 0.0 && switch(0.1) < 0.0);
         let t_kink = find_kink(&m.plant, &x0, &a.dense, 0.0, 0.1).expect("a kink inside the step");

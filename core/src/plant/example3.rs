@@ -56,6 +56,18 @@ impl Plant for Example3 {
         Some(x[0].abs() - x[1].abs())
     }
 
+    /// `|x0| − |x1|` keeps its sign over the box where the smallest `|x0|`
+    /// it allows exceeds the largest `|x1|`, or the other way round, by more
+    /// than 1e-12 of their size (the rounding of an interpolated state is
+    /// some 1e-16 of it).
+    #[inline]
+    fn disturbance_bound_switch_steady(&self, centre: &State, radius: &State) -> bool {
+        let (lo0, hi0) = ((centre[0].abs() - radius[0]).max(0.0), centre[0].abs() + radius[0]);
+        let (lo1, hi1) = ((centre[1].abs() - radius[1]).max(0.0), centre[1].abs() + radius[1]);
+        let slack = 1e-12 * (hi0 + hi1);
+        lo0 - hi1 > slack || lo1 - hi0 > slack
+    }
+
     fn disturbance_direction(&self) -> Dist {
         let mut d = Dist::zeros();
         d[0] = 1.0;

@@ -42,6 +42,15 @@ pub trait Plant {
     fn disturbance_bound_switch(&self, _x: &State) -> Option<f64> {
         None
     }
+    /// Whether [`Plant::disturbance_bound_switch`] certainly keeps one sign
+    /// over every state in the box `|x_j − centre_j| ≤ radius_j`, with room
+    /// to spare for rounding (`false`: it may change sign, or the plant
+    /// cannot tell). The adaptive integrator looks for no kink in a step
+    /// whose dense output stays in such a box.
+    #[inline]
+    fn disturbance_bound_switch_steady(&self, _centre: &State, _radius: &State) -> bool {
+        false
+    }
 }
 
 /// The built-in plants, dispatched statically (no trait objects in the hot path).
@@ -96,6 +105,11 @@ impl Plant for PlantModel {
     #[inline]
     fn disturbance_bound_switch(&self, x: &State) -> Option<f64> {
         dispatch!(self, p => p.disturbance_bound_switch(x))
+    }
+
+    #[inline]
+    fn disturbance_bound_switch_steady(&self, centre: &State, radius: &State) -> bool {
+        dispatch!(self, p => p.disturbance_bound_switch_steady(centre, radius))
     }
 }
 
