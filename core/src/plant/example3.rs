@@ -46,6 +46,13 @@ impl Plant for Example3 {
     #[inline]
     fn disturbance_bound(&self, x: &State) -> f64 {
         let r = norm_inf_2(x);
+        // With `b ≥ 1/4` and `a ≥ 0` (the paper's b = 10, a = 1) the first
+        // term is never below `r/4` (`b·r ≥ r/4` in floating point too), so
+        // the `min` is `r/4`, the same bits without the cubic: that shortens
+        // the chain of every integrator stage.
+        if self.b >= 0.25 && self.a >= 0.0 {
+            return self.c_bar * (r / 4.0);
+        }
         self.c_bar * (self.b * r + self.a * self.b * r * r * r).min(r / 4.0)
     }
 
