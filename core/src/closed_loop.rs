@@ -1185,7 +1185,13 @@ fn locate_crossing<const N: usize>(
         if b - a <= time_tol {
             break;
         }
-        let mut c = b - fb * (b - a) / (fb - fa);
+        // At least half the tolerance inside either end: where the crossing
+        // lies next to one end (its margin tiny), the estimate rounds onto
+        // that end, and halving from the other took twenty and more
+        // evaluations (most of Example 1's events) where one just past the
+        // end closes the bracket.
+        let inset = 0.5 * time_tol;
+        let mut c = (b - fb * (b - a) / (fb - fa)).clamp(a + inset, b - inset);
         if !(c > a && c < b && c.is_finite()) {
             c = 0.5 * (a + b);
         }
