@@ -364,6 +364,11 @@ pub fn reproduce_tables(
         energies: false,
         ..AdaptiveOptions::default()
     };
+    // The largest groups first (Example 3's, twelve rules each), so that the
+    // last to finish on each core are small ones: the cores then run out of
+    // work together. The outcomes go back to their jobs by index below, so
+    // the order changes nothing else.
+    groups.sort_by_key(|g| std::cmp::Reverse(g.len()));
     let grouped = par_map(&groups, |g| {
         let rules: Vec<RuleModel> = g.iter().map(|&j| models[jobs[j].0].rule.clone()).collect();
         let (bi, x0) = &jobs[g[0]];
