@@ -1179,8 +1179,14 @@ fn locate_crossing<const N: usize>(
             v => v,
         }
     };
-    // Illinois false position, with bisection as a safeguard.
+    // Illinois false position, with bisection as a safeguard, evaluated at
+    // two points a little under the tolerance either side of each estimate:
+    // the two evaluations are independent (the processor overlaps them,
+    // where the chain of single evaluations waits on each), and once the
+    // estimate is within that distance of the crossing they close the
+    // bracket in the same round instead of the next.
     let mut side = 0i8;
+    let straddle = 0.45 * time_tol;
     for _ in 0..200 {
         if b - a <= time_tol {
             break;
@@ -1195,17 +1201,21 @@ fn locate_crossing<const N: usize>(
         if !(c > a && c < b && c.is_finite()) {
             c = 0.5 * (a + b);
         }
-        let fc = margin(c);
-        if fc >= 0.0 {
-            b = c;
-            fb = fc;
+        let (lo, hi) = (c - straddle, c + straddle);
+        let (lo, hi) = (if lo > a { lo } else { c }, if hi < b { hi } else { c });
+        let (f_lo, f_hi) = (margin(lo), margin(hi));
+        if f_lo >= 0.0 {
+            b = lo;
+            fb = f_lo;
             if side == 1 {
                 fa *= 0.5;
             }
             side = 1;
+        } else if f_hi >= 0.0 {
+            (a, fa, b, fb) = (lo, f_lo, hi, f_hi);
         } else {
-            a = c;
-            fa = fc;
+            a = hi;
+            fa = f_hi;
             if side == -1 {
                 fb *= 0.5;
             }
