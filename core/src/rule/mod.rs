@@ -121,7 +121,7 @@ impl RuleModel {
 }
 
 impl TriggerRule for RuleModel {
-    #[inline]
+    #[inline(always)]
     fn margin(&self, t: f64, x: &State, last: &LastEvent) -> Option<f64> {
         match self {
             RuleModel::Periodic(r) => r.margin(t, x, last),

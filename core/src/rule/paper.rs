@@ -128,7 +128,7 @@ pub const EXAMPLE2_P_NORM: f64 = 2.618_033_988_749_895;
 
 impl PaperDesign {
     /// Margin of `β̄1(|e|) ≥ c·ψ(|x|) + (perturbation)` for perturbation `p ≥ 0`.
-    #[inline]
+    #[inline(always)]
     pub fn margin(&self, x: &State, x_last: &State, p: f64) -> f64 {
         match *self {
             PaperDesign::Example1 { c, lambda, k, form } => {
@@ -305,7 +305,7 @@ impl Perturbation {
     }
 
     /// The perturbation `p(t, i)` for the interval after event `last_index`.
-    #[inline]
+    #[inline(always)]
     pub fn value(&self, t: f64, last_index: u64) -> f64 {
         match self {
             Perturbation::Static => 0.0,
@@ -374,7 +374,7 @@ impl PaperRule {
 }
 
 impl TriggerRule for PaperRule {
-    #[inline]
+    #[inline(always)]
     fn margin(&self, t: f64, x: &State, last: &LastEvent) -> Option<f64> {
         let p = self.perturbation.value(t, last.index);
         Some(self.design.margin(x, &last.x, p))
