@@ -46,6 +46,13 @@ impl Plant for Example3 {
     #[inline]
     fn disturbance_bound(&self, x: &State) -> f64 {
         let r = norm_inf_2(x);
+        // With `b ≥ 1/4` and `a ≥ 0` (the paper's b = 10, a = 1) the first
+        // term is never below `r/4` (`b·r ≥ r/4` in floating point too), so
+        // the `min` is `r/4`, the same bits without the cubic: that shortens
+        // the chain of every integrator stage.
+        if self.b >= 0.25 && self.a >= 0.0 {
+            return self.c_bar * (r / 4.0);
+        }
         self.c_bar * (self.b * r + self.a * self.b * r * r * r).min(r / 4.0)
     }
 
@@ -54,6 +61,18 @@ impl Plant for Example3 {
     #[inline]
     fn disturbance_bound_switch(&self, x: &State) -> Option<f64> {
         Some(x[0].abs() - x[1].abs())
+    }
+
+    /// `|x0| − |x1|` keeps its sign over the box where the smallest `|x0|`
+    /// it allows exceeds the largest `|x1|`, or the other way round, by more
+    /// than 1e-12 of their size (the rounding of an interpolated state is
+    /// some 1e-16 of it).
+    #[inline]
+    fn disturbance_bound_switch_steady(&self, centre: &State, radius: &State) -> bool {
+        let (lo0, hi0) = ((centre[0].abs() - radius[0]).max(0.0), centre[0].abs() + radius[0]);
+        let (lo1, hi1) = ((centre[1].abs() - radius[1]).max(0.0), centre[1].abs() + radius[1]);
+        let slack = 1e-12 * (hi0 + hi1);
+        lo0 - hi1 > slack || lo1 - hi0 > slack
     }
 
     fn disturbance_direction(&self) -> Dist {
