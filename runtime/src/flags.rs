@@ -76,7 +76,8 @@ pub struct LoopFlags {
     pub rt_priority: Option<i32>,
     /// How the processes wait: block, spin-then-block[:ns], busy-poll, or
     /// predictive[:ns] (realtime: each process polls only where its message
-    /// is due on the plant's deadline grid, for ns after it, default 50 µs;
+    /// is due on the plant's deadline grid, for ns after it, default 50 µs,
+    /// at most a quarter of the tick;
     /// without --pin it puts the plant on one CPU and the detector and
     /// controller on another, and under --rt-priority gives all three the
     /// same priority so that polls on a shared core yield to each other).

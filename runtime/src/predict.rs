@@ -81,9 +81,11 @@ impl ArrivalPredictor {
         self.late_ns = self.late_ns.clamp(MIN_LEAD_NS, MAX_LEAD_NS);
     }
 
-    /// How long before the earliest arrival a window opens now.
+    /// How long before the earliest arrival a window opens now (at most a
+    /// quarter of the period: at high rates a window must leave the
+    /// process most of the tick).
     pub fn lead_ns(&self) -> f64 {
-        self.late_ns.clamp(MIN_LEAD_NS, MAX_LEAD_NS)
+        self.late_ns.clamp(MIN_LEAD_NS, MAX_LEAD_NS).min(self.period_ns / 4.0)
     }
 
     /// The earliest arrival offset after a tick's deadline, once a message was seen.
@@ -150,8 +152,12 @@ impl Poller {
         Some(Poller::new(t.h() * 1e9 / t.realtime_factor, window_ns))
     }
 
-    /// A poller on a grid of `period_ns` with windows `window_ns` long after the due instant.
+    /// A poller on a grid of `period_ns` with windows `window_ns` long after
+    /// the due instant, cut to a quarter of the period (at 20 kHz a 50 µs
+    /// window would be the whole tick: the plant would never sleep, and
+    /// under SCHED_FIFO the kernel's throttling would stall it for tens of ms).
     pub fn new(period_ns: f64, window_ns: u64) -> Self {
+        let window_ns = window_ns.min((period_ns / 4.0) as u64).max(1);
         Poller { predictor: ArrivalPredictor::new(period_ns), window_ns, windows: 0, hits: 0, polled_ns: 0 }
     }
 
@@ -224,6 +230,18 @@ mod tests {
     use super::*;
 
     const P: f64 = 1_000_000.0;
+
+    #[test]
+    fn windows_and_leads_leave_three_quarters_of_a_tick() {
+        // 20 kHz: a 50 µs period.
+        let p = Poller::new(50_000.0, 50_000);
+        assert_eq!(p.window_ns(), 12_500);
+        let mut a = ArrivalPredictor::new(50_000.0);
+        a.woke_late(100_000);
+        assert_eq!(a.lead_ns(), 12_500.0);
+        // 1 kHz: the window as asked.
+        assert_eq!(Poller::new(P, 50_000).window_ns(), 50_000);
+    }
 
     #[test]
     fn no_window_before_the_first_message() {
