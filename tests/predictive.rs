@@ -34,10 +34,11 @@ fn a_predictive_realtime_loop_loses_nothing_and_reports_its_polls() {
         let windows = p["windows"].as_u64().unwrap_or_else(|| panic!("{role}: no poll figures: {p}"));
         let hits = p["hits"].as_u64().unwrap();
         assert!(hits <= windows, "{role}: {p}");
-        // Every poll is bounded by its window (at most 2 × 1 ms a tick), so a
-        // process cannot poll for longer than the run.
+        // Every poll is bounded by its window (lead and window at most a
+        // quarter of the 1 ms tick each): half of the 2 s run at most, and
+        // a process that polled throughout would reach 2 s.
         let polled = p["polled_s"].as_f64().unwrap();
-        assert!(polled >= 0.0 && polled < 2.0 * 2.0, "{role}: polled {polled} s in a 2 s run");
+        assert!((0.0..2.0).contains(&polled), "{role}: polled {polled} s in a 2 s run");
         assert!(p["lead_ns"].as_f64().unwrap() > 0.0, "{role}: {p}");
     }
     // The detector gets a state every tick: once its first is seen, it polls for each.
