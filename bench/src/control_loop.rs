@@ -123,11 +123,14 @@ pub struct LoopSpec {
 }
 
 impl LoopSpec {
-    /// `SCHED_OTHER` or `SCHED_FIFO 50/51/52`, plus `, core kept awake` with the spinner.
+    /// `SCHED_OTHER` or `SCHED_FIFO 50/51/52` (`50/50/50` under the
+    /// predictive wait, which gives all three one priority), plus `, core
+    /// kept awake` with the spinner.
     pub fn sched(&self) -> String {
+        let step = if self.wait.predictive_window_ns().is_some() { 0 } else { 1 };
         let base = match self.rt_priority {
             None => "SCHED_OTHER".to_string(),
-            Some(p) => format!("SCHED_FIFO {}/{}/{}", p, p + 1, p + 2),
+            Some(p) => format!("SCHED_FIFO {}/{}/{}", p, p + step, p + 2 * step),
         };
         if self.awake_cpu.is_some() {
             format!("{base}, core kept awake")

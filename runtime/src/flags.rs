@@ -71,7 +71,8 @@ pub struct LoopFlags {
     /// ("plant=0,detector=1,controller=1").
     #[arg(long, value_parser = NamedFlag::<PinPlan>::new())]
     pub pin: Option<PinPlan>,
-    /// SCHED_FIFO priority base N (plant N, detector N+1, controller N+2); falls back with a warning.
+    /// SCHED_FIFO priority base N (plant N, detector N+1, controller N+2;
+    /// all three N under --wait predictive); falls back with a warning.
     #[arg(long, value_parser = clap::value_parser!(i32).range(1..=97))]
     pub rt_priority: Option<i32>,
     /// How the processes wait: block, spin-then-block[:ns], busy-poll, or

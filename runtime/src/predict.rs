@@ -1,5 +1,6 @@
-//! When the next message of the loop is due, for `--wait predictive`: pure
-//! bookkeeping, no clock of its own (the caller passes instants in).
+//! When the next message of the loop is due, for `--wait predictive`:
+//! [`ArrivalPredictor`] is pure bookkeeping with no clock of its own (the
+//! caller passes instants in); [`Poller`] puts it to work on a receiver.
 //!
 //! The plant's ticks sit on a deadline grid of a known period, and every
 //! message of the loop carries the tick it belongs to and when its sender
@@ -8,14 +9,14 @@
 //! woke a blocked receiver was taken late by the wake-up, and a floor
 //! learnt from that would keep the window after the message for ever); the
 //! earliest offset seen is when messages of this channel can first arrive
-//! after their tick's deadline (the plant's timer and work before the publish, the hops
-//! before this one). [`ArrivalPredictor`] keeps that floor, creeping up
-//! slowly so that it follows a grid that moved (a restarted plant resumes
-//! on its predecessor's grid, so in practice it does not), and aims a
-//! [`PollWindow`] at the next tick: from the floor minus the lead (how late
-//! this process's own timer wakes: a decaying maximum of what it measured)
-//! to the floor plus the window. The lead follows the 90th percentile of
-//! this process's own timer lateness (measured at every window it opened).
+//! after their tick's deadline (the plant's timer and its work before the
+//! publish, the hops before this one). [`ArrivalPredictor`] keeps that
+//! floor, creeping up slowly so that it follows a grid that moved (a
+//! restarted plant resumes on its predecessor's grid, so in practice it
+//! does not), and aims a [`PollWindow`] at the next tick: from the floor
+//! minus the lead to the floor plus the window. The lead follows the 90th
+//! percentile of this process's own timer lateness, measured at every
+//! window it opened; lead and window are at most a quarter of the tick.
 
 use crate::config::{Mode, ProcessConfig};
 use etcosim_core::report::PollFigures;
@@ -69,9 +70,9 @@ impl ArrivalPredictor {
         self.last_tick = Some(self.last_tick.map_or(tick, |t| t.max(tick)));
     }
 
-    /// The wait before a window ended by its timer `late_ns` after the
-    /// window opened. (A stochastic quantile estimate: up by 9 steps when
-    /// later than the estimate, down by one otherwise.)
+    /// The block before a window ended by its timer `late_ns` after the
+    /// window was due to open. (A stochastic quantile estimate: up by nine
+    /// steps when later than the estimate, down by one otherwise.)
     pub fn woke_late(&mut self, late_ns: u64) {
         if late_ns as f64 > self.late_ns {
             self.late_ns += LEAD_STEP_NS * LEAD_QUANTILE / (1.0 - LEAD_QUANTILE);
