@@ -62,7 +62,13 @@ pub fn print_run(r: &Report, dir: &Path) {
         let line: Vec<String> = procs
             .iter()
             .map(|(role, p)| {
-                format!("{role} {:.1} % CPU, {:.1} MB", p.cpu_percent, p.max_rss_kib as f64 / 1024.0)
+                // `--wait predictive`: how much of that CPU its polls were.
+                let polls = p
+                    .poll
+                    .as_ref()
+                    .map(|q| format!(" ({:.1} % polling)", q.polled_percent))
+                    .unwrap_or_default();
+                format!("{role} {:.1} % CPU{polls}, {:.1} MB", p.cpu_percent, p.max_rss_kib as f64 / 1024.0)
             })
             .collect();
         let idle = if matches!(&r.setup, Some(Setup::Launcher(s)) if s.idle_poll) {
