@@ -11,14 +11,14 @@
 //! [`simulate_grid`] runs them one tick at a time exactly as the three
 //! processes do in `lockstep` mode (so the two agree bit for bit), optionally
 //! localising each event inside its tick by bisection. [`simulate_adaptive`]
-//! integrates from event to event with an adaptive Dormand–Prince step and
+//! integrates from event to event with an adaptive Tsitouras 5(4) step and
 //! locates crossings on the dense output: it is what `reproduce` uses.
 
 use crate::controller::{Controller, ControllerModel};
 use crate::disturbance::Disturbance;
 use crate::impair::{EventPath, HeldUpdates, Impairment};
-use crate::ode::dopri5::Tolerance;
 use crate::ode::rk4::{self, Rate};
+use crate::ode::step_control::Tolerance;
 use crate::ode::tsit5 as pair;
 use crate::plant::{Plant, PlantModel};
 use crate::rule::{LastEvent, RuleModel, StateBounds, TriggerRule, deadline_reached};
@@ -528,7 +528,7 @@ fn localize_in_tick(
 pub struct AdaptiveOptions {
     /// Final time in s.
     pub horizon: f64,
-    /// Relative tolerance of the Dormand–Prince step.
+    /// Relative tolerance of the adaptive step.
     pub rtol: f64,
     /// Largest step in s.
     pub h_max: f64,
@@ -581,7 +581,7 @@ pub struct AdaptiveOutcome {
 /// e.g. at states so small that `|x|²` underflows and a threshold becomes 0.
 pub const MIN_EVENT_SEPARATION_S: f64 = 1e-9;
 
-/// Integrates the loop from event to event with an adaptive Dormand–Prince
+/// Integrates the loop from event to event with an adaptive Tsitouras 5(4)
 /// step, locating each crossing of the rule's margin on the dense output and
 /// landing exactly on deadlines (periodic `T`, discrete `Δ`).
 ///

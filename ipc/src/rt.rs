@@ -176,22 +176,23 @@ pub fn lock_memory() -> Result<(), RtError> {
     Ok(())
 }
 
-/// Whether senders yield the CPU between handing a message over and
-/// notifying its receivers ([`set_yield_before_notify`]).
-static YIELD_BEFORE_NOTIFY: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+/// Whether senders yield the CPU as soon as a message is visible to its
+/// receivers ([`set_yield_on_send`]).
+static YIELD_ON_SEND: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
-/// Makes the senders of this process yield the CPU between handing a
-/// message over and notifying its receivers (iceoryx2: between the sample's
-/// send and the notifier's system call), for receivers that poll on the
-/// sender's core (`--wait predictive`).
-pub fn set_yield_before_notify(on: bool) {
-    YIELD_BEFORE_NOTIFY.store(on, std::sync::atomic::Ordering::Relaxed);
+/// Makes the senders of this process yield the CPU as soon as a message is
+/// visible to its receivers (iceoryx2: between the sample's send and the
+/// notifier's system call; Unix sockets and in-process channels: right
+/// after the send), for receivers that poll on the sender's core
+/// (`--wait predictive`): they take the message before the sender goes on.
+pub fn set_yield_on_send(on: bool) {
+    YIELD_ON_SEND.store(on, std::sync::atomic::Ordering::Relaxed);
 }
 
-/// See [`set_yield_before_notify`].
+/// See [`set_yield_on_send`].
 #[inline]
-pub fn yield_before_notify() -> bool {
-    YIELD_BEFORE_NOTIFY.load(std::sync::atomic::Ordering::Relaxed)
+pub fn yield_on_send() -> bool {
+    YIELD_ON_SEND.load(std::sync::atomic::Ordering::Relaxed)
 }
 
 /// Gives the CPU to another runnable thread of the same priority

@@ -270,15 +270,25 @@ pub fn wait_window<T: Payload, R: Receiver<T> + ?Sized>(
     }
     outcome.polled_ns = now.saturating_sub(start);
     // After the window: block until the deadline.
+    Ok((block_until(rx, deadline_ns, honour_shutdown)?, outcome))
+}
+
+/// The blocking part of every wait: data, the deadline or a shutdown
+/// request, whichever comes first (data first when several hold).
+fn block_until<T: Payload, R: Receiver<T> + ?Sized>(
+    rx: &mut R,
+    deadline_ns: Option<u64>,
+    honour_shutdown: bool,
+) -> Result<WaitResult, IpcError> {
     loop {
         if rx.poll_ready()? {
-            return Ok((WaitResult::Ready, outcome));
+            return Ok(WaitResult::Ready);
         }
         if honour_shutdown && shutdown_requested() {
-            return Ok((WaitResult::Shutdown, outcome));
+            return Ok(WaitResult::Shutdown);
         }
         match block_slice(now_ns(), deadline_ns) {
-            None => return Ok((WaitResult::DeadlinePassed, outcome)),
+            None => return Ok(WaitResult::DeadlinePassed),
             Some(slice) => rx.block_for(slice, honour_shutdown)?,
         }
     }
@@ -332,18 +342,7 @@ pub fn wait_on<T: Payload, R: Receiver<T> + ?Sized>(
             std::hint::spin_loop();
         }
     }
-    loop {
-        if rx.poll_ready()? {
-            return Ok(WaitResult::Ready);
-        }
-        if honour_shutdown && shutdown_requested() {
-            return Ok(WaitResult::Shutdown);
-        }
-        match block_slice(now_ns(), deadline_ns) {
-            None => return Ok(WaitResult::DeadlinePassed),
-            Some(slice) => rx.block_for(slice, honour_shutdown)?,
-        }
-    }
+    block_until(rx, deadline_ns, honour_shutdown)
 }
 
 #[cfg(test)]

@@ -428,11 +428,10 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
         let until = grid.deadline(k + 1);
         // `--wait predictive`: a reply, if the state makes an event, comes
         // within a few hops of the publish that just happened: poll for it there.
-        let published = now_ns();
-        let mut aimed = self
-            .poller
-            .as_ref()
-            .map(|p| PollWindow { from_ns: published, until_ns: published + p.window_ns() });
+        let mut aimed = self.poller.as_ref().map(|p| {
+            let published = now_ns();
+            PollWindow { from_ns: published, until_ns: published + p.window_ns() }
+        });
         loop {
             self.drain_controls(k, |recv| grid.fraction_of_tick(k, recv))?;
             // States held back by `--impair` leave when due: the wait ends then.

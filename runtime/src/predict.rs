@@ -119,10 +119,10 @@ impl ArrivalPredictor {
 /// Whether this process waits predictively (set by [`Poller::for_config`]).
 static ACTIVE: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
-/// Whether this process runs `--wait predictive` in realtime: its loop
-/// messages are then followed by a `sched_yield` ([`crate::stage::Port::publish`]),
-/// so that a receiver polling on the same core takes the message before
-/// the sender goes on with its records.
+/// Whether this process runs `--wait predictive` in realtime. Its senders
+/// then yield the CPU as soon as a message is visible
+/// ([`etcosim_ipc::rt::set_yield_on_send`]), so that a receiver polling on
+/// the same core takes it before the sender goes on with its records.
 #[inline]
 pub fn active() -> bool {
     ACTIVE.load(std::sync::atomic::Ordering::Relaxed)
@@ -149,7 +149,7 @@ impl Poller {
         }
         let t = &config.scenario.timing;
         ACTIVE.store(true, std::sync::atomic::Ordering::Relaxed);
-        etcosim_ipc::rt::set_yield_before_notify(true);
+        etcosim_ipc::rt::set_yield_on_send(true);
         Some(Poller::new(t.h() * 1e9 / t.realtime_factor, window_ns))
     }
 

@@ -165,10 +165,6 @@ impl<T: Transport, M: Payload + Message + Recordable + Stamped> Port<T, M> {
         if M::ON_LOOP {
             breakdown::record_send(now_ns().saturating_sub(filled_ns));
             breakdown::note_published();
-            if crate::predict::active() {
-                // A receiver polling on this core runs now, not after our records.
-                etcosim_ipc::rt::yield_cpu();
-            }
         }
         if reached == 0 && !self.tx.dropped_last() {
             self.out.missed();

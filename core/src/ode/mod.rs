@@ -8,12 +8,12 @@
 //!   fourth-order continuous extension, used by `reproduce` to integrate from
 //!   event to event and to locate events between steps. Its steps are about
 //!   1.1–1.2 times as long as Dormand–Prince's at one tolerance, and more
-//!   accurate even so (see the module).
-//! - [`dopri5`]: the Dormand–Prince 5(4) pair, which the adaptive simulator
-//!   used before; its [`dopri5::Tolerance`] and step-size control are shared.
+//!   accurate even so (see the module). It replaced Dormand–Prince 5(4)
+//!   on 2026-12-22.
+//! - [`step_control`]: its tolerances and step-size controller.
 //!
 //! Both are allocation-free and work on fixed-size nalgebra vectors.
 
-pub mod dopri5;
 pub mod rk4;
+pub mod step_control;
 pub mod tsit5;

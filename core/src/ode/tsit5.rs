@@ -3,22 +3,22 @@
 //! The pair of Ch. Tsitouras, "Runge–Kutta pairs of order 5(4) satisfying
 //! only the first column simplifying assumption", *Computers & Mathematics
 //! with Applications* 62 (2011) 770–775, with its fourth-order continuous
-//! extension. It has the stages of Dormand–Prince 5(4) ([`super::dopri5`]:
-//! seven, the last the first of the next step) and the same interface, but
+//! extension. It has the stages of Dormand–Prince 5(4) (seven, the last
+//! the first of the next step) and the same interface, but
 //! smaller error coefficients: on the linear modes that bound the steps of
 //! `reproduce` (Example 3's `−10`), the `z⁵` coefficient of its error
 //! estimate is about half of Dormand–Prince's, so steps at one tolerance are
 //! about `2^{1/5}` ≈ 1.14 times longer, and the `z⁶` coefficient of its
 //! local error is a sixth of Dormand–Prince's, so the solution is more
-//! accurate even so. The error is measured as in [`super::dopri5`], relative
-//! to the size of the whole state vector.
+//! accurate even so. The error is measured as in [`super::step_control`],
+//! relative to the size of the whole state vector.
 //!
 //! The coefficients are the published decimals; the tests check the order
 //! conditions of the solution (5), the embedded solution (4) and the
 //! continuous extension (4, at several `θ`).
 
-use super::dopri5::Tolerance;
 use super::rk4::Rate;
+use super::step_control::Tolerance;
 use nalgebra::SVector;
 
 const C2: f64 = 0.161;

@@ -267,13 +267,13 @@ pub struct Iox2Sender<T: Payload> {
 
 impl<T: Payload> Iox2Sender<T> {
     /// Sends a filled sample and wakes the receivers' listeners if it reached
-    /// any. With [`crate::rt::yield_before_notify`] on, the CPU goes to a
+    /// any. With [`crate::rt::yield_on_send`] on, the CPU goes to a
     /// receiver polling on this core between the two: the sample is in
     /// shared memory already, and the notification (a system call of
     /// several µs) only matters to a receiver that blocks.
     fn publish(&self, sample: SampleMut<ipc::Service, T, ()>) -> Result<usize, IpcError> {
         let delivered = sample.send().map_err(|e| IpcError::backend(KIND, "send on", &self.endpoint, e))?;
-        if delivered > 0 && crate::rt::yield_before_notify() {
+        if delivered > 0 && crate::rt::yield_on_send() {
             crate::rt::yield_cpu();
         }
         if delivered > 0 {

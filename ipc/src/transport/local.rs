@@ -182,6 +182,9 @@ impl<T: Payload> Sender<T> for LocalSender<T> {
                 }
             }
         }
+        if delivered > 0 && crate::rt::yield_on_send() {
+            crate::rt::yield_cpu();
+        }
         Ok(delivered)
     }
 

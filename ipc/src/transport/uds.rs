@@ -462,6 +462,10 @@ impl<T: Payload> UdsSender<T> {
                 Err(e) => return Err(IpcError::os(KIND, "send on", &self.endpoint, e)),
             }
         }
+        drop(conns);
+        if delivered > 0 && crate::rt::yield_on_send() {
+            crate::rt::yield_cpu();
+        }
         Ok(delivered)
     }
 }
