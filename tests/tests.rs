@@ -7,6 +7,7 @@ mod util;
 
 mod breakdown;
 mod cli;
+mod defaults;
 mod faults;
 mod fleet;
 mod impair;

@@ -6,9 +6,25 @@ use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-/// The `etcosim` binary under test.
+/// The `etcosim` binary under test, with the settings every test was
+/// written against unless its own flags say otherwise: blocking waits and no
+/// SCHED_FIFO or idle polling (`ETCOSIM_WAIT=block`, `ETCOSIM_RT_PRIORITY=off`,
+/// `ETCOSIM_IDLE_POLL=off`). The tests run two at a time beside each other
+/// on two cores, where the pollers of several loops at once slow every loop
+/// (a loop's polls aim at its own idle machine). The tests of the defaults
+/// themselves use [`etcosim_with_defaults`]; `tests/predictive.rs` asks for
+/// the predictive wait by its flag.
 pub fn etcosim() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_etcosim"))
+    let mut cmd = etcosim_with_defaults();
+    cmd.env("ETCOSIM_WAIT", "block").env("ETCOSIM_RT_PRIORITY", "off").env("ETCOSIM_IDLE_POLL", "off");
+    cmd
+}
+
+/// The `etcosim` binary under test with the defaults a user gets.
+pub fn etcosim_with_defaults() -> Command {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_etcosim"));
+    cmd.env_remove("ETCOSIM_WAIT").env_remove("ETCOSIM_RT_PRIORITY").env_remove("ETCOSIM_IDLE_POLL");
+    cmd
 }
 
 /// A run of the loop: its id and folder, cleaned up when dropped.
@@ -34,7 +50,15 @@ impl Run {
 
     /// Runs `etcosim <args> --run-id ID --out DIR --no-plots` and returns its output.
     pub fn etcosim(&self, args: &[&str]) -> Output {
-        let mut cmd = etcosim();
+        self.output(etcosim(), args)
+    }
+
+    /// [`Run::etcosim`] with the defaults a user gets ([`etcosim_with_defaults`]).
+    pub fn etcosim_with_defaults(&self, args: &[&str]) -> Output {
+        self.output(etcosim_with_defaults(), args)
+    }
+
+    fn output(&self, mut cmd: Command, args: &[&str]) -> Output {
         cmd.args(args).args(["--run-id", self.id.as_str(), "--out"]).arg(self.dir()).arg("--no-plots");
         cmd.output().expect("etcosim runs")
     }

@@ -615,9 +615,10 @@ fn common_args(spec: &LoopSpec, scenario: String, dir: &Path) -> Vec<String> {
         }
         Placement::Unpinned => {}
     }
-    if let Some(p) = spec.rt_priority {
-        a.extend(["--rt-priority".into(), p.to_string()]);
-    }
+    // Every setting explicit: a row measures what it names, not `auto`'s
+    // choice (the bench holds the idle-poll request itself, see `run_loop`).
+    let rt = spec.rt_priority.map_or_else(|| "off".to_string(), |p| p.to_string());
+    a.extend(["--rt-priority".into(), rt, "--idle-poll=off".into()]);
     a
 }
 

@@ -1,8 +1,9 @@
 //! The human summary of a process run (`run`, `soak`, `report`).
 
 use crate::output::fmt_s;
-use etcosim_core::report::{PerChannel, PerHop, Report, Setup};
+use etcosim_core::report::{LauncherSetup, PerChannel, PerHop, Report, Setup};
 use etcosim_launch::merge;
+use etcosim_launch::privileges::Privileges;
 use std::path::Path;
 
 /// Prints the human summary of a process run.
@@ -17,6 +18,9 @@ pub fn print_run(r: &Report, dir: &Path) {
         r.rate_hz,
         r.run_id.as_deref().unwrap_or("?")
     );
+    if let Some(Setup::Launcher(s)) = &r.setup {
+        print_setup(s);
+    }
     let ideal = r.ideal.as_ref().map(|i| &i.events);
     println!(
         "events: {} (ideal sim {})   inter-event min {} (ideal {})   mean {} (ideal {})",
@@ -71,12 +75,7 @@ pub fn print_run(r: &Report, dir: &Path) {
                 format!("{role} {:.1} % CPU{polls}, {:.1} MB", p.cpu_percent, p.max_rss_kib as f64 / 1024.0)
             })
             .collect();
-        let idle = if matches!(&r.setup, Some(Setup::Launcher(s)) if s.idle_poll) {
-            " (idle CPUs polling: --idle-poll)"
-        } else {
-            ""
-        };
-        println!("processes: {}{idle}", line.join("; "));
+        println!("processes: {}", line.join("; "));
         for (role, p) in procs.iter() {
             for w in &p.warnings {
                 println!("{role}: {w}");
@@ -101,4 +100,19 @@ pub fn print_run(r: &Report, dir: &Path) {
         println!("FAILED: {e}");
     }
     println!("wrote {}", dir.display());
+}
+
+/// The `setup:` line (how the processes ran: what `auto` chose, or the flags)
+/// and one `fallback:` line per privileged setting `auto` could not take.
+fn print_setup(s: &LauncherSetup) {
+    let mut parts = vec![s.transport.clone(), format!("wait {}", s.wait)];
+    parts.push(s.pin.as_ref().map_or("unpinned".to_string(), |p| format!("pin {p}")));
+    parts.push(s.rt_priority.map_or("SCHED_OTHER".to_string(), |p| format!("SCHED_FIFO {p}")));
+    if s.idle_poll {
+        parts.push("idle CPUs polling".into());
+    }
+    println!("setup: {}", parts.join(", "));
+    for line in Privileges::fallback_lines(&s.fallbacks) {
+        println!("fallback: {line}");
+    }
 }

@@ -8,6 +8,7 @@ use crate::closed_loop::{EventRecord, TrajectoryPoint};
 use crate::metrics::{IntervalStats, L2Check};
 use crate::montecarlo::SweepSummary;
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::io::{self, Write};
 
 /// Inter-event statistics as written in the report.
@@ -261,6 +262,10 @@ pub struct PollFigures {
     pub polled_percent: f64,
     /// Lead of the last window: how long before the earliest arrival it opened, ns.
     pub lead_ns: f64,
+    /// Windows not polled because the process had spent its polling budget
+    /// (10 % of the wall time; it blocked through them instead).
+    #[serde(default)]
+    pub over_budget: u64,
 }
 
 impl PollFigures {
@@ -270,6 +275,7 @@ impl PollFigures {
         self.hits += other.hits;
         self.polled_s += other.polled_s;
         self.lead_ns = other.lead_ns;
+        self.over_budget += other.over_budget;
     }
 }
 
@@ -394,6 +400,10 @@ pub struct LauncherSetup {
     pub idle_poll: bool,
     /// Why `--idle-poll` was not granted.
     pub idle_poll_warning: Option<String>,
+    /// Per privileged setting asked for as `auto` and not taken
+    /// (`rt_priority`, `idle_poll`): why; empty when all were taken or off.
+    #[serde(default)]
+    pub fallbacks: BTreeMap<String, String>,
     /// `--keep-warm`: the detector ran its event send on quiet ticks.
     #[serde(default)]
     pub keep_warm: bool,

@@ -162,6 +162,25 @@ pub fn set_fifo_priority(prio: i32) -> Result<(), RtError> {
     Ok(())
 }
 
+/// Whether this process may run threads SCHED_FIFO at `prio`: asks for it
+/// on a short-lived thread of its own, so the caller's policy is untouched.
+pub fn fifo_permitted(prio: i32) -> Result<(), RtError> {
+    std::thread::Builder::new()
+        .name("fifo-probe".into())
+        .spawn(move || set_fifo_priority(prio))
+        .map_err(|e| RtError::InvalidArgument {
+            what: "spawning a probe thread".into(),
+            reason: e.to_string(),
+        })?
+        .join()
+        .unwrap_or_else(|_| {
+            Err(RtError::InvalidArgument {
+                what: "the SCHED_FIFO probe".into(),
+                reason: "it panicked".into(),
+            })
+        })
+}
+
 /// Locks all current and future pages of the process in RAM
 /// (`mlockall(MCL_CURRENT | MCL_FUTURE)`), so that the loop takes no page
 /// faults. Fails as a normal user beyond the memlock limit (8 MB here).

@@ -96,9 +96,12 @@ pub fn launch_fleet(
     args: &RunArgs,
     on_poll: &mut dyn FnMut(&mut Supervisor),
 ) -> Result<FleetOutcome, Failure> {
-    let flags = &args.flags;
     let plan = plan(args)?;
     let (n, scenarios) = (plan.scenarios.len(), &plan.scenarios);
+    // The children get what was decided, no `auto`; the idle-poll request
+    // is held until the fleet is over.
+    let privileges = crate::privileges::take(&args.flags, n);
+    let flags = &privileges.flags.clone();
     let phase = plan.phase;
     let base = match &args.run_id {
         Some(r) => RunId::new(r).map_err(|e| bad_input(anyhow!("--run-id: {e}")))?,
@@ -165,31 +168,24 @@ pub fn launch_fleet(
             children.push((role, ChildSpec { exe: exe.clone(), common: loop_args(k, file), dir: d }));
         }
     }
-    let (poll_idle, idle_warning) = if flags.idle_poll {
-        match etcosim_ipc::rt::PollIdle::hold() {
-            Ok(h) => (Some(h), None),
-            Err(e) => (None, Some(format!("warning: --idle-poll: {e}"))),
-        }
-    } else {
-        (None, None)
-    };
     let started = Instant::now();
     let mut sup = Supervisor::start_children(children, args.restart)?;
     let ending = sup.supervise(etcosim_ipc::shutdown::shutdown_signal, on_poll);
     let wall_s = started.elapsed().as_secs_f64();
     let launcher = LauncherSetup {
         transport: flags.transport.to_string(),
-        wait: flags.wait.to_string(),
-        idle_poll: poll_idle.is_some(),
-        idle_poll_warning: idle_warning,
+        wait: flags.wait().to_string(),
+        idle_poll: privileges.idle.is_some(),
+        idle_poll_warning: privileges.idle_warning.clone(),
+        fallbacks: privileges.fallbacks.clone(),
         keep_warm: flags.keep_warm,
         pin: flags.pin.as_ref().map(|p| p.to_string()),
-        rt_priority: flags.rt_priority,
+        rt_priority: flags.rt_priority.wanted(),
         restart: format!("{:?}", args.restart).to_lowercase(),
         cpus: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
         impair: impair_setup(flags, scenario),
     };
-    drop(poll_idle);
+    drop(privileges);
 
     // A loop ended as the fleet did, unless the process that failed was
     // another loop's (the controller is every loop's).

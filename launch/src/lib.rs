@@ -18,6 +18,7 @@ pub mod fleet;
 pub mod merge;
 pub mod output;
 pub mod plots;
+pub mod privileges;
 pub mod replay;
 pub mod replay_live;
 pub mod report;

@@ -41,7 +41,7 @@ use etcosim_ipc::{Channel, Receiver, RunId, Sender, Transport, TransportKind, Wa
 use etcosim_runtime::clocked::{DRAIN_TIMEOUT, LOCKSTEP_PEER_TIMEOUT};
 use etcosim_runtime::config::{Mode, PinPlan, ProcessConfig, Role};
 use etcosim_runtime::exit::{OverTransport, over_transport};
-use etcosim_runtime::flags::LoopFlags;
+use etcosim_runtime::flags::{LoopFlags, RtPriority, Toggle};
 use etcosim_runtime::latency::LatencyHistogram;
 use etcosim_runtime::pacing::Pacer;
 use etcosim_runtime::part::Histogram;
@@ -158,8 +158,8 @@ pub fn replay_live(
         out_dir: dir.clone(),
         pin: flags.pin.clone(),
         rt_priority: flags.rt_priority,
-        wait: flags.wait,
-        idle_poll: false,
+        wait: flags.wait(),
+        idle_poll: Toggle::Off,
         keep_warm: flags.keep_warm,
         transport: flags.transport,
         connect_timeout: Duration::from_secs_f64(flags.connect_timeout.0),
@@ -226,7 +226,7 @@ pub fn replay_live(
         replay_run_id: run_id.as_str().into(),
         replay_dir: dir.clone(),
         transport: flags.transport.to_string(),
-        wait: flags.wait.to_string(),
+        wait: flags.wait().to_string(),
         compared_until_s: cut.as_ref().map(|c| c.0),
         note: cut.map(|c| c.1),
         latency_ns,
@@ -286,9 +286,10 @@ fn loop_flags(
         realtime_factor: None,
         mode: if lockstep { Mode::Lockstep } else { Mode::Realtime },
         pin,
-        rt_priority: setup.as_ref().and_then(|s| s.rt_priority),
-        wait: options.wait.or(recorded_wait).unwrap_or(WaitStrategy::Block),
-        idle_poll: false,
+        // As recorded: a run without SCHED_FIFO replays without it.
+        rt_priority: setup.as_ref().and_then(|s| s.rt_priority).map_or(RtPriority::Off, RtPriority::Base),
+        wait_flag: Some(options.wait.or(recorded_wait).unwrap_or(WaitStrategy::Block)),
+        idle_poll: Toggle::Off,
         keep_warm: setup.as_ref().is_none_or(|s| s.keep_warm),
         transport,
         connect_timeout: etcosim_runtime::duration::Seconds(

@@ -5,6 +5,7 @@
 use crate::merge::{self, Parts};
 use crate::output;
 use crate::plots::{self, LatencySeries};
+use crate::privileges::{self, Privileges};
 use crate::report::{add_l2, base_report, load_scenario, simulate};
 use crate::supervisor::{ChildSpec, Ending, Gap, RestartPolicy, Supervisor};
 use crate::{Failure, bad_input};
@@ -15,7 +16,7 @@ use etcosim_core::report::{Ideal, ImpairSetup, LauncherSetup, PerChannel, Report
 use etcosim_core::scenario::Scenario;
 use etcosim_ipc::RunId;
 use etcosim_runtime::config::ProcessArgs;
-use etcosim_runtime::flags::{LoopFlags, ScenarioOverrides};
+use etcosim_runtime::flags::{LoopFlags, ScenarioOverrides, Toggle};
 use etcosim_runtime::part::Histogram;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -85,9 +86,9 @@ pub struct RunOutcome {
 /// supervisor at every poll while the run goes on (the soak test kills
 /// processes from there).
 pub fn launch(args: &RunArgs, on_poll: &mut dyn FnMut(&mut Supervisor)) -> Result<RunOutcome, Failure> {
-    let flags = &args.flags;
+    let asked = &args.flags;
     let mut scenario = load_scenario(args.scenario.as_deref(), args.overrides.duration, args.overrides.rate)?;
-    if let Some(f) = flags.realtime_factor {
+    if let Some(f) = asked.realtime_factor {
         scenario.set_realtime_factor(f).map_err(bad_input)?;
     }
     let run_id = match &args.run_id {
@@ -95,7 +96,7 @@ pub fn launch(args: &RunArgs, on_poll: &mut dyn FnMut(&mut Supervisor)) -> Resul
         None => RunId::unique("run").map_err(|e| anyhow!("making a run id: {e}"))?,
     };
     let existed = args.out.as_deref().is_some_and(|d| d.exists());
-    let dir = output::run_dir(args.out.as_deref(), &scenario.name, flags.mode.name())?;
+    let dir = output::run_dir(args.out.as_deref(), &scenario.name, asked.mode.name())?;
     // Check every argument the children will get before starting any of them,
     // and before touching what an earlier run left in the folder.
     let pending = dir.join(".scenario.toml.pending");
@@ -113,41 +114,35 @@ pub fn launch(args: &RunArgs, on_poll: &mut dyn FnMut(&mut Supervisor)) -> Resul
     let scenario_file = dir.join("scenario.toml");
     std::fs::rename(&pending, &scenario_file)
         .with_context(|| format!("writing {}", scenario_file.display()))?;
-    let common = child_args(args, &scenario_file, &run_id, &dir);
+    // Held until the run is over (the idle-poll request: the kernel drops it
+    // if the launcher dies); the children get what was decided, no `auto`.
+    let privileges = privileges::take(asked, 1);
+    let flags = &privileges.flags.clone();
+    let common = child_argv(flags, &scenario_file, &run_id, &dir);
 
     // A crashed launcher may have left dead nodes behind: clean them up first.
     let _ = etcosim_ipc::cleanup::cleanup_dead_nodes();
     let _ = etcosim_ipc::shutdown::install_shutdown_handlers();
 
     let exe = std::env::current_exe().context("locating the etcosim executable")?;
-    // Held until the run is over; the kernel drops it if the launcher dies.
-    let (poll_idle, idle_warning) = if flags.idle_poll {
-        match etcosim_ipc::rt::PollIdle::hold() {
-            Ok(h) => (Some(h), None),
-            Err(e) => {
-                let w = format!("warning: --idle-poll: {e}");
-                eprintln!("{w}");
-                (None, Some(w))
-            }
-        }
-    } else {
-        (None, None)
-    };
     let started = Instant::now();
     let mut sup = Supervisor::start(ChildSpec { exe, common, dir: dir.clone() }, args.restart)?;
     let ending = sup.supervise(etcosim_ipc::shutdown::shutdown_signal, on_poll);
     let wall_s = started.elapsed().as_secs_f64();
-    let idle_poll = poll_idle.is_some();
-    drop(poll_idle);
+    let idle_poll = privileges.idle.is_some();
+    // The idle-poll request ends with the run.
+    let Privileges { idle, idle_warning, fallbacks, .. } = privileges;
+    drop(idle);
 
     let setup = Setup::Launcher(LauncherSetup {
         transport: flags.transport.to_string(),
-        wait: flags.wait.to_string(),
+        wait: flags.wait().to_string(),
         idle_poll,
         idle_poll_warning: idle_warning,
+        fallbacks,
         keep_warm: flags.keep_warm,
         pin: flags.effective_pin().as_ref().map(|p| p.to_string()),
-        rt_priority: flags.rt_priority,
+        rt_priority: flags.rt_priority.wanted(),
         restart: format!("{:?}", args.restart).to_lowercase(),
         cpus: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),
         impair: impair_setup(flags, &scenario),
@@ -175,7 +170,7 @@ pub(crate) fn child_argv(flags: &LoopFlags, scenario_file: &Path, run_id: &RunId
         "--out".into(),
         dir.display().to_string(),
     ];
-    v.extend(LoopFlags { realtime_factor: None, idle_poll: false, ..flags.clone() }.to_args());
+    v.extend(LoopFlags { realtime_factor: None, idle_poll: Toggle::Off, ..flags.clone() }.to_args());
     v
 }
 
@@ -348,7 +343,7 @@ mod tests {
                 Child::try_parse_from(std::iter::once("child".to_string()).chain(argv.iter().cloned()))
                     .unwrap_or_else(|e| panic!("{case:?} rendered as {argv:?}: {e}"))
                     .p;
-            let want = LoopFlags { realtime_factor: None, idle_poll: false, ..run.flags.clone() };
+            let want = LoopFlags { realtime_factor: None, idle_poll: Toggle::Off, ..run.flags.clone() };
             assert_eq!(child.flags, want, "{case:?} rendered as {argv:?}");
             assert_eq!(child.overrides, ScenarioOverrides::default(), "the scenario file carries them");
             assert_eq!((child.scenario.as_str(), child.run_id.as_str()), ("/tmp/s.toml", "child-args-test"));

@@ -4,7 +4,7 @@
 //! start the three by hand in three terminals with the same scenario and run
 //! id (the launcher does exactly that for them).
 
-use crate::flags::{LoopFlags, ScenarioOverrides};
+use crate::flags::{LoopFlags, RtPriority, ScenarioOverrides, Toggle};
 use etcosim_core::scenario::{DEFAULT_SCENARIO, Scenario, ScenarioError};
 use etcosim_ipc::rt::{self, PinSpec};
 use etcosim_ipc::{RunId, TransportKind, WaitStrategy};
@@ -75,12 +75,12 @@ pub struct ProcessConfig {
     pub out_dir: PathBuf,
     /// CPUs to pin to.
     pub pin: Option<PinPlan>,
-    /// SCHED_FIFO priority base.
-    pub rt_priority: Option<i32>,
+    /// SCHED_FIFO: auto, off or a priority base.
+    pub rt_priority: RtPriority,
     /// Wait strategy.
     pub wait: WaitStrategy,
-    /// Hold a 0 µs CPU-latency request for the process's life.
-    pub idle_poll: bool,
+    /// Hold a 0 µs CPU-latency request for the process's life (auto: where permitted).
+    pub idle_poll: Toggle,
     /// Keep the event path warm on quiet ticks (`--keep-warm`).
     pub keep_warm: bool,
     /// Transport.
@@ -136,7 +136,7 @@ impl ProcessArgs {
             out_dir,
             pin,
             rt_priority: flags.rt_priority,
-            wait: flags.wait,
+            wait: flags.wait(),
             idle_poll: flags.idle_poll,
             keep_warm: flags.keep_warm,
             transport: flags.transport,
@@ -338,24 +338,36 @@ pub fn prepare(config: &ProcessConfig, role: Role) -> Vec<String> {
             Err(e) => warnings.push(format!("--pin: {e}; running unpinned")),
         }
     }
-    if let Some(base) = config.rt_priority {
+    // A process started by the launcher gets `auto` resolved already (the
+    // launcher probed once for all three); one started by hand resolves it
+    // here, and says in one line when it falls back.
+    let auto_rt = config.mode == Mode::Realtime || config.rt_priority != RtPriority::Auto;
+    if let Some(base) = config.rt_priority.wanted().filter(|_| auto_rt) {
         // Predictive polls yield between checks, which under SCHED_FIFO
         // reaches only threads of the same priority: a poller above its
         // core's neighbour would hold that core for its whole window.
         let offset = if config.wait.predictive_window_ns().is_some() { 0 } else { role.priority_offset() };
         let prio = base + offset;
-        if let Err(e) = rt::set_fifo_priority(prio) {
-            warnings.push(format!("--rt-priority: SCHED_FIFO {prio}: {e}; running with SCHED_OTHER"));
-        }
-        if let Err(e) = rt::lock_memory() {
-            warnings.push(format!("mlockall: {e}; memory may be paged"));
+        match rt::set_fifo_priority(prio) {
+            Ok(()) => {
+                if let Err(e) = rt::lock_memory() {
+                    warnings.push(format!("mlockall: {e}; memory may be paged"));
+                }
+            }
+            Err(e) => warnings.push(format!(
+                "--rt-priority {}: SCHED_FIFO {prio}: {e}; running with SCHED_OTHER",
+                config.rt_priority
+            )),
         }
     }
-    if config.idle_poll {
+    let auto_idle = config.mode == Mode::Realtime || config.idle_poll != Toggle::Auto;
+    if config.idle_poll.wanted() && auto_idle {
         match rt::PollIdle::hold() {
             // Held until the process exits; the kernel drops the request then.
             Ok(held) => drop(IDLE_POLL.set(held)),
-            Err(e) => warnings.push(format!("--idle-poll: {e}; idle CPUs halt as usual")),
+            Err(e) => {
+                warnings.push(format!("--idle-poll={}: {e}; idle CPUs halt as usual", config.idle_poll))
+            }
         }
     }
     for w in &warnings {

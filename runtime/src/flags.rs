@@ -71,10 +71,13 @@ pub struct LoopFlags {
     /// ("plant=0,detector=1,controller=1").
     #[arg(long, value_parser = NamedFlag::<PinPlan>::new())]
     pub pin: Option<PinPlan>,
-    /// SCHED_FIFO priority base N (plant N, detector N+1, controller N+2;
-    /// all three N under --wait predictive); falls back with a warning.
-    #[arg(long, value_parser = clap::value_parser!(i32).range(1..=97))]
-    pub rt_priority: Option<i32>,
+    /// SCHED_FIFO: auto (the default: priority base 50 where the process
+    /// may, as root or with CAP_SYS_NICE or RLIMIT_RTPRIO, else SCHED_OTHER
+    /// with one line saying why), off, or a base N in 1..=97 (plant N,
+    /// detector N+1, controller N+2; all three N under --wait predictive;
+    /// falls back with a warning). Taking it also locks memory (mlockall).
+    #[arg(long, env = "ETCOSIM_RT_PRIORITY", default_value = "auto", value_parser = NamedFlag::<RtPriority>::new())]
+    pub rt_priority: RtPriority,
     /// How the processes wait: block, spin-then-block[:ns], busy-poll, or
     /// predictive[:ns] (realtime: each process polls only where its message
     /// is due on the plant's deadline grid, for ns after it, default 50 µs,
@@ -82,15 +85,28 @@ pub struct LoopFlags {
     /// without --pin it puts the plant on one CPU and the detector and
     /// controller on another, and under --rt-priority gives all three the
     /// same priority so that polls on a shared core yield to each other).
-    #[arg(long, default_value = "block", value_parser = NamedFlag::<WaitStrategy>::new())]
-    pub wait: WaitStrategy,
+    /// The default is predictive for one realtime loop (the fastest wait
+    /// that needs no privilege) and block for --loops > 1 (N polling loops
+    /// would share two cores); see [`LoopFlags::wait`].
+    #[arg(long = "wait", env = "ETCOSIM_WAIT", value_parser = NamedFlag::<WaitStrategy>::new())]
+    pub wait_flag: Option<WaitStrategy>,
     /// Keep idle CPUs polling instead of halting (a 0 µs PM QoS request on
     /// /dev/cpu_dma_latency, as cyclictest does) for the run, or while a
     /// process started by hand lives (one of the three asking is enough):
     /// wake-ups get cheaper and steadier, idle CPUs spin (a hypervisor sees
-    /// busy vCPUs); root only, falls back with a warning.
-    #[arg(long)]
-    pub idle_poll: bool,
+    /// busy vCPUs); root only. auto (the default) takes it where it may and
+    /// says why not in one line where not; --idle-poll alone is on (a
+    /// warning when refused); --idle-poll=off never asks.
+    #[arg(
+        long,
+        env = "ETCOSIM_IDLE_POLL",
+        default_value = "auto",
+        num_args = 0..=1,
+        require_equals = true,
+        default_missing_value = "on",
+        value_parser = NamedFlag::<Toggle>::new()
+    )]
+    pub idle_poll: Toggle,
     /// Keep the event path warm (on|off, default on): on each quiet tick the
     /// detector runs its event send without sending (iceoryx2: loans an event
     /// sample and gives it back), so that an event after a quiet stretch does
@@ -125,6 +141,15 @@ pub struct LoopFlags {
 }
 
 impl LoopFlags {
+    /// The wait of one loop when `--wait` is not given.
+    pub const DEFAULT_WAIT: WaitStrategy =
+        WaitStrategy::Predictive { window_ns: etcosim_ipc::wait::DEFAULT_PREDICTIVE_WINDOW_NS };
+
+    /// The wait strategy: `--wait` as given, else [`Self::DEFAULT_WAIT`].
+    pub fn wait(&self) -> WaitStrategy {
+        self.wait_flag.unwrap_or(Self::DEFAULT_WAIT)
+    }
+
     /// Where the processes are pinned: `--pin` as given; without it, under
     /// `--wait predictive` on two or more CPUs, the plant alone on the first
     /// and the detector and controller on the second (the placement the
@@ -134,7 +159,7 @@ impl LoopFlags {
         if self.pin.is_some() {
             return self.pin.clone();
         }
-        self.wait.predictive_window_ns()?;
+        self.wait().predictive_window_ns()?;
         let allowed = etcosim_ipc::rt::current_affinity().ok()?;
         PinPlan::split(&allowed)
     }
@@ -149,13 +174,11 @@ impl LoopFlags {
         if let Some(p) = &self.pin {
             v.extend(["--pin".into(), p.to_string()]);
         }
-        if let Some(p) = self.rt_priority {
-            v.extend(["--rt-priority".into(), p.to_string()]);
+        v.extend(["--rt-priority".into(), self.rt_priority.to_string()]);
+        if let Some(w) = self.wait_flag {
+            v.extend(["--wait".into(), w.to_string()]);
         }
-        v.extend(["--wait".into(), self.wait.to_string()]);
-        if self.idle_poll {
-            v.push("--idle-poll".into());
-        }
+        v.push(format!("--idle-poll={}", self.idle_poll));
         v.extend(["--keep-warm".into(), if self.keep_warm { "on" } else { "off" }.into()]);
         v.extend(["--transport".into(), self.transport.to_string()]);
         v.extend(["--connect-timeout".into(), seconds_arg(self.connect_timeout)]);
@@ -181,6 +204,101 @@ impl LoopFlags {
             imp.check_clockless().map_err(|e| format!("--impair: {e}"))?;
         }
         Ok(imp)
+    }
+}
+
+/// `--rt-priority`: whether and at which priority the processes run SCHED_FIFO.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum RtPriority {
+    /// [`RtPriority::AUTO_BASE`] where the process may, else SCHED_OTHER
+    /// (a fallback, with its reason, not a warning).
+    #[default]
+    Auto,
+    /// SCHED_OTHER: never ask.
+    Off,
+    /// This base priority, asked for explicitly (a warning when refused).
+    Base(i32),
+}
+
+impl RtPriority {
+    /// The base priority `auto` takes: the one `bench loop` measures.
+    pub const AUTO_BASE: i32 = 50;
+
+    /// The base priority asked for, if any (`auto` asks for [`Self::AUTO_BASE`]).
+    pub fn wanted(self) -> Option<i32> {
+        match self {
+            RtPriority::Auto => Some(Self::AUTO_BASE),
+            RtPriority::Off => None,
+            RtPriority::Base(b) => Some(b),
+        }
+    }
+}
+
+impl FromStr for RtPriority {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "auto" => Ok(RtPriority::Auto),
+            "off" => Ok(RtPriority::Off),
+            _ => match s.parse::<i32>() {
+                Ok(n) if (1..=97).contains(&n) => Ok(RtPriority::Base(n)),
+                _ => Err(format!("invalid value \"{s}\": expected auto, off or a priority in 1..=97")),
+            },
+        }
+    }
+}
+
+impl Display for RtPriority {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            RtPriority::Auto => f.write_str("auto"),
+            RtPriority::Off => f.write_str("off"),
+            RtPriority::Base(n) => write!(f, "{n}"),
+        }
+    }
+}
+
+/// A privileged setting that is taken where the process may (`auto`),
+/// asked for outright (`on`) or left alone (`off`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Toggle {
+    /// Taken where permitted; where not, one line says why (a fallback).
+    #[default]
+    Auto,
+    /// Asked for; a warning when refused.
+    On,
+    /// Never asked for.
+    Off,
+}
+
+impl Toggle {
+    /// Whether the setting is asked for at all.
+    pub fn wanted(self) -> bool {
+        self != Toggle::Off
+    }
+}
+
+impl FromStr for Toggle {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "auto" => Ok(Toggle::Auto),
+            "on" => Ok(Toggle::On),
+            "off" => Ok(Toggle::Off),
+            _ => Err(format!("invalid value \"{s}\": expected auto, on or off")),
+        }
+    }
+}
+
+impl Display for Toggle {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Toggle::Auto => "auto",
+            Toggle::On => "on",
+            Toggle::Off => "off",
+        })
     }
 }
 
@@ -269,12 +387,45 @@ mod tests {
         let p = parse(&[]).unwrap();
         assert_eq!(p.overrides, ScenarioOverrides::default());
         assert_eq!(p.flags.mode, Mode::Realtime);
-        assert_eq!(p.flags.wait, WaitStrategy::Block);
+        // The fastest settings: predictive, and the privileged ones where permitted.
+        assert_eq!(p.flags.wait(), WaitStrategy::Predictive { window_ns: 50_000 });
+        assert_eq!(p.flags.wait_flag, None);
         assert_eq!(p.flags.transport, TransportKind::Iceoryx2);
         assert_eq!(p.flags.connect_timeout, Seconds(10.0));
-        assert!(!p.flags.idle_poll);
-        assert_eq!((p.flags.pin, p.flags.rt_priority, p.flags.hlog_interval), (None, None, None));
+        assert_eq!((p.flags.rt_priority, p.flags.idle_poll), (RtPriority::Auto, Toggle::Auto));
+        assert_eq!((p.flags.pin, p.flags.hlog_interval), (None, None));
         assert!(p.flags.impair.is_empty());
+    }
+
+    #[test]
+    fn the_privileged_settings_parse_as_auto_off_or_their_value() {
+        let flags = |args: &[&str]| parse(&strings(args)).map(|p| p.flags);
+        assert_eq!(flags(&["--rt-priority", "off"]).unwrap().rt_priority, RtPriority::Off);
+        assert_eq!(flags(&["--rt-priority", "auto"]).unwrap().rt_priority, RtPriority::Auto);
+        assert_eq!(flags(&["--rt-priority", "97"]).unwrap().rt_priority, RtPriority::Base(97));
+        assert_eq!(RtPriority::Auto.wanted(), Some(RtPriority::AUTO_BASE));
+        assert_eq!((RtPriority::Off.wanted(), RtPriority::Base(3).wanted()), (None, Some(3)));
+        // `--idle-poll` alone asks outright, as before; `=off` never asks.
+        assert_eq!(flags(&["--idle-poll"]).unwrap().idle_poll, Toggle::On);
+        assert_eq!(flags(&["--idle-poll=off"]).unwrap().idle_poll, Toggle::Off);
+        assert_eq!(flags(&["--idle-poll=auto"]).unwrap().idle_poll, Toggle::Auto);
+        assert!(!Toggle::Off.wanted() && Toggle::Auto.wanted() && Toggle::On.wanted());
+        for (args, start) in [
+            (
+                &["--rt-priority", "0"][..],
+                "error: --rt-priority: invalid value \"0\": expected auto, off or a priority in 1..=97\n",
+            ),
+            (&["--rt-priority", "98"], "error: --rt-priority: invalid value \"98\""),
+            (&["--rt-priority", "fast"], "error: --rt-priority: invalid value \"fast\""),
+            (
+                &["--idle-poll=maybe"],
+                "error: --idle-poll: invalid value \"maybe\": expected auto, on or off\n",
+            ),
+        ] {
+            let e = flags(args).unwrap_err();
+            assert_eq!(e.exit_code(), 2, "{args:?}");
+            assert!(e.to_string().starts_with(start), "{args:?}: {e}");
+        }
     }
 
     #[test]
@@ -308,6 +459,8 @@ mod tests {
             &["--pin", "0-1,3"],
             &["--pin", "same"],
             &["--transport", "iox2", "--rt-priority", "97", "--realtime-factor", "0.3"],
+            &["--rt-priority", "off", "--idle-poll=off", "--wait", "predictive:20000"],
+            &["--rt-priority", "auto", "--idle-poll=auto"],
             &[
                 "--duration",
                 "1.5s",
@@ -338,7 +491,7 @@ mod tests {
             WaitStrategy::SpinThenBlock { spin_ns: etcosim_ipc::wait::MAX_SPIN_NS },
         ] {
             for transport in TransportKind::ALL {
-                let flags = LoopFlags { wait, transport, ..parse(&[]).unwrap().flags };
+                let flags = LoopFlags { wait_flag: Some(wait), transport, ..parse(&[]).unwrap().flags };
                 assert_eq!(parse(&flags.to_args()).unwrap().flags, flags);
             }
         }

@@ -40,6 +40,47 @@ pub const MAX_LEAD_NS: f64 = 200_000.0;
 const LEAD_QUANTILE: f64 = 0.9;
 /// Step of the quantile estimate per measurement, ns.
 const LEAD_STEP_NS: f64 = 500.0;
+/// The share of wall-clock time a process may spend polling, over the run:
+/// 10 % of a core (issue 15's bound for a whole process). An idle machine
+/// needs 2–5 %; on a busy one timer lateness widens the leads, so without a
+/// budget three pollers would take a large share of the cores they share
+/// with the load that made them late.
+pub const POLL_SHARE: f64 = 0.10;
+/// The most credit the budget saves up, ns of polling (100 ms of wall time at
+/// [`POLL_SHARE`]): a quiet stretch does not buy a long burst of polls.
+const MAX_CREDIT_NS: f64 = 10_000_000.0;
+
+/// A token bucket for polling time: it earns [`POLL_SHARE`] of the wall time
+/// that passes and pays what each window polled; a window is opened only
+/// while it has credit for one. Pure bookkeeping: the caller passes instants.
+#[derive(Clone, Debug)]
+pub struct PollBudget {
+    credit_ns: f64,
+    last_ns: Option<u64>,
+}
+
+impl Default for PollBudget {
+    fn default() -> Self {
+        PollBudget { credit_ns: MAX_CREDIT_NS, last_ns: None }
+    }
+}
+
+impl PollBudget {
+    /// Whether a window of up to `window_ns` may be polled at `now_ns`.
+    pub fn allows(&mut self, now_ns: u64, window_ns: f64) -> bool {
+        if let Some(last) = self.last_ns {
+            self.credit_ns =
+                (self.credit_ns + POLL_SHARE * now_ns.saturating_sub(last) as f64).min(MAX_CREDIT_NS);
+        }
+        self.last_ns = Some(now_ns);
+        self.credit_ns >= window_ns
+    }
+
+    /// A window polled for `polled_ns`.
+    pub fn spend(&mut self, polled_ns: u64) {
+        self.credit_ns -= polled_ns as f64;
+    }
+}
 
 /// The floor of a channel's arrival offsets on the plant's grid, and the
 /// lateness of this process's timer: where to poll for the next message.
@@ -137,6 +178,8 @@ pub struct Poller {
     windows: u64,
     hits: u64,
     polled_ns: u64,
+    budget: PollBudget,
+    over_budget: u64,
 }
 
 impl Poller {
@@ -159,7 +202,15 @@ impl Poller {
     /// under SCHED_FIFO the kernel's throttling would stall it for tens of ms).
     pub fn new(period_ns: f64, window_ns: u64) -> Self {
         let window_ns = window_ns.min((period_ns / 4.0) as u64).max(1);
-        Poller { predictor: ArrivalPredictor::new(period_ns), window_ns, windows: 0, hits: 0, polled_ns: 0 }
+        Poller {
+            predictor: ArrivalPredictor::new(period_ns),
+            window_ns,
+            windows: 0,
+            hits: 0,
+            polled_ns: 0,
+            budget: PollBudget::default(),
+            over_budget: 0,
+        }
     }
 
     /// A message of tick `tick` was sent at `sent_ns`.
@@ -202,6 +253,12 @@ impl Poller {
         window: PollWindow,
         deadline_ns: Option<u64>,
     ) -> Result<WaitResult, IpcError> {
+        // Out of budget (a busy machine): block through this window.
+        let longest = window.until_ns.saturating_sub(window.from_ns) as f64;
+        if !self.budget.allows(now_ns(), longest) {
+            self.over_budget += 1;
+            return rx.wait(deadline_ns, WaitStrategy::Block);
+        }
         let (result, outcome): (WaitResult, WindowOutcome) = rx.wait_in_window(window, deadline_ns)?;
         if let Some(late) = outcome.woke_late_ns {
             self.predictor.woke_late(late);
@@ -211,6 +268,7 @@ impl Poller {
             self.hits += u64::from(outcome.hit);
             self.polled_ns += outcome.polled_ns;
         }
+        self.budget.spend(outcome.polled_ns);
         Ok(result)
     }
 
@@ -222,6 +280,7 @@ impl Poller {
             polled_s: self.polled_ns as f64 * 1e-9,
             polled_percent: 0.0,
             lead_ns: self.predictor.lead_ns(),
+            over_budget: self.over_budget,
         }
     }
 }
@@ -242,6 +301,32 @@ mod tests {
         assert_eq!(a.lead_ns(), 12_500.0);
         // 1 kHz: the window as asked.
         assert_eq!(Poller::new(P, 50_000).window_ns(), 50_000);
+    }
+
+    #[test]
+    fn the_budget_allows_a_tenth_of_the_wall_time_in_the_long_run() {
+        let mut b = PollBudget::default();
+        // A poller that would poll 300 µs of every 1 ms tick for 10 s.
+        let (mut polled, mut refused) = (0u64, 0u64);
+        for k in 0..10_000u64 {
+            if b.allows(k * 1_000_000, 300_000.0) {
+                b.spend(300_000);
+                polled += 300_000;
+            } else {
+                refused += 1;
+            }
+        }
+        let share = polled as f64 / 10e9;
+        // The saved-up credit (10 ms) on top of a tenth of the time.
+        assert!((0.099..=0.102).contains(&share), "polled {share} of the time");
+        assert!(refused > 6_000, "{refused}");
+        // An idle machine's 30 µs windows are never refused.
+        let mut b = PollBudget::default();
+        assert!((0..10_000u64).all(|k| {
+            let ok = b.allows(k * 1_000_000, 80_000.0);
+            b.spend(30_000);
+            ok
+        }));
     }
 
     #[test]
