@@ -70,7 +70,10 @@ pub fn print_run(r: &Report, dir: &Path) {
                 let polls = p
                     .poll
                     .as_ref()
-                    .map(|q| format!(" ({:.1} % polling)", q.polled_percent))
+                    .map(|q| match q.over_budget {
+                        0 => format!(" ({:.1} % polling)", q.polled_percent),
+                        n => format!(" ({:.1} % polling, {n} windows over budget)", q.polled_percent),
+                    })
                     .unwrap_or_default();
                 format!("{role} {:.1} % CPU{polls}, {:.1} MB", p.cpu_percent, p.max_rss_kib as f64 / 1024.0)
             })
