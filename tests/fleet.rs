@@ -352,3 +352,22 @@ fn bad_fleet_files_are_one_line_exit_2_and_start_nothing() {
         assert!(f.leftovers().is_empty(), "{text}: leftovers {:?}", f.leftovers());
     }
 }
+
+/// A fleet blocks by default: N loops polling would share the two cores
+/// (one loop alone polls, `tests/defaults.rs`); a fleet's SCHED_FIFO is
+/// `auto` as for one loop, and blocking processes cannot starve the machine.
+#[test]
+fn a_fleet_with_the_defaults_blocks() {
+    let f = Fleet::new("fdef", 2);
+    let out = f.run.etcosim_with_defaults(&["run", "example1-static", "--loops", "2", "--duration", "1s"]);
+    assert_success(&out, "a fleet with the defaults");
+    let top = f.run.report();
+    assert_eq!(top["setup"]["launcher"]["wait"], "block", "{:#}", top["setup"]);
+    for k in 0..2 {
+        let r = f.loop_report(k);
+        assert_eq!(r["status"], "ok", "loop {k}: {r:#}");
+        assert_eq!(r["setup"]["wait"], "block", "loop {k}");
+        assert!(r["processes"]["detector"].get("poll").is_none(), "loop {k} polled");
+    }
+    assert!(f.leftovers().is_empty(), "leftovers {:?}", f.leftovers());
+}
