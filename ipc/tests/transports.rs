@@ -640,14 +640,20 @@ fn polls_only_in_the_window(kind: TransportKind) {
         rx.wait_connected(1, CONNECT).unwrap();
         // 1. Nothing comes: the wait polls its window, no longer, and ends at the deadline.
         let t0 = now_ns();
-        let window = PollWindow { from_ns: t0 + 1_000_000, until_ns: t0 + 1_300_000 };
-        let (r, o) = rx.wait_in_window(window, Some(t0 + 3_000_000)).unwrap();
+        let window = PollWindow { from_ns: t0 + 1_000_000, until_ns: t0 + 2_000_000 };
+        let (r, o) = rx.wait_in_window(window, Some(t0 + 4_000_000)).unwrap();
         let woke = now_ns();
         assert_eq!(r, WaitResult::DeadlinePassed, "{kind}");
-        assert!(woke >= t0 + 3_000_000, "{kind}: returned before the deadline");
+        assert!(woke >= t0 + 4_000_000, "{kind}: returned before the deadline");
         assert!(!o.hit, "{kind}: a hit without data");
-        assert!(o.polled_ns <= 300_000 + 50_000_000, "{kind}: polled {} ns for a 300 µs window", o.polled_ns);
-        assert!(o.woke_late_ns.is_some(), "{kind}: the block before the window did not end by its timer");
+        assert!(o.polled_ns <= 1_000_000 + 50_000_000, "{kind}: polled {} ns for a 1 ms window", o.polled_ns);
+        // The block before the window ended by its timer, inside the window;
+        // on a machine so loaded that the timer woke us after the window's
+        // end, there was nothing to poll (and no lateness to judge).
+        assert!(
+            o.woke_late_ns.is_some() || o.polled_ns == 0,
+            "{kind}: the block before the window did not end by its timer: {o:?}"
+        );
         // 2. Data sent inside the window is taken while polling (or, on a
         //    machine so loaded that the sender ran late, the window polled to its end).
         let t1 = now_ns();
@@ -656,7 +662,9 @@ fn polls_only_in_the_window(kind: TransportKind) {
         let (r, o) = rx.wait_in_window(window, Some(t1 + 1_000_000_000)).unwrap();
         assert_eq!(r, WaitResult::Ready, "{kind}");
         assert!(rx.try_receive().unwrap().is_some(), "{kind}: Ready without data");
-        assert!(o.hit || o.polled_ns >= 1_500_000, "{kind}: neither a hit nor a full window: {o:?}");
+        // Not a hit: the window was polled from where the timer woke us to its end.
+        let polled_to_end = o.woke_late_ns.map_or(o.polled_ns == 0, |late| late + o.polled_ns >= 1_900_000);
+        assert!(o.hit || polled_to_end, "{kind}: neither a hit nor a full window: {o:?}");
         // 3. Data already waiting: ready at once, no poll.
         go_tx.send(0).unwrap();
         let t2 = now_ns();

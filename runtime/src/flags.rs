@@ -88,7 +88,7 @@ pub struct LoopFlags {
     /// The default is predictive for one realtime loop (the fastest wait
     /// that needs no privilege) and block for --loops > 1 (N polling loops
     /// would share two cores); see [`LoopFlags::wait`].
-    #[arg(long = "wait", env = "ETCOSIM_WAIT", value_parser = NamedFlag::<WaitStrategy>::new())]
+    #[arg(long = "wait", value_name = "WAIT", env = "ETCOSIM_WAIT", value_parser = NamedFlag::<WaitStrategy>::new())]
     pub wait_flag: Option<WaitStrategy>,
     /// Keep idle CPUs polling instead of halting (a 0 µs PM QoS request on
     /// /dev/cpu_dma_latency, as cyclictest does) for the run, or while a
