@@ -1179,14 +1179,19 @@ fn locate_crossing<const N: usize>(
             v => v,
         }
     };
-    // Illinois false position, with bisection as a safeguard, evaluated at
-    // two points a little under the tolerance either side of each estimate:
-    // the two evaluations are independent (the processor overlaps them,
-    // where the chain of single evaluations waits on each), and once the
-    // estimate is within that distance of the crossing they close the
-    // bracket in the same round instead of the next.
+    // Each estimate is evaluated at two points a little under the tolerance
+    // either side of it: the two evaluations are independent (the processor
+    // overlaps them, where the chain of single evaluations waits on each),
+    // once the estimate is within that distance of the crossing they close
+    // the bracket in the same round instead of the next, and their
+    // difference gives the margin's slope there. The next estimate is
+    // Newton's from that slope (near the crossing the error about squares
+    // each round), or where that leaves the bracket Illinois false position
+    // (which, keeping one end, shrinks the error by a factor per round), with
+    // bisection as a safeguard.
     let mut side = 0i8;
     let straddle = 0.45 * time_tol;
+    let mut newton = f64::NAN;
     for _ in 0..200 {
         if b - a <= time_tol {
             break;
@@ -1197,13 +1202,21 @@ fn locate_crossing<const N: usize>(
         // evaluations (most of Example 1's events) where one just past the
         // end closes the bracket.
         let inset = 0.5 * time_tol;
-        let mut c = (b - fb * (b - a) / (fb - fa)).clamp(a + inset, b - inset);
+        let (a_in, b_in) = (a + inset, b - inset);
+        let mut c = if newton > a_in && newton < b_in {
+            newton
+        } else {
+            (b - fb * (b - a) / (fb - fa)).clamp(a_in, b_in)
+        };
         if !(c > a && c < b && c.is_finite()) {
             c = 0.5 * (a + b);
         }
         let (lo, hi) = (c - straddle, c + straddle);
         let (lo, hi) = (if lo > a { lo } else { c }, if hi < b { hi } else { c });
         let (f_lo, f_hi) = (margin(lo), margin(hi));
+        // The secant through the pair (NaN or infinite, and so not used,
+        // where the two points coincide or their margins are equal).
+        newton = lo - f_lo * (hi - lo) / (f_hi - f_lo);
         if f_lo >= 0.0 {
             b = lo;
             fb = f_lo;
