@@ -695,6 +695,11 @@ struct Wave {
     phase: f64,
     /// `(t_a, cos(ωt_a + φ), sin(ωt_a + φ))`.
     anchor: std::cell::Cell<(f64, f64, f64)>,
+    /// The last `(t, cos(ωt + φ))` served, served again for the same `t`
+    /// (the same bits as computing it again): the pair's last two stages
+    /// are at the same time, and so is the first stage after a landing on a
+    /// deadline.
+    last: std::cell::Cell<(f64, f64)>,
 }
 
 impl Wave {
@@ -703,11 +708,22 @@ impl Wave {
 
     fn new(omega: f64, phase: f64) -> Self {
         let (s, c) = phase.sin_cos();
-        Self { omega, phase, anchor: std::cell::Cell::new((0.0, c, s)) }
+        Self { omega, phase, anchor: std::cell::Cell::new((0.0, c, s)), last: std::cell::Cell::new((0.0, c)) }
     }
 
     #[inline]
     fn cos(&self, t: f64) -> f64 {
+        let (t_last, cos_last) = self.last.get();
+        if t == t_last {
+            return cos_last;
+        }
+        let c = self.cos_from_anchor(t);
+        self.last.set((t, c));
+        c
+    }
+
+    #[inline]
+    fn cos_from_anchor(&self, t: f64) -> f64 {
         let (ta, ca, sa) = self.anchor.get();
         let d = self.omega * (t - ta);
         if !(d.abs() <= Self::MAX_OFFSET) {
