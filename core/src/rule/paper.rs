@@ -184,6 +184,7 @@ impl PaperDesign {
     /// is nondecreasing in `|x|` and in `p`, the error weight nondecreasing
     /// in `|x|`, so the bound takes the largest error and weight and the
     /// smallest threshold the box allows.
+    #[inline]
     pub fn margin_upper_bound(&self, bounds: &StateBounds, x_last: &State, p_lo: f64) -> Option<(f64, f64)> {
         let (c0, c1) = (bounds.centre[0], bounds.centre[1]);
         let (d0, d1) = (bounds.radius[0], bounds.radius[1]);
@@ -224,8 +225,11 @@ impl PaperDesign {
                 if !(c >= 0.0 && lambda * l_f >= 0.0 && a >= 0.0 && b >= 0.0) {
                     return None;
                 }
-                let (x0, x1) = (x_last[0] - c0, x_last[1] - c1);
-                let e_hi = (x0 * x0 + x1 * x1).sqrt() + (d0 * d0 + d1 * d1).sqrt();
+                // Each entry of the error is at most its distance at the
+                // centre plus the half-width: one root, and no larger than
+                // the two norms' sum.
+                let (e0, e1) = ((x_last[0] - c0).abs() + d0, (x_last[1] - c1).abs() + d1);
+                let e_hi = (e0 * e0 + e1 * e1).sqrt();
                 let (norm_c, norm_d) = (c0.abs().max(c1.abs()), d0.max(d1));
                 let (r_lo, r_hi) = ((norm_c - norm_d).max(0.0), norm_c + norm_d);
                 let (r2_lo, r2_hi) = (r_lo * r_lo, r_hi * r_hi);
