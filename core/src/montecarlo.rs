@@ -57,6 +57,40 @@ where
     items.par_iter().map(job).collect()
 }
 
+/// Runs `job` on every item on all cores, handing the items out one at a
+/// time in their order, and returns the results in that order. With items
+/// sorted by decreasing cost (longest first), the last to start are the
+/// cheapest, so the cores run out of work together; [`par_map`]'s halving
+/// split can leave one core with a long item at the end while the other
+/// has nothing left.
+pub fn par_map_in_order<T, R, F>(items: &[T], job: F) -> Vec<R>
+where
+    T: Sync,
+    R: Send,
+    F: Fn(&T) -> R + Sync + Send,
+{
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let next = AtomicUsize::new(0);
+    let workers = rayon::current_num_threads().clamp(1, items.len().max(1));
+    let parts: Vec<Vec<(usize, R)>> = (0..workers)
+        .into_par_iter()
+        .map(|_| {
+            let mut mine = Vec::new();
+            loop {
+                let i = next.fetch_add(1, Ordering::Relaxed);
+                let Some(item) = items.get(i) else { break };
+                mine.push((i, job(item)));
+            }
+            mine
+        })
+        .collect();
+    let mut out: Vec<Option<R>> = std::iter::repeat_with(|| None).take(items.len()).collect();
+    for (i, r) in parts.into_iter().flatten() {
+        out[i] = Some(r);
+    }
+    out.into_iter().map(|r| r.expect("every item ran once")).collect()
+}
+
 /// One run of a sweep, reduced to what its summary needs (its events are
 /// not kept: a million runs of thousands of events each would not fit).
 #[derive(Clone, Debug, PartialEq)]
@@ -246,6 +280,19 @@ mod tests {
         let v: Vec<u64> = (0..1000).collect();
         let out = par_map(&v, |x| x * 2);
         assert!(out.iter().enumerate().all(|(i, &y)| y == 2 * i as u64));
+    }
+
+    #[test]
+    fn par_map_in_order_runs_each_item_once_and_keeps_the_order() {
+        let v: Vec<u64> = (0..1000).collect();
+        let runs = std::sync::atomic::AtomicUsize::new(0);
+        let out = par_map_in_order(&v, |x| {
+            runs.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            x * 2
+        });
+        assert_eq!(runs.into_inner(), 1000);
+        assert!(out.iter().enumerate().all(|(i, &y)| y == 2 * i as u64));
+        assert!(par_map_in_order(&[] as &[u64], |x| *x).is_empty());
     }
 
     fn run(x0: f64, times: &[f64], l2: Option<bool>, diverged: bool) -> GridRun {

@@ -13,8 +13,9 @@
 
 use crate::closed_loop::{AdaptiveOptions, AdaptiveOutcome, LoopModel, simulate_adaptive_rules};
 use crate::disturbance::Disturbance;
+use crate::metrics::IntervalStats;
 use crate::metrics::interval_stats;
-use crate::montecarlo::{HorizonSummary, horizon_summary, par_map, uniform_ball};
+use crate::montecarlo::{HorizonSummary, horizon_summary, par_map_in_order, uniform_ball};
 use crate::rule::PerturbationForm;
 use crate::rule::RuleModel;
 use crate::scenario::{Example, PaperKind, RuleSpec, Scenario};
@@ -364,22 +365,37 @@ pub fn reproduce_tables(
         energies: false,
         ..AdaptiveOptions::default()
     };
-    // The largest groups first (Example 3's, twelve rules each), so that the
-    // last to finish on each core are small ones: the cores then run out of
-    // work together. The outcomes go back to their jobs by index below, so
-    // the order changes nothing else.
+    // The horizons the rows read: each run's interval statistics at them are
+    // computed on its core, right after the run, rather than all at the end
+    // on one.
+    let mut horizons: Vec<f64> = HORIZONS.iter().copied().filter(|h| *h <= opts.horizon_s).collect();
+    if !horizons.contains(&opts.horizon_s) {
+        horizons.push(opts.horizon_s);
+    }
+    // The largest groups first (Example 3's, twelve rules each), handed out
+    // one at a time, so that the last to start on each core are small ones:
+    // the cores then run out of work together. The outcomes go back to
+    // their jobs by index below, so the order changes nothing else.
     groups.sort_by_key(|g| std::cmp::Reverse(g.len()));
-    let grouped = par_map(&groups, |g| {
+    let grouped = par_map_in_order(&groups, |g| {
         let rules: Vec<RuleModel> = g.iter().map(|&j| models[jobs[j].0].rule.clone()).collect();
         let (bi, x0) = &jobs[g[0]];
         let outs = simulate_adaptive_rules(&models[*bi], &rules, *x0, &adaptive);
         g.iter().for_each(|_| progress());
-        outs
+        outs.into_iter()
+            .map(|out| {
+                let stats: Vec<IntervalStats> =
+                    horizons.iter().map(|&h| interval_stats(&out.event_times, h)).collect();
+                (out, stats)
+            })
+            .collect::<Vec<_>>()
     });
     let mut outcomes = vec![AdaptiveOutcome::default(); jobs.len()];
+    let mut stats_at: Vec<Vec<IntervalStats>> = vec![Vec::new(); jobs.len()];
     for (g, outs) in groups.iter().zip(grouped) {
-        for (&j, out) in g.iter().zip(outs) {
+        for (&j, (out, stats)) in g.iter().zip(outs) {
             outcomes[j] = out;
+            stats_at[j] = stats;
         }
     }
 
@@ -401,11 +417,12 @@ pub fn reproduce_tables(
     }
     let abnormal_runs = outcomes.iter().filter(|o| o.diverged || o.zeno || o.step_limit).count();
     let summarise = |bi: usize, horizon: f64| -> HorizonSummary {
+        let k = horizons.iter().position(|h| *h == horizon).expect("a row's horizon was computed");
         let at: Vec<_> = jobs
             .iter()
-            .zip(&outcomes)
+            .zip(&stats_at)
             .filter(|((b, _), _)| *b == bi)
-            .map(|((_, x0), out)| (interval_stats(&out.event_times, horizon), x0))
+            .map(|((_, x0), stats)| (stats[k], x0))
             .collect();
         horizon_summary(horizon, &at, batches[bi].scenario.plant.n())
     };
