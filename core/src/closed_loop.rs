@@ -790,6 +790,11 @@ struct LaneContext<'m, const N: usize, P> {
     tol: Tolerance,
     opts: &'m AdaptiveOptions,
     kinks: bool,
+    /// For each rule, another rule whose margin is never below its own
+    /// ([`RuleModel::margin_dominates`]; of several, the one with the
+    /// largest `λ`): in a lane with both, where that one is quiet over a
+    /// step so is this one, and its bound is not computed.
+    dominator: Vec<Option<usize>>,
 }
 
 /// A member whose state condition holds in a step: the sub-interval
@@ -813,6 +818,9 @@ struct Scratch {
     pending: Vec<(usize, Option<f64>)>,
     /// Members whose state condition holds in the step.
     crossing: Vec<Crossing>,
+    /// Per rule, whether its own bound says it is quiet over the step
+    /// (`None`: not computed yet in this step).
+    quiet: Vec<Option<bool>>,
 }
 
 fn adaptive_in<const N: usize, P: Plant>(
@@ -829,6 +837,7 @@ fn adaptive_in<const N: usize, P: Plant>(
         tol: Tolerance { rtol: opts.rtol, atol: 1e-300, h_max: opts.h_max },
         opts,
         kinks: scales_with_bound(&model.disturbance) && plant.disturbance_bound_switch(&x0).is_some(),
+        dominator: dominators(rules),
     };
     let mut outs: Vec<AdaptiveOutcome> =
         rules.iter().map(|_| AdaptiveOutcome { event_times: vec![0.0], ..Default::default() }).collect();
@@ -846,6 +855,22 @@ fn adaptive_in<const N: usize, P: Plant>(
         run_lane(&cx, lane, &mut lanes, &mut outs, &mut scratch);
     }
     outs
+}
+
+/// For each of `rules`, the one among the others that dominates its margin
+/// ([`RuleModel::margin_dominates`]) with the largest `λ`, if any.
+fn dominators(rules: &[RuleModel]) -> Vec<Option<usize>> {
+    let lambda = |r: &RuleModel| match r {
+        RuleModel::Paper(p) => p.design.lambda(),
+        _ => f64::NEG_INFINITY,
+    };
+    (0..rules.len())
+        .map(|m| {
+            (0..rules.len())
+                .filter(|&d| d != m && rules[d].margin_dominates(&rules[m]))
+                .max_by(|&a, &b| lambda(&rules[a]).total_cmp(&lambda(&rules[b])))
+        })
+        .collect()
 }
 
 /// Runs one lane until its members' runs end, or until they part: rules
@@ -922,7 +947,7 @@ fn run_lane<'a, const N: usize, P: Plant>(
             // scanned at interior points of the dense output too: thresholds
             // like |x|/3 dip to zero when a component passes through zero, and
             // a crossing that opens and closes within one step must not be missed.
-            scan_for_crossings(cx.rules, &members, &last, &a.dense, (t, t_new), scratch);
+            scan_for_crossings(cx.rules, &cx.dominator, &members, &last, &a.dense, (t, t_new), scratch);
             if !scratch.crossing.is_empty() {
                 let alone = members.len() == 1;
                 for c in &scratch.crossing {
@@ -1099,15 +1124,18 @@ const SCAN_POINTS: u32 = 4;
 /// `[t0, t1]` at whose right end its rule's state condition holds, if any,
 /// into `scratch.crossing` (a rule without a state condition never
 /// crosses). The state at a scan point is interpolated once for all members.
+/// A member whose `dominator` shares the lane and is quiet over the step is
+/// quiet too.
 fn scan_for_crossings<const N: usize>(
     rules: &[RuleModel],
+    dominator: &[Option<usize>],
     members: &[usize],
     last: &LastEvent,
     dense: &pair::Dense<N>,
     (t0, t1): (f64, f64),
     scratch: &mut Scratch,
 ) {
-    let Scratch { pending, crossing } = scratch;
+    let Scratch { pending, crossing, quiet: quiet_own } = scratch;
     crossing.clear();
     let point = |j: u32| if j == SCAN_POINTS { t1 } else { t0 + (t1 - t0) * (j as f64 / SCAN_POINTS as f64) };
     // A rule whose margin is bounded below zero over the whole step would
@@ -1138,7 +1166,15 @@ fn scan_for_crossings<const N: usize>(
         return;
     }
     pending.clear();
-    pending.extend(members.iter().filter(|&&m| !quiet(m)).map(|&m| (m, None)));
+    quiet_own.clear();
+    quiet_own.resize(rules.len(), None);
+    let mut own = |m: usize| *quiet_own[m].get_or_insert_with(|| quiet(m));
+    for &m in members {
+        let by_dominator = matches!(dominator[m], Some(d) if members.contains(&d) && own(d));
+        if !(by_dominator || own(m)) {
+            pending.push((m, None));
+        }
+    }
     let mut lo = t0;
     for j in 1..=SCAN_POINTS {
         if pending.is_empty() {

@@ -118,6 +118,18 @@ impl RuleModel {
             RuleModel::Periodic(_) | RuleModel::Relative(_) => false,
         }
     }
+
+    /// Whether this rule's margin is at least `other`'s at every time, state
+    /// and last event, so that where this rule is [quiet](Self::quiet_over)
+    /// over a step so is `other` (two of the paper's rules that differ only
+    /// in a larger `λ`, see [`PaperRule::margin_dominates`]); `false` when
+    /// the rules cannot tell.
+    pub fn margin_dominates(&self, other: &RuleModel) -> bool {
+        match (self, other) {
+            (RuleModel::Paper(a), RuleModel::Paper(b)) => a.margin_dominates(b),
+            _ => false,
+        }
+    }
 }
 
 impl TriggerRule for RuleModel {

@@ -249,6 +249,39 @@ impl PaperDesign {
         }
     }
 
+    /// Whether this design's margin is at least `other`'s at every state,
+    /// sample and perturbation `p ≥ 0`: the same example, form and
+    /// constants, with a `λ` at least as large, where the constants make
+    /// every margin nondecreasing in `λ` (Example 1: the threshold
+    /// `(c|x| + p)/(1 + λ)` falls, the Lyapunov form's weight `(1 + λ)k|x|`
+    /// grows; Example 2: `a ∝ λ`, and both thresholds fall as `a` grows;
+    /// Example 3: `D(r)` grows). Where such a rule is quiet over a step, so
+    /// is `other`.
+    pub fn margin_dominates(&self, other: &PaperDesign) -> bool {
+        let (hi, lo) = (self.lambda(), other.lambda());
+        if !(hi >= lo) || *self != other.with_lambda(hi) {
+            return false;
+        }
+        match *self {
+            PaperDesign::Example1 { c, k, .. } => c >= 0.0 && lo > -1.0 && k >= 0.0,
+            PaperDesign::Example2 { c, l_f, l_k, c2, .. } => {
+                c >= 0.0 && lo >= 0.0 && (EXAMPLE2_P_NORM + 2.0 * c2) * l_f * l_k >= 0.0
+            }
+            PaperDesign::Example3 { l_f, a, .. } => l_f >= 0.0 && a >= 0.0,
+        }
+    }
+
+    /// The same design with `λ` replaced.
+    fn with_lambda(&self, l: f64) -> PaperDesign {
+        let mut d = self.clone();
+        match &mut d {
+            PaperDesign::Example1 { lambda, .. }
+            | PaperDesign::Example2 { lambda, .. }
+            | PaperDesign::Example3 { lambda, .. } => *lambda = l,
+        }
+        d
+    }
+
     /// The design constant `c`.
     pub fn c(&self) -> f64 {
         match *self {
@@ -324,6 +357,15 @@ impl Perturbation {
 }
 
 impl Perturbation {
+    /// Whether [`Perturbation::value`] is never negative.
+    pub fn nonnegative(&self) -> bool {
+        match self {
+            Perturbation::Static => true,
+            Perturbation::Continuous { kappa, .. } => *kappa >= 0.0,
+            Perturbation::Discrete { weights, .. } => weights.iter().all(|w| *w >= 0.0),
+        }
+    }
+
     /// A lower bound of [`Perturbation::value`] over `t ∈ [t0, t1]` after
     /// event `last_index`; `None` for a schedule that is not nonincreasing in `t`.
     #[inline]
@@ -374,6 +416,16 @@ impl PaperRule {
             Some((upper, size)) => upper < -1e-9 * size,
             None => false,
         }
+    }
+
+    /// Whether this rule's margin is at least `other`'s at every time,
+    /// state and last event ([`PaperDesign::margin_dominates`], with the
+    /// same nonnegative perturbation), so that where this rule is quiet over
+    /// a step so is `other`.
+    pub fn margin_dominates(&self, other: &PaperRule) -> bool {
+        self.perturbation == other.perturbation
+            && self.perturbation.nonnegative()
+            && self.design.margin_dominates(&other.design)
     }
 }
 
@@ -621,6 +673,48 @@ mod tests {
         assert!(rule.quiet_over((1.0, 1.1), &near, &last(0.9, &[0.2, -0.5], 1)));
         // The same box with the last sample far away: the error may exceed the threshold.
         assert!(!rule.quiet_over((1.0, 1.1), &near, &last(0.9, &[0.9, 0.4], 1)));
+    }
+
+    #[test]
+    fn a_larger_lambda_dominates_the_margin_and_nothing_else_does() {
+        let mut rng = crate::rng::Xoshiro256::seed(11);
+        let designs = |lambda: f64, form| {
+            [
+                PaperDesign::Example1 { c: 0.5, lambda, k: 1.0, form },
+                PaperDesign::Example2 { c: 0.3, lambda, l_f: 1.0, l_k: 2.0, c2: 2.0, form },
+                PaperDesign::Example3 { c: 0.5, lambda, l_f: 1.0, a: 1.0, b: 10.0, form },
+            ]
+        };
+        for form in [PerturbationForm::Additive, PerturbationForm::Lyapunov] {
+            for (hi, lo) in designs(1.0, form).iter().zip(&designs(1e-3, form)) {
+                assert!(hi.margin_dominates(lo) && hi.margin_dominates(hi), "{hi:?}");
+                assert!(!lo.margin_dominates(hi), "{lo:?}");
+                for _ in 0..2000 {
+                    let mut v = || rng.uniform(-2.0, 2.0);
+                    let (x, xl) = (state_from(&[v(), v()]), state_from(&[v(), v()]));
+                    let p = rng.uniform(0.0, 3.0) * f64::from(u8::from(rng.next_f64() < 0.7));
+                    let (m_hi, m_lo) = (hi.margin(&x, &xl, p), lo.margin(&x, &xl, p));
+                    assert!(m_hi >= m_lo - 1e-12 * (1.0 + m_lo.abs()), "{hi:?}: {m_hi} < {m_lo}");
+                }
+            }
+        }
+        // Another c, another example or another form: no claim.
+        let [e1, e2, e3] = designs(1.0, PerturbationForm::Additive);
+        let other_c = PaperDesign::Example1 { c: 0.4, lambda: 0.5, k: 1.0, form: PerturbationForm::Additive };
+        assert!(!e1.margin_dominates(&other_c) && !e1.margin_dominates(&e2) && !e3.margin_dominates(&e2));
+        let lyapunov = designs(1e-3, PerturbationForm::Lyapunov);
+        assert!(!e3.margin_dominates(&lyapunov[2]));
+        // The rules: the same perturbation, never negative.
+        let rule = |design: &PaperDesign, perturbation: Perturbation| PaperRule {
+            design: design.clone(),
+            perturbation,
+        };
+        let lo3 = &designs(1e-3, PerturbationForm::Additive)[2];
+        let disc = Perturbation::discrete(50.0, 1.5, 1.0);
+        assert!(rule(&e3, disc.clone()).margin_dominates(&rule(lo3, disc.clone())));
+        assert!(!rule(&e3, disc).margin_dominates(&rule(lo3, Perturbation::Static)));
+        let negative = Perturbation::Continuous { kappa: -1.0, zeta: 1.0 };
+        assert!(!rule(&e3, negative.clone()).margin_dominates(&rule(lo3, negative)));
     }
 
     /// With a fixed error at x = 0 the additive rule fires when the decaying
