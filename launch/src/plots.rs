@@ -196,49 +196,47 @@ pub fn run_plots(dir: &Path, s: &Scenario, data: &RunSeries, latency: &[LatencyS
     Ok(())
 }
 
-/// Figures of `reproduce`: ours next to the paper's, per quantity.
+/// Figures of `reproduce`: ours next to the paper's, per quantity. The two
+/// are drawn at the same time, one on another thread: they are what
+/// `reproduce` does after its runs, on one core while the other idled.
 pub fn reproduce_plots(dir: &Path, rows: &[Row]) -> Result<()> {
     let label = |r: &Row| {
         let lambda = r.lambda.map_or(String::new(), |l| format!(" λ={l}"));
         format!("Ex{} {}{} {} s", r.example, r.rule.name(), lambda, r.horizon_s)
     };
     let compared: Vec<&Row> = rows.iter().filter(|r| r.paper_samples.is_some()).collect();
-    let samples = compared
-        .iter()
-        .map(|r| ComparisonRow { label: label(r), ours: r.samples, paper: r.paper_samples })
-        .collect();
-    render_table_comparison(
-        &TableComparison {
-            title: "Number of samples: ours vs. the paper (Tables 1–4)".into(),
-            rows: samples,
-            value_label: "mean number of samples".into(),
-            log_scale: true,
-        },
-        dir,
-        "reproduce_samples",
-        &Format::ALL,
-    )
-    .context("plotting the sample counts")?;
-    let mins = compared
-        .iter()
-        .map(|r| ComparisonRow {
-            label: label(r),
-            ours: r.min_inter_event_s.unwrap_or(f64::NAN),
-            paper: r.paper_min_inter_event_s,
-        })
-        .collect();
-    render_table_comparison(
-        &TableComparison {
-            title: "Minimum inter-event time: ours vs. the paper (Tables 1–4)".into(),
-            rows: mins,
-            value_label: "mean minimum inter-event time (s)".into(),
-            log_scale: true,
-        },
-        dir,
-        "reproduce_min_inter_event",
-        &Format::ALL,
-    )
-    .context("plotting the minimum inter-event times")?;
+    let samples = TableComparison {
+        title: "Number of samples: ours vs. the paper (Tables 1–4)".into(),
+        rows: compared
+            .iter()
+            .map(|r| ComparisonRow { label: label(r), ours: r.samples, paper: r.paper_samples })
+            .collect(),
+        value_label: "mean number of samples".into(),
+        log_scale: true,
+    };
+    let mins = TableComparison {
+        title: "Minimum inter-event time: ours vs. the paper (Tables 1–4)".into(),
+        rows: compared
+            .iter()
+            .map(|r| ComparisonRow {
+                label: label(r),
+                ours: r.min_inter_event_s.unwrap_or(f64::NAN),
+                paper: r.paper_min_inter_event_s,
+            })
+            .collect(),
+        value_label: "mean minimum inter-event time (s)".into(),
+        log_scale: true,
+    };
+    let (drawn_samples, drawn_mins) = std::thread::scope(|scope| {
+        let other =
+            scope.spawn(|| render_table_comparison(&mins, dir, "reproduce_min_inter_event", &Format::ALL));
+        let here = render_table_comparison(&samples, dir, "reproduce_samples", &Format::ALL);
+        (here, other.join())
+    });
+    drawn_samples.context("plotting the sample counts")?;
+    drawn_mins
+        .map_err(|_| anyhow::anyhow!("plotting the minimum inter-event times panicked"))?
+        .context("plotting the minimum inter-event times")?;
     Ok(())
 }
 
