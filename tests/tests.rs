@@ -18,3 +18,4 @@ mod record;
 mod report_keys;
 mod soak;
 mod top;
+mod zenoh;

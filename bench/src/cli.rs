@@ -100,14 +100,20 @@ pub struct Options {
     /// Keep the loop runs' folders (trajectories, events, reports) under OUT/runs/.
     #[arg(long)]
     pub keep_runs: bool,
+    /// Transports to measure, comma-separated: iceoryx2, uds, crossbeam, zenoh [default: all four].
+    #[arg(long, value_delimiter = ',', value_parser = |v: &str| crate::results::BenchTransport::parse(v))]
+    pub transport: Option<Vec<crate::results::BenchTransport>>,
 }
 
 /// Arguments of the hidden `__echo` child.
 #[derive(Args, Debug, Clone)]
 pub struct EchoArgs {
-    /// iceoryx2 or uds.
+    /// iceoryx2, uds or zenoh.
     #[arg(long)]
     pub transport: String,
+    /// zenoh: the loopback TCP port to listen on (the pinger connects to it).
+    #[arg(long)]
+    pub zenoh_port: Option<u16>,
     /// Which payload.
     #[arg(long, value_enum)]
     pub payload: PayloadKind,
@@ -169,6 +175,8 @@ pub struct Plan {
     pub keep_runs: bool,
     /// The CPU of same-core placements (the first this process may use).
     pub first_cpu: usize,
+    /// The transports measured, in table order.
+    pub transports: Vec<crate::results::BenchTransport>,
 }
 
 impl Plan {
@@ -196,6 +204,11 @@ impl Plan {
             plots: !o.no_plots,
             keep_runs: o.keep_runs,
             first_cpu: etcosim_ipc::rt::current_affinity().ok().and_then(|c| c.first().copied()).unwrap_or(0),
+            transports: {
+                let picked =
+                    o.transport.clone().unwrap_or_else(|| crate::results::BenchTransport::ALL.to_vec());
+                crate::results::BenchTransport::ALL.into_iter().filter(|t| picked.contains(t)).collect()
+            },
         }
     }
 

@@ -180,7 +180,7 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
     let mut v = Vec::new();
     for rule in [Rule::EveryTick, Rule::Paper] {
         for &rate_hz in &plan.rates {
-            for transport in BenchTransport::ALL {
+            for transport in plan.transports.iter().copied() {
                 v.push(LoopSpec {
                     transport,
                     rule,
@@ -244,7 +244,7 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
         }
         for (placement, rt) in [(Placement::SameCore, Some(plan.rt_priority)), (Placement::Unpinned, None)] {
             for rate_hz in plan.variant_rates() {
-                for transport in BenchTransport::ALL {
+                for transport in plan.transports.iter().copied() {
                     v.push(LoopSpec {
                         transport,
                         rule: Rule::EveryTick,
@@ -261,7 +261,7 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
         }
         // The best case: SCHED_FIFO with the core kept from idling, at the first variant rate.
         for rate_hz in plan.variant_rates().into_iter().take(1) {
-            for transport in BenchTransport::ALL {
+            for transport in plan.transports.iter().copied() {
                 v.push(LoopSpec {
                     transport,
                     rule: Rule::EveryTick,
@@ -283,7 +283,7 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
                 (Rule::EveryTick, Some(plan.rt_priority), plan.variant_duration_s),
                 (Rule::Paper, None, plan.loop_duration_s),
             ] {
-                for transport in BenchTransport::ALL {
+                for transport in plan.transports.iter().copied() {
                     v.push(LoopSpec {
                         transport,
                         rule,
@@ -299,6 +299,8 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
             }
         }
     }
+    // `--transport` leaves out the rows of the transports not asked for.
+    v.retain(|s| plan.transports.contains(&s.transport));
     v
 }
 

@@ -46,12 +46,12 @@ pub fn waits(plan: &Plan) -> [Wait; 3] {
 pub fn run(plan: &Plan, machine: &Machine) -> Vec<Row> {
     let (cpu_a, cpu_b) = machine.cpu_pair();
     let placements = [Placement::SameCore, Placement::SplitCores];
-    let total = ((placements.len() * 3 + 1) * BenchTransport::ALL.len()) as u64;
+    let total = ((placements.len() * 3 + 1) * plan.transports.len()) as u64;
     let bar = progress(total, "hop");
     let mut rows = Vec::new();
     for placement in placements {
         for wait in waits(plan) {
-            for transport in BenchTransport::ALL {
+            for transport in plan.transports.iter().copied() {
                 if etcosim_ipc::shutdown::shutdown_requested() {
                     return rows;
                 }
@@ -111,7 +111,7 @@ pub fn run(plan: &Plan, machine: &Machine) -> Vec<Row> {
     // Paced: one ping per tick of a PACED_HZ grid, same core, blocking, as the
     // loop's hops run. Back to back, every hop finds caches and TLB warm
     // and the CPU awake; paced, each starts after a millisecond of idle.
-    for transport in BenchTransport::ALL {
+    for transport in plan.transports.iter().copied() {
         if etcosim_ipc::shutdown::shutdown_requested() {
             return rows;
         }

@@ -101,7 +101,7 @@ fn echo_main(a: EchoArgs) -> ExitCode {
         return ExitCode::from(1);
     }
     let result = pingpong::place_thread(a.cpu, "echo process")
-        .and_then(|()| pingpong::echo_child(transport, a.payload, &run_id, wait));
+        .and_then(|()| pingpong::echo_child(transport, a.payload, &run_id, wait, a.zenoh_port));
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

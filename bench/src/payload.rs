@@ -71,7 +71,7 @@ pub fn configurations(plan: &Plan, machine: &Machine) -> [Configuration; 2] {
 pub fn run(plan: &Plan, machine: &Machine) -> Vec<Row> {
     let configs = configurations(plan, machine);
     let runnable = configs.iter().filter(|c| c.cpus.is_some()).count();
-    let bar = progress((runnable * PayloadKind::SCALING.len() * BenchTransport::ALL.len()) as u64, "payload");
+    let bar = progress((runnable * PayloadKind::SCALING.len() * plan.transports.len()) as u64, "payload");
     let mut rows = Vec::new();
     for Configuration { placement, wait, cpus } in configs {
         let Some((cpu_a, cpu_b)) = cpus else { continue };
@@ -79,7 +79,7 @@ pub fn run(plan: &Plan, machine: &Machine) -> Vec<Row> {
             // Measured just before the rows it is compared with, on the pinger's
             // CPU, so it sees the same host: this VM's memory bandwidth drifts.
             let floor = pinned_work_floor(payload, plan.round_trips.min(20_000), cpu_a);
-            for transport in BenchTransport::ALL {
+            for transport in plan.transports.iter().copied() {
                 if etcosim_ipc::shutdown::shutdown_requested() {
                     return rows;
                 }

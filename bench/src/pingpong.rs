@@ -33,9 +33,10 @@ use std::time::Duration;
 use anyhow::{Context, Result, anyhow, bail};
 use etcosim_ipc::clock::now_ns;
 use etcosim_ipc::rt::thread_cpu_ns;
+use etcosim_ipc::transport::zenoh::{ZenohEndpoint, ZenohOptions};
 use etcosim_ipc::{
     Iox2Transport, LocalTransport, Receiver, RunId, Sender, Transport, TransportKind, UdsTransport,
-    WaitResult, WaitStrategy,
+    WaitResult, WaitStrategy, ZenohTransport,
 };
 use etcosim_runtime::latency::LatencyHistogram;
 
@@ -445,9 +446,27 @@ pub fn place_thread(cpu: Option<usize>, who: &str) -> Result<()> {
     Ok(())
 }
 
+/// The Zenoh session of one side of a ping-pong over loopback TCP: the echo
+/// listens on `port`, the pinger connects to it.
+fn zenoh_side(run_id: &RunId, port: u16, listen: bool) -> Result<ZenohTransport> {
+    let endpoint = ZenohEndpoint::loopback_tcp(port);
+    let options = if listen {
+        ZenohOptions { listen: vec![endpoint], ..ZenohOptions::default() }
+    } else {
+        ZenohOptions { connect: vec![endpoint], connect_timeout: CONNECT, ..ZenohOptions::default() }
+    };
+    Ok(ZenohTransport::new(run_id, &options)?)
+}
+
 /// The `bench __echo` child: makes its transport, prints `READY`, echoes,
-/// prints [`EchoStats::to_line`].
-pub fn echo_child(transport: TransportKind, payload: PayloadKind, run_id: &RunId, wait: Wait) -> Result<()> {
+/// prints [`EchoStats::to_line`]. Over Zenoh it listens on `zenoh_port`.
+pub fn echo_child(
+    transport: TransportKind,
+    payload: PayloadKind,
+    run_id: &RunId,
+    wait: Wait,
+    zenoh_port: Option<u16>,
+) -> Result<()> {
     use std::io::Write;
     let ready = || {
         println!("READY");
@@ -457,6 +476,10 @@ pub fn echo_child(transport: TransportKind, payload: PayloadKind, run_id: &RunId
         TransportKind::Iceoryx2 => echo::<P, _>(&Iox2Transport::new(run_id, "echo")?, wait, ready)?,
         TransportKind::UnixSocket => echo::<P, _>(&UdsTransport::new(run_id), wait, ready)?,
         TransportKind::InProcess => bail!("the in-process transport cannot cross processes"),
+        TransportKind::Zenoh => {
+            let port = zenoh_port.context("--transport zenoh needs --zenoh-port")?;
+            echo::<P, _>(&zenoh_side(run_id, port, true)?, wait, ready)?
+        }
     });
     println!("{}", stats.to_line());
     let _ = std::io::stdout().flush();
@@ -488,7 +511,7 @@ fn read_log(mut f: &std::fs::File) -> String {
 pub fn run(spec: &PingPongSpec) -> Result<PingPongResult> {
     match spec.transport {
         BenchTransport::Crossbeam => run_threads(spec),
-        BenchTransport::Iceoryx2 | BenchTransport::Uds => run_processes(spec),
+        BenchTransport::Iceoryx2 | BenchTransport::Uds | BenchTransport::Zenoh => run_processes(spec),
     }
 }
 
@@ -530,6 +553,17 @@ fn run_processes(spec: &PingPongSpec) -> Result<PingPongResult> {
     if let Some(c) = spec.echo_cpu() {
         cmd.args(["--cpu", &c.to_string()]);
     }
+    let zenoh_port = match spec.transport {
+        BenchTransport::Zenoh => {
+            let port = std::net::TcpListener::bind("127.0.0.1:0")
+                .and_then(|l| l.local_addr())
+                .context("picking a loopback port for Zenoh")?
+                .port();
+            cmd.args(["--zenoh-port", &port.to_string()]);
+            port
+        }
+        _ => 0,
+    };
     // Spawned from the long-lived main thread: the child's death signal is tied to it.
     let child = cmd
         .stdin(Stdio::null())
@@ -556,6 +590,7 @@ fn run_processes(spec: &PingPongSpec) -> Result<PingPongResult> {
             place_thread(spec.pinger_cpu(), "pinger thread")?;
             crate::with_payload!(spec.payload, P => match kind {
                 TransportKind::Iceoryx2 => ping::<P, _>(&Iox2Transport::new(&spec.run_id, "pinger")?, spec),
+                TransportKind::Zenoh => ping::<P, _>(&zenoh_side(&spec.run_id, zenoh_port, false)?, spec),
                 _ => ping::<P, _>(&UdsTransport::new(&spec.run_id), spec),
             })
         })

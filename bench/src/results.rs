@@ -52,21 +52,38 @@ pub enum BenchTransport {
     Uds,
     /// crossbeam channels between threads of one process: the no-IPC baseline.
     Crossbeam,
+    /// Zenoh over loopback TCP between processes: the transport across hosts.
+    Zenoh,
 }
 
 impl BenchTransport {
-    /// All three, iceoryx2 first (table order).
-    pub const ALL: [BenchTransport; 3] =
-        [BenchTransport::Iceoryx2, BenchTransport::Uds, BenchTransport::Crossbeam];
+    /// All four, iceoryx2 first (table order).
+    pub const ALL: [BenchTransport; 4] =
+        [BenchTransport::Iceoryx2, BenchTransport::Uds, BenchTransport::Crossbeam, BenchTransport::Zenoh];
     /// The baselines.
-    pub const BASELINES: [BenchTransport; 2] = [BenchTransport::Uds, BenchTransport::Crossbeam];
+    pub const BASELINES: [BenchTransport; 3] =
+        [BenchTransport::Uds, BenchTransport::Crossbeam, BenchTransport::Zenoh];
 
-    /// `"iceoryx2"`, `"uds"`, `"crossbeam"`.
+    /// Parses a `--transport` value: `iceoryx2`, `uds`, `crossbeam` (or `in-process`) or `zenoh`.
+    pub fn parse(value: &str) -> Result<Self, String> {
+        match value.trim() {
+            "iceoryx2" | "iox2" => Ok(BenchTransport::Iceoryx2),
+            "uds" | "unix" => Ok(BenchTransport::Uds),
+            "crossbeam" | "in-process" | "local" => Ok(BenchTransport::Crossbeam),
+            "zenoh" => Ok(BenchTransport::Zenoh),
+            other => Err(format!(
+                "invalid --transport value {other:?} (expected iceoryx2, uds, crossbeam or zenoh, comma-separated)"
+            )),
+        }
+    }
+
+    /// `"iceoryx2"`, `"uds"`, `"crossbeam"`, `"zenoh"`.
     pub fn name(self) -> &'static str {
         match self {
             BenchTransport::Iceoryx2 => "iceoryx2",
             BenchTransport::Uds => "uds",
             BenchTransport::Crossbeam => "crossbeam",
+            BenchTransport::Zenoh => "zenoh",
         }
     }
 
@@ -76,15 +93,17 @@ impl BenchTransport {
             BenchTransport::Iceoryx2 => TransportKind::Iceoryx2,
             BenchTransport::Uds => TransportKind::UnixSocket,
             BenchTransport::Crossbeam => TransportKind::InProcess,
+            BenchTransport::Zenoh => TransportKind::Zenoh,
         }
     }
 
-    /// Short column label: `iox2`, `uds`, `cb`.
+    /// Short column label: `iox2`, `uds`, `cb`, `zen`.
     pub fn short(self) -> &'static str {
         match self {
             BenchTransport::Iceoryx2 => "iox2",
             BenchTransport::Uds => "uds",
             BenchTransport::Crossbeam => "cb",
+            BenchTransport::Zenoh => "zen",
         }
     }
 }

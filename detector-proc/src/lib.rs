@@ -235,6 +235,7 @@ mod tests {
             keep_warm: true,
             transport: TransportKind::InProcess,
             connect_timeout: Duration::from_secs(10),
+            zenoh: Default::default(),
             hlog_interval: None,
             record: false,
             impair: etcosim_core::impair::Impairment::NONE,

@@ -76,6 +76,18 @@ pub enum IpcError {
         /// How long it waited.
         waited_ms: u64,
     },
+    /// A peer endpoint (`--zenoh-connect`) did not answer within the start-up timeout.
+    #[error(
+        "{transport}: no peer answered at {endpoint} within {waited_ms} ms (is its process started and listening there?)"
+    )]
+    PeerUnreachable {
+        /// Which transport.
+        transport: TransportKind,
+        /// The endpoint, e.g. `tcp/127.0.0.1:7447`.
+        endpoint: String,
+        /// How long it waited.
+        waited_ms: u64,
+    },
     /// A shutdown was requested during a blocking operation that cannot report it otherwise.
     #[error("{transport}: `{endpoint}`: shutdown requested while {action}")]
     ShutdownRequested {

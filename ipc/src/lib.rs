@@ -10,9 +10,9 @@
 //!   ([`channel_settings`]), because iceoryx2 requires all processes to ask
 //!   for compatible settings;
 //! - [`transport`]: the [`Sender`]/[`Receiver`]/[`Transport`] interface and
-//!   its three implementations: iceoryx2 (production, zero-copy), Unix
+//!   its four implementations: iceoryx2 (production, zero-copy), Unix
 //!   domain sockets and in-process crossbeam channels (baselines that run
-//!   the very same loop);
+//!   the very same loop), and Zenoh (across hosts);
 //! - [`wait`]: how a receiver waits ([`WaitStrategy`]: block, bounded spin
 //!   then block, busy-poll);
 //! - [`clock`]: CLOCK_MONOTONIC and absolute-deadline sleeps;
@@ -46,7 +46,7 @@ pub use names::{Channel, NameError, RunId, node_name, service_name};
 pub use settings::{ChannelSettings, channel_settings};
 pub use transport::{
     AnyBitPattern, Iox2Transport, LocalTransport, Payload, Receiver, Sender, Transport, TransportKind,
-    UdsTransport,
+    UdsTransport, ZenohTransport,
 };
 pub use wait::{PollWindow, WaitResult, WaitStrategy, WindowOutcome};
 

@@ -72,3 +72,40 @@ pub(crate) fn poll_fds(fds: &[RawFd], watch_shutdown: bool, timeout_ns: u64) -> 
     }
     Ok(r)
 }
+
+/// A non-blocking eventfd: any thread makes it readable ([`EventFd::notify`]),
+/// the owner clears it ([`EventFd::drain`]) and blocks on it with [`poll_fds`].
+#[derive(Debug)]
+pub(crate) struct EventFd(std::os::fd::OwnedFd);
+
+impl EventFd {
+    /// A new eventfd (`EFD_NONBLOCK | EFD_CLOEXEC`).
+    pub fn new() -> std::io::Result<Self> {
+        // SAFETY: eventfd takes flags only.
+        let fd = unsafe { libc::eventfd(0, libc::EFD_NONBLOCK | libc::EFD_CLOEXEC) };
+        if fd < 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        // SAFETY: `fd` is a fresh descriptor that nothing else owns.
+        Ok(EventFd(unsafe { std::os::fd::FromRawFd::from_raw_fd(fd) }))
+    }
+
+    /// Makes it readable. A full counter (EAGAIN) still leaves it readable.
+    pub fn notify(&self) {
+        let one: u64 = 1;
+        // SAFETY: writing 8 bytes from a valid u64 to an eventfd.
+        let _ = unsafe { libc::write(self.raw(), (&one as *const u64).cast(), 8) };
+    }
+
+    /// Clears it (reads the counter; nothing to read is fine).
+    pub fn drain(&self) {
+        let mut v: u64 = 0;
+        // SAFETY: reading 8 bytes into a valid u64 from a non-blocking eventfd.
+        let _ = unsafe { libc::read(self.raw(), (&mut v as *mut u64).cast(), 8) };
+    }
+
+    /// The descriptor, for [`poll_fds`].
+    pub fn raw(&self) -> RawFd {
+        std::os::fd::AsRawFd::as_raw_fd(&self.0)
+    }
+}

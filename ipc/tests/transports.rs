@@ -1,8 +1,15 @@
 //! Transport tests: every transport round-trips messages between threads,
 //! keeps sequence numbers, carries a 64 KiB payload, waits with sub-
-//! millisecond deadlines and wakes on data; iceoryx2 and Unix sockets also
-//! across processes (this test binary re-runs itself as the child, see
+//! millisecond deadlines and wakes on data; iceoryx2, Unix sockets and Zenoh
+//! also across processes (this test binary re-runs itself as the child, see
 //! `child_entry`), including shutdown on SIGTERM and cleanup after `kill -9`.
+//!
+//! Zenoh joins every test that loops over [`TransportKind::ALL`]: the
+//! threads of one test share one Zenoh session per run (as the threads of
+//! one process would; Zenoh delivers a session's publications to its own
+//! subscribers through the same routing, tokens and callbacks), and the
+//! tests named `zenoh_…` join separate sessions over loopback TCP, in one
+//! process and across two.
 //!
 //! Each test uses its own run id and a guard that removes the run's
 //! resources even when the test fails, so tests may run in parallel.
@@ -14,9 +21,10 @@ use std::time::{Duration, Instant};
 use etcosim_core::wire::{EventSample, FLAG_LAST, StateSample};
 use etcosim_ipc::cleanup::{leftover_files, leftover_sockets, remove_run, run_nodes};
 use etcosim_ipc::clock::now_ns;
+use etcosim_ipc::transport::zenoh::{ZenohEndpoint, ZenohOptions};
 use etcosim_ipc::{
     AnyBitPattern, Iox2Transport, IpcError, LocalTransport, PollWindow, Receiver, RunId, Sender, Transport,
-    TransportKind, UdsTransport, WaitResult, WaitStrategy, ZeroCopySend,
+    TransportKind, UdsTransport, WaitResult, WaitStrategy, ZenohTransport, ZeroCopySend,
 };
 
 const CONNECT: Duration = Duration::from_secs(10);
@@ -33,6 +41,8 @@ impl RunGuard {
 
 impl Drop for RunGuard {
     fn drop(&mut self) {
+        // Close the run's shared Zenoh session, if it had one.
+        zenoh_sessions().retain(|(r, _)| *r != self.0);
         if let Err(e) = remove_run(&self.0) {
             eprintln!("cleanup of {} failed: {e}", self.0);
         }
@@ -55,11 +65,36 @@ impl Default for Blob {
     }
 }
 
+/// The shared Zenoh session of each live run of this process.
+fn zenoh_sessions() -> std::sync::MutexGuard<'static, Vec<(RunId, ZenohTransport)>> {
+    static SESSIONS: std::sync::Mutex<Vec<(RunId, ZenohTransport)>> = std::sync::Mutex::new(Vec::new());
+    SESSIONS.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+/// Set in a child: the endpoint its Zenoh session listens on (the parent connects).
+const ZENOH_LISTEN_ENV: &str = "ETCOSIM_IPC_TEST_ZENOH_LISTEN";
+
+/// The run's Zenoh session in this process (one, shared by its threads).
+fn zenoh_for(run: &RunId) -> ZenohTransport {
+    let mut sessions = zenoh_sessions();
+    if let Some((_, t)) = sessions.iter().find(|(r, _)| r == run) {
+        return t.clone();
+    }
+    let mut options = ZenohOptions::default();
+    if let Ok(ep) = std::env::var(ZENOH_LISTEN_ENV) {
+        options.listen.push(ep.parse().unwrap());
+    }
+    let t = ZenohTransport::new(run, &options).unwrap();
+    sessions.push((run.clone(), t.clone()));
+    t
+}
+
 fn make(kind: TransportKind, run: &RunId, role: &str, local: &LocalTransport) -> AnyTransport {
     match kind {
         TransportKind::Iceoryx2 => AnyTransport::Iox(Iox2Transport::new(run, role).unwrap()),
         TransportKind::UnixSocket => AnyTransport::Uds(UdsTransport::new(run)),
         TransportKind::InProcess => AnyTransport::Local(local.clone()),
+        TransportKind::Zenoh => AnyTransport::Zenoh(zenoh_for(run)),
     }
 }
 
@@ -68,6 +103,7 @@ enum AnyTransport {
     Iox(Iox2Transport),
     Uds(UdsTransport),
     Local(LocalTransport),
+    Zenoh(ZenohTransport),
 }
 
 /// Calls `$body` with the concrete transport bound to `$t`.
@@ -77,6 +113,7 @@ macro_rules! with_transport {
             AnyTransport::Iox($t) => $body,
             AnyTransport::Uds($t) => $body,
             AnyTransport::Local($t) => $body,
+            AnyTransport::Zenoh($t) => $body,
         }
     };
 }
@@ -519,8 +556,8 @@ fn send_reusing_leaves_the_slot_as_it_was() {
             TransportKind::UnixSocket => assert_eq!(reused, bodies.len() - 1, "{kind}"),
             // The sample pool recycles the first message's slot sooner or later.
             TransportKind::Iceoryx2 => assert!(reused > 0, "{kind}: no slot was handed out again as it was"),
-            // Channels move a fresh value: the default, `send_with`.
-            TransportKind::InProcess => assert_eq!(reused, 0, "{kind}"),
+            // Channels and Zenoh move a fresh value: the default, `send_with`.
+            TransportKind::InProcess | TransportKind::Zenoh => assert_eq!(reused, 0, "{kind}"),
         }
     }
 }
@@ -720,6 +757,21 @@ fn incompatible_payload_types_are_refused() {
         }
     };
     assert!(matches!(err, IpcError::IncompatibleType { .. }), "{err}");
+    // Zenoh: the header does not match, so receiving fails.
+    let z = zenoh_for(&run);
+    let mut ztx = z.sender::<StateSample>("state").unwrap();
+    let mut zrx = z.receiver::<EventSample>("state").unwrap();
+    ztx.wait_connected(1, CONNECT).unwrap();
+    assert_eq!(ztx.send_with(|m| m.header.seq = 1).unwrap(), 1);
+    match zrx.try_receive() {
+        Err(IpcError::IncompatibleType { expected, found, .. }) => {
+            assert!(
+                expected.contains("EventSample") && found.contains("another type"),
+                "{expected} / {found}"
+            )
+        }
+        other => panic!("zenoh accepted another type: {other:?}"),
+    }
     // Bad channel names are refused with the name in the message.
     let e = t.sender::<StateSample>("No/Such").unwrap_err().to_string();
     assert!(e.contains("No/Such"), "{e}");
@@ -850,11 +902,21 @@ impl Drop for ChildGuard {
 /// Starts this test binary as a child in `mode`; waits for its READY marker
 /// (libtest may print `test child_entry ... ` on the same line first).
 fn spawn_child(mode: &str, run: &RunId) -> (ChildGuard, BufReader<std::process::ChildStdout>) {
+    spawn_child_with(mode, run, &[])
+}
+
+/// [`spawn_child`] with more environment variables.
+fn spawn_child_with(
+    mode: &str,
+    run: &RunId,
+    env: &[(&str, String)],
+) -> (ChildGuard, BufReader<std::process::ChildStdout>) {
     let mut child = ChildGuard(Some(
         Command::new(std::env::current_exe().unwrap())
             .args(["--exact", "child_entry", "--nocapture", "--test-threads=1"])
             .env(CHILD_ENV, mode)
             .env(RUN_ENV, run.as_str())
+            .envs(env.iter().map(|(k, v)| (*k, v)))
             .stdout(Stdio::piped())
             .spawn()
             .unwrap(),
@@ -893,6 +955,109 @@ fn iceoryx2_round_trips_between_processes() {
 #[test]
 fn uds_round_trips_between_processes() {
     ping_pong_across_processes(TransportKind::UnixSocket);
+}
+
+/// A free loopback TCP port.
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port()
+}
+
+/// Zenoh across two processes over loopback TCP: the child listens, this
+/// process connects to it.
+#[test]
+fn zenoh_round_trips_between_processes() {
+    let guard = RunGuard::new("xp-zenoh");
+    let endpoint = ZenohEndpoint::loopback_tcp(free_port());
+    let (mut child, mut out) =
+        spawn_child_with("echo:zenoh", &guard.0, &[(ZENOH_LISTEN_ENV, endpoint.to_string())]);
+    let options = ZenohOptions { connect: vec![endpoint], ..ZenohOptions::default() };
+    let t = ZenohTransport::new(&guard.0, &options).unwrap();
+    let one_way = ping(&t, 2000, WaitStrategy::Block);
+    let status = child.wait();
+    assert!(status.success(), "echo child failed: {status}");
+    let mut rest = String::new();
+    std::io::Read::read_to_string(&mut out, &mut rest).unwrap();
+    assert!(rest.contains("ECHOED 2000"), "{rest}");
+    summary("zenoh processes block (tcp loopback)", one_way);
+}
+
+/// Two sessions joined over loopback TCP in one process: counts follow the
+/// peers' ports, nothing is delivered while no receiver exists, a burst
+/// arrives complete and in order, an overflowing receiver loses its oldest
+/// messages as a gap, and a receiver that goes away is counted out.
+#[test]
+fn zenoh_sessions_over_tcp_keep_the_semantics() {
+    let guard = RunGuard::new("ztcp");
+    let endpoint = ZenohEndpoint::loopback_tcp(free_port());
+    let listener = ZenohTransport::new(
+        &guard.0,
+        &ZenohOptions { listen: vec![endpoint.clone()], ..ZenohOptions::default() },
+    )
+    .unwrap();
+    let connector =
+        ZenohTransport::new(&guard.0, &ZenohOptions { connect: vec![endpoint], ..ZenohOptions::default() })
+            .unwrap();
+    let mut tx = connector.sender::<StateSample>("state").unwrap();
+    // No receiver yet: dropped.
+    assert_eq!(tx.receiver_count().unwrap(), 0);
+    assert_eq!(tx.send_with(|m| m.header.seq = 999).unwrap(), 0);
+    let mut rx = listener.receiver::<StateSample>("state").unwrap();
+    assert_eq!(tx.wait_connected(1, CONNECT).unwrap(), 1);
+    assert_eq!(rx.wait_connected(1, CONNECT).unwrap(), 1);
+    for seq in 0..500u64 {
+        assert_eq!(tx.send_with(|m| m.header.seq = seq).unwrap(), 1);
+    }
+    let mut seqs = Vec::new();
+    while seqs.len() < 500 {
+        let m = recv_one(&mut rx, WaitStrategy::Block);
+        seqs.push(m.header.seq);
+    }
+    assert_eq!(seqs, (0..500).collect::<Vec<_>>(), "gap, reorder, or the message sent before the receiver");
+    // Overflow: a receiver that does not read keeps the newest `buffer`.
+    let buffer = etcosim_ipc::channel_settings("event").buffer as u64;
+    let mut etx = connector.sender::<EventSample>("event").unwrap();
+    let mut erx = listener.receiver::<EventSample>("event").unwrap();
+    etx.wait_connected(1, CONNECT).unwrap();
+    let sent = buffer + 30;
+    for seq in 0..sent {
+        etx.send_with(|m| m.header.seq = seq).unwrap();
+    }
+    etx.send_with(|m| m.header.flags = FLAG_LAST).unwrap();
+    let deadline = now_ns() + REPLY_NS;
+    while erx.overwritten() < 31 {
+        assert!(now_ns() < deadline, "only {} overwritten", erx.overwritten());
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let mut got = Vec::new();
+    while let Some(m) = erx.try_receive().unwrap() {
+        got.push(m.header.seq);
+    }
+    let expect: Vec<u64> = (sent - buffer + 1..sent).chain([0]).collect();
+    assert_eq!(got, expect, "the oldest were not the ones dropped");
+    // A receiver that goes away is counted out.
+    drop(erx);
+    let deadline = now_ns() + REPLY_NS;
+    while etx.receiver_count().unwrap() != 0 {
+        assert!(now_ns() < deadline, "the dropped receiver is still counted");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// A peer that never answers: one error naming the endpoint, after the timeout.
+#[test]
+fn zenoh_names_a_peer_that_does_not_answer() {
+    let run = RunId::unique("znopeer").unwrap();
+    let endpoint = ZenohEndpoint::loopback_tcp(free_port());
+    let options = ZenohOptions {
+        connect: vec![endpoint.clone()],
+        connect_timeout: Duration::from_millis(300),
+        ..ZenohOptions::default()
+    };
+    let t0 = Instant::now();
+    let e = ZenohTransport::new(&run, &options).unwrap_err().to_string();
+    assert!(t0.elapsed() >= Duration::from_millis(300), "gave up early");
+    assert!(e.contains(endpoint.as_str()) && e.contains("no peer answered"), "{e}");
+    assert_eq!(e.lines().count(), 1, "{e}");
 }
 
 /// SIGTERM wakes a blocked wait (no deadline) at once, not at a slice end.

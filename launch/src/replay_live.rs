@@ -163,6 +163,7 @@ pub fn replay_live(
         keep_warm: flags.keep_warm,
         transport: flags.transport,
         connect_timeout: Duration::from_secs_f64(flags.connect_timeout.0),
+        zenoh: flags.zenoh.clone(),
         hlog_interval: None,
         record: true,
         // The recording already holds what the recorded run's impairment did.
@@ -282,6 +283,11 @@ fn loop_flags(
             "--transport {transport}: the replay needs one that crosses processes"
         )));
     }
+    if transport == TransportKind::Zenoh {
+        return Err(bad_input(anyhow!(
+            "--transport zenoh: the replay at recorded speed runs over iceoryx2 or uds"
+        )));
+    }
     Ok(LoopFlags {
         realtime_factor: None,
         mode: if lockstep { Mode::Lockstep } else { Mode::Realtime },
@@ -291,6 +297,7 @@ fn loop_flags(
         idle_poll: false,
         keep_warm: setup.as_ref().is_none_or(|s| s.keep_warm),
         transport,
+        zenoh: Default::default(),
         connect_timeout: etcosim_runtime::duration::Seconds(
             options.connect_timeout.map_or(10.0, |d| d.as_secs_f64()),
         ),

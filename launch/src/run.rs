@@ -85,6 +85,7 @@ pub struct RunOutcome {
 /// supervisor at every poll while the run goes on (the soak test kills
 /// processes from there).
 pub fn launch(args: &RunArgs, on_poll: &mut dyn FnMut(&mut Supervisor)) -> Result<RunOutcome, Failure> {
+    let args = &with_zenoh_mesh(args)?;
     let flags = &args.flags;
     let mut scenario = load_scenario(args.scenario.as_deref(), args.overrides.duration, args.overrides.rate)?;
     if let Some(f) = flags.realtime_factor {
@@ -155,6 +156,30 @@ pub fn launch(args: &RunArgs, on_poll: &mut dyn FnMut(&mut Supervisor)) -> Resul
     let how = Assembly { mode: flags.mode.name(), plots: !args.no_plots, setup, wall_s };
     let report = assemble(&scenario, &how, &run_id, &dir, &ending, &sup.gaps)?;
     Ok(RunOutcome { report, dir })
+}
+
+/// Over Zenoh, the launcher joins its three processes itself, over loopback
+/// TCP ([`etcosim_runtime::zenoh_net::ZenohMesh`]); endpoints of one's own
+/// are for the role commands, one process per host.
+fn with_zenoh_mesh(args: &RunArgs) -> Result<RunArgs, Failure> {
+    let mut args = args.clone();
+    let zenoh = &mut args.flags.zenoh;
+    if args.flags.transport != etcosim_ipc::TransportKind::Zenoh || zenoh.mesh.is_some() {
+        return Ok(args);
+    }
+    if !zenoh.listen.is_empty() || !zenoh.connect.is_empty() {
+        let flag = if zenoh.listen.is_empty() { "--zenoh-connect" } else { "--zenoh-listen" };
+        return Err(bad_input(anyhow!(
+            "{flag}: `etcosim run` joins its three processes over loopback itself; to put the roles on \
+             hosts of their own, start each with its role command (plant-proc, detector-proc, controller-proc) \
+             and give it the endpoints"
+        )));
+    }
+    zenoh.mesh = Some(
+        etcosim_runtime::zenoh_net::ZenohMesh::pick()
+            .context("picking two loopback ports for the Zenoh mesh")?,
+    );
+    Ok(args)
 }
 
 /// The argv every child gets: the scenario file (which carries the

@@ -87,6 +87,8 @@ pub struct ProcessConfig {
     pub transport: TransportKind,
     /// Start-up timeout.
     pub connect_timeout: Duration,
+    /// Where a Zenoh session listens and connects (`--transport zenoh`).
+    pub zenoh: crate::zenoh_net::ZenohFlags,
     /// Interval of the loop-latency log, if any.
     pub hlog_interval: Option<Duration>,
     /// Record every message received and sent.
@@ -124,6 +126,7 @@ impl ProcessArgs {
         }
         scenario.validate()?;
         let impair = flags.impairment(&scenario, flags.mode).map_err(ConfigError::Argument)?;
+        flags.zenoh.check(flags.transport).map_err(ConfigError::Argument)?;
         let pin = flags.effective_pin();
         if let (Some(plan), Ok(allowed)) = (&pin, rt::current_affinity()) {
             plan.check_available(&allowed).map_err(ConfigError::Argument)?;
@@ -141,6 +144,7 @@ impl ProcessArgs {
             keep_warm: flags.keep_warm,
             transport: flags.transport,
             connect_timeout: Duration::from_secs_f64(flags.connect_timeout.0),
+            zenoh: flags.zenoh.clone(),
             hlog_interval: flags.hlog_interval.map(|s| Duration::from_secs_f64(s.0)),
             record: flags.record,
             impair,
@@ -291,9 +295,12 @@ impl Role {
 
 /// Logging through `tracing` to stderr, quiet by default: `RUST_LOG=info`
 /// (or `debug`, or `etcosim=info,…`) for more. Only the first call counts.
+/// Zenoh's own crates log errors only by default: they warn at every
+/// reconnect attempt while a peer is not up yet, which is how a run starts
+/// (a peer that never answers is reported by etcosim itself, naming it).
 pub fn init_tracing() {
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn"));
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,zenoh=error"));
     // No colour codes in the <role>.log files the launcher points stderr at.
     let ansi = std::io::IsTerminal::is_terminal(&std::io::stderr());
     let _ = tracing_subscriber::fmt()

@@ -5,7 +5,7 @@
 
 use crate::config::{ProcessArgs, ProcessConfig, Role};
 use crate::part::ProcessPart;
-use etcosim_ipc::{Iox2Transport, IpcError, Transport, TransportKind, UdsTransport};
+use etcosim_ipc::{Iox2Transport, IpcError, Transport, TransportKind, UdsTransport, ZenohTransport};
 use std::process::ExitCode;
 
 /// A process's outcome: its part of the report (always) and whether it succeeded.
@@ -118,6 +118,10 @@ pub fn over_transport<J: OverTransport>(
         TransportKind::Iceoryx2 => Ok(job.run(&Iox2Transport::new(&config.run_id, role.name())?)),
         TransportKind::UnixSocket => Ok(job.run(&UdsTransport::new(&config.run_id))),
         TransportKind::InProcess => Err(TransportError::InProcess),
+        TransportKind::Zenoh => {
+            let options = config.zenoh.options(role, config.connect_timeout);
+            Ok(job.run(&ZenohTransport::new(&config.run_id, &options)?))
+        }
     }
 }
 

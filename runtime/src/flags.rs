@@ -100,10 +100,14 @@ pub struct LoopFlags {
     /// poll window that passed without an event.
     #[arg(long, default_value = "on", value_parser = clap::builder::BoolishValueParser::new(), action = clap::ArgAction::Set)]
     pub keep_warm: bool,
-    /// Transport between the processes: iceoryx2 (shared memory) or uds (Unix
-    /// domain sockets, the copying baseline).
+    /// Transport between the processes: iceoryx2 (shared memory), uds (Unix
+    /// domain sockets, the copying baseline) or zenoh (TCP or Unix sockets,
+    /// across hosts; see --zenoh-listen, --zenoh-connect, --zenoh-config).
     #[arg(long, default_value = "iceoryx2", value_parser = NamedFlag::<TransportKind>::new())]
     pub transport: TransportKind,
+    /// Where a Zenoh session listens and connects.
+    #[command(flatten)]
+    pub zenoh: crate::zenoh_net::ZenohFlags,
     /// How long the processes wait for each other at start-up.
     #[arg(long, value_parser = parse_duration, default_value = "10s")]
     pub connect_timeout: Seconds,
@@ -158,6 +162,7 @@ impl LoopFlags {
         }
         v.extend(["--keep-warm".into(), if self.keep_warm { "on" } else { "off" }.into()]);
         v.extend(["--transport".into(), self.transport.to_string()]);
+        v.extend(self.zenoh.to_args());
         v.extend(["--connect-timeout".into(), seconds_arg(self.connect_timeout)]);
         if let Some(h) = self.hlog_interval {
             v.extend(["--hlog-interval".into(), seconds_arg(h)]);
@@ -309,6 +314,26 @@ mod tests {
             &["--pin", "same"],
             &["--transport", "iox2", "--rt-priority", "97", "--realtime-factor", "0.3"],
             &[
+                "--transport",
+                "zenoh",
+                "--zenoh-listen",
+                "tcp/0.0.0.0:7447",
+                "--zenoh-connect",
+                "tcp/10.0.0.2:7447",
+            ],
+            &[
+                "--transport",
+                "zenoh",
+                "--zenoh-connect",
+                "tcp/[::1]:7447",
+                "--zenoh-connect",
+                "unixsock-stream//tmp/z.sock",
+                "--zenoh-config",
+                "/etc/zenoh.json5",
+                "--zenoh-mesh",
+                "7001,7002",
+            ],
+            &[
                 "--duration",
                 "1.5s",
                 "--rate",
@@ -350,6 +375,14 @@ mod tests {
             (&["--wait", "nope"][..], "error: --wait: invalid wait strategy \"nope\""),
             (&["--wait", "spin-then-block:0"], "error: --wait: invalid wait strategy \"spin-then-block:0\""),
             (&["--transport", "tcp"], "error: --transport: invalid transport \"tcp\""),
+            (
+                &["--zenoh-connect", "127.0.0.1:7447"],
+                "error: --zenoh-connect: invalid Zenoh endpoint \"127.0.0.1:7447\": it has no protocol (expected tcp/<host>:<port> (e.g. tcp/127.0.0.1:7447) or unixsock-stream/<path>)\n",
+            ),
+            (
+                &["--zenoh-listen", "udp/0.0.0.0:7447"],
+                "error: --zenoh-listen: invalid Zenoh endpoint \"udp/0.0.0.0:7447\": protocol \"udp\" is not built in",
+            ),
             (&["--pin", "banana"], "error: invalid --pin value \"banana\""),
             (&["--pin", "plant=0,pump=1"], "error: invalid --pin value \"plant=0,pump=1\""),
             (
@@ -376,6 +409,6 @@ mod tests {
             "{wait}"
         );
         let transport = parse(&strings(&["--transport", "tcp"])).unwrap_err().to_string();
-        assert!(transport.contains("\"iceoryx2\", \"uds\" or \"in-process\""), "{transport}");
+        assert!(transport.contains("\"iceoryx2\", \"uds\", \"in-process\" or \"zenoh\""), "{transport}");
     }
 }

@@ -51,3 +51,4 @@ pub mod records;
 pub mod session;
 pub mod stage;
 pub mod usage;
+pub mod zenoh_net;

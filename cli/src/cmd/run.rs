@@ -9,6 +9,11 @@ use etcosim_launch::run::{RunArgs, launch};
 pub fn run(args: RunArgs) -> CmdResult {
     etcosim_launch::fleet::check_loops(args.loops)?;
     if etcosim_launch::fleet::is_fleet(&args) {
+        if args.flags.transport == etcosim_ipc::TransportKind::Zenoh {
+            return Err(Failure::BadInput(anyhow!(
+                "--transport zenoh runs one loop (--loops 1); a fleet runs over iceoryx2 or uds"
+            )));
+        }
         let fleet = etcosim_launch::fleet::launch_fleet(&args, &mut |_| {})?;
         if args.json {
             println!("{}", serde_json::to_string_pretty(&fleet.report)?);

@@ -8,8 +8,9 @@
 //! | [`Iox2Transport`] (production) | processes on one machine | none: loan, fill in place, send | `ppoll` on the iceoryx2 listener's socket |
 //! | [`UdsTransport`] (baseline) | processes on one machine | two (into and out of the kernel) | `ppoll` on the socket |
 //! | [`LocalTransport`] (baseline) | threads of one process | one into, one out of the channel | crossbeam's parking, in slices |
+//! | [`ZenohTransport`] (across hosts) | processes anywhere a TCP or Unix-socket link reaches | into the session, over the link, into the receiver's queue | `ppoll` on an eventfd the Zenoh callback writes |
 //!
-//! Semantics common to all three, so a baseline measures the transport and
+//! Semantics common to all four, so a baseline measures the transport and
 //! nothing else:
 //! - a message sent while no receiver is connected is dropped; `send`
 //!   returns how many receivers got it (0 then). Start-up therefore waits
@@ -27,12 +28,13 @@
 //!
 //! iceoryx2 ports are single-threaded: an [`Iox2Transport`] and its ports
 //! stay on the thread that made them (each thread or process makes its own
-//! transport, i.e. its own node). When the processes outgrow one machine, a
-//! Zenoh implementation of these traits is the planned way across hosts.
+//! transport, i.e. its own node). When the processes outgrow one machine,
+//! [`ZenohTransport`] carries the same loop across hosts.
 
 pub mod iox;
 pub mod local;
 pub mod uds;
+pub mod zenoh;
 
 use std::fmt;
 use std::fmt::Debug;
@@ -40,6 +42,7 @@ use std::time::Duration;
 
 use iceoryx2::prelude::ZeroCopySend;
 
+pub use self::zenoh::{ZenohEndpoint, ZenohOptions, ZenohReceiver, ZenohSender, ZenohTransport};
 pub use iox::{Iox2Receiver, Iox2Sender, Iox2Transport};
 pub use local::{LocalReceiver, LocalSender, LocalTransport};
 pub use uds::{UdsReceiver, UdsSender, UdsTransport};
@@ -75,6 +78,24 @@ pub(crate) fn describe_type<T: Payload>() -> String {
     format!("`{}` ({} bytes)", payload_type_name::<T>(), std::mem::size_of::<T>())
 }
 
+/// Refuses a zero-sized payload on a transport that sends its bytes (`reason` says why there).
+pub(crate) fn check_not_empty<T: Payload>(
+    transport: TransportKind,
+    endpoint: &str,
+    reason: &str,
+) -> Result<(), IpcError> {
+    if std::mem::size_of::<T>() == 0 {
+        return Err(IpcError::UnsupportedPayload {
+            transport,
+            endpoint: endpoint.to_owned(),
+            type_name: payload_type_name::<T>().to_owned(),
+            size: 0,
+            reason: reason.into(),
+        });
+    }
+    Ok(())
+}
+
 /// The payload's type name (its `#[type_name]`, else the Rust path).
 pub(crate) fn payload_type_name<T: Payload>() -> &'static str {
     // SAFETY: type_name is unsafe only because implementors promise a layout;
@@ -91,29 +112,33 @@ pub enum TransportKind {
     UnixSocket,
     /// crossbeam channels between threads (`"in-process"`).
     InProcess,
+    /// Zenoh publish-subscribe over TCP or Unix sockets, across hosts (`"zenoh"`).
+    Zenoh,
 }
 
 impl TransportKind {
     /// All transports.
-    pub const ALL: [TransportKind; 3] =
-        [TransportKind::Iceoryx2, TransportKind::UnixSocket, TransportKind::InProcess];
+    pub const ALL: [TransportKind; 4] =
+        [TransportKind::Iceoryx2, TransportKind::UnixSocket, TransportKind::InProcess, TransportKind::Zenoh];
 
-    /// `"iceoryx2"`, `"uds"` or `"in-process"`.
+    /// `"iceoryx2"`, `"uds"`, `"in-process"` or `"zenoh"`.
     pub const fn name(self) -> &'static str {
         match self {
             TransportKind::Iceoryx2 => "iceoryx2",
             TransportKind::UnixSocket => "uds",
             TransportKind::InProcess => "in-process",
+            TransportKind::Zenoh => "zenoh",
         }
     }
 
     /// Parses a transport name: `"iceoryx2"` (or `"iox2"`), `"uds"` (or
-    /// `"unix"`), `"in-process"` (or `"local"`, `"crossbeam"`).
+    /// `"unix"`), `"in-process"` (or `"local"`, `"crossbeam"`), `"zenoh"`.
     pub fn parse(value: &str) -> Result<Self, TransportParseError> {
         match value.trim() {
             "iceoryx2" | "iox2" => Ok(TransportKind::Iceoryx2),
             "uds" | "unix" => Ok(TransportKind::UnixSocket),
             "in-process" | "local" | "crossbeam" => Ok(TransportKind::InProcess),
+            "zenoh" => Ok(TransportKind::Zenoh),
             _ => Err(TransportParseError { value: value.to_owned() }),
         }
     }
@@ -126,7 +151,7 @@ impl TransportKind {
 
 /// A transport name could not be parsed.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("invalid transport {value:?} (expected \"iceoryx2\", \"uds\" or \"in-process\")")]
+#[error("invalid transport {value:?} (expected \"iceoryx2\", \"uds\", \"in-process\" or \"zenoh\")")]
 pub struct TransportParseError {
     /// The rejected value.
     pub value: String,
@@ -348,7 +373,8 @@ mod tests {
         }
         assert_eq!("iox2".parse::<TransportKind>().unwrap(), TransportKind::Iceoryx2);
         assert_eq!("local".parse::<TransportKind>().unwrap(), TransportKind::InProcess);
-        let e = TransportKind::parse("zenoh").unwrap_err();
-        assert!(e.to_string().contains("\"zenoh\""));
+        assert_eq!("zenoh".parse::<TransportKind>().unwrap(), TransportKind::Zenoh);
+        let e = TransportKind::parse("zenoh2").unwrap_err();
+        assert!(e.to_string().contains("\"zenoh2\"") && e.to_string().contains("\"zenoh\""));
     }
 }

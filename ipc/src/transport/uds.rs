@@ -318,16 +318,7 @@ impl UdsTransport {
 }
 
 fn check_payload<T: Payload>(endpoint: &str) -> Result<(), IpcError> {
-    if std::mem::size_of::<T>() == 0 {
-        return Err(IpcError::UnsupportedPayload {
-            transport: KIND,
-            endpoint: endpoint.to_owned(),
-            type_name: payload_type_name::<T>().to_owned(),
-            size: 0,
-            reason: "an empty message would read as end of stream".into(),
-        });
-    }
-    Ok(())
+    super::check_not_empty::<T>(KIND, endpoint, "an empty message would read as end of stream")
 }
 
 impl Transport for UdsTransport {
