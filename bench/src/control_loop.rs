@@ -1112,7 +1112,9 @@ mod tests {
         let s = specs(&plan);
         // Headline, each wait strategy on both rules at 1 kHz, the predictive
         // wait's best settings on both rules at 1, 10 and 20 kHz, then the variants.
-        assert_eq!(s.len(), 2 * 4 * 3 + 2 * 4 + 2 * 3 + 2 * 2 * 3 + 3 + 2 * 3 * 3);
+        // Every transport (iceoryx2, uds, crossbeam, zenoh) where the plan loops over them.
+        let t = BenchTransport::ALL.len();
+        assert_eq!(s.len(), 2 * 4 * t + 2 * 4 + 2 * 3 + 2 * 2 * t + t + 2 * 3 * t);
         for rule in [Rule::EveryTick, Rule::Paper] {
             for wait in ["block", "spin-then-block", "busy-poll", "predictive"] {
                 assert!(
@@ -1135,7 +1137,7 @@ mod tests {
             assert!(poll(Rule::Paper, "other-poll") && poll(Rule::EveryTick, "fifo-poll"), "{rate} Hz");
         }
         assert!(s.iter().any(|x| x.awake_cpu.is_some() && x.sched_slug() == "fifo-awake"));
-        assert!(s[..24].iter().all(|x| x.placement == Placement::SameCore && x.rt_priority.is_none()));
+        assert!(s[..2 * 4 * t].iter().all(|x| x.placement == Placement::SameCore && x.rt_priority.is_none()));
         assert!(s.iter().any(|x| x.rt_priority == Some(50) && x.rate_hz == 10_000));
         assert!(s.iter().any(|x| x.placement == Placement::Unpinned));
     }

@@ -97,7 +97,7 @@ fn a_quick_run_writes_the_documented_results_and_leaves_nothing_behind() {
         let part = r["part"].as_str().unwrap();
         let transport = r["transport"].as_str().unwrap();
         assert!(["hop", "loop", "payload"].contains(&part), "{r}");
-        assert!(["iceoryx2", "uds", "crossbeam"].contains(&transport), "{r}");
+        assert!(["iceoryx2", "uds", "crossbeam", "zenoh"].contains(&transport), "{r}");
         assert!(
             ["block", "spin-then-block", "busy-poll", "predictive"].contains(&r["wait"].as_str().unwrap()),
             "{r}"
@@ -141,7 +141,7 @@ fn a_quick_run_writes_the_documented_results_and_leaves_nothing_behind() {
         seen.insert((part.to_string(), transport.to_string()));
     }
     for part in ["hop", "loop", "payload"] {
-        for t in ["iceoryx2", "uds", "crossbeam"] {
+        for t in ["iceoryx2", "uds", "crossbeam", "zenoh"] {
             assert!(seen.contains(&(part.to_string(), t.to_string())), "no {part} row over {t}");
         }
     }
@@ -161,7 +161,7 @@ fn a_quick_run_writes_the_documented_results_and_leaves_nothing_behind() {
     let paced = rows
         .iter()
         .filter(|r| r["id"].as_str().is_some_and(|id| id.starts_with("hop-") && id.contains("-paced")));
-    assert_eq!(paced.count(), 6, "one-way and round-trip paced hop rows for each of three transports");
+    assert_eq!(paced.count(), 8, "one-way and round-trip paced hop rows for each of four transports");
     assert!(summary["machine"]["cpu_model"].is_string());
     assert!(summary["targets"].as_array().is_some_and(|t| !t.is_empty()));
     // The bare timer's own CPU share: the floor under the plant's.
