@@ -19,3 +19,4 @@ mod record;
 mod report_keys;
 mod soak;
 mod top;
+mod zenoh;

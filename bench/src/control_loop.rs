@@ -180,7 +180,7 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
     let mut v = Vec::new();
     for rule in [Rule::EveryTick, Rule::Paper] {
         for &rate_hz in &plan.rates {
-            for transport in BenchTransport::ALL {
+            for transport in plan.transports.iter().copied() {
                 v.push(LoopSpec {
                     transport,
                     rule,
@@ -244,7 +244,7 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
         }
         for (placement, rt) in [(Placement::SameCore, Some(plan.rt_priority)), (Placement::Unpinned, None)] {
             for rate_hz in plan.variant_rates() {
-                for transport in BenchTransport::ALL {
+                for transport in plan.transports.iter().copied() {
                     v.push(LoopSpec {
                         transport,
                         rule: Rule::EveryTick,
@@ -261,7 +261,7 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
         }
         // The best case: SCHED_FIFO with the core kept from idling, at the first variant rate.
         for rate_hz in plan.variant_rates().into_iter().take(1) {
-            for transport in BenchTransport::ALL {
+            for transport in plan.transports.iter().copied() {
                 v.push(LoopSpec {
                     transport,
                     rule: Rule::EveryTick,
@@ -283,7 +283,7 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
                 (Rule::EveryTick, Some(plan.rt_priority), plan.variant_duration_s),
                 (Rule::Paper, None, plan.loop_duration_s),
             ] {
-                for transport in BenchTransport::ALL {
+                for transport in plan.transports.iter().copied() {
                     v.push(LoopSpec {
                         transport,
                         rule,
@@ -299,6 +299,8 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
             }
         }
     }
+    // `--transport` leaves out the rows of the transports not asked for.
+    v.retain(|s| plan.transports.contains(&s.transport));
     v
 }
 
@@ -1111,7 +1113,9 @@ mod tests {
         let s = specs(&plan);
         // Headline, each wait strategy on both rules at 1 kHz, the predictive
         // wait's best settings on both rules at 1, 10 and 20 kHz, then the variants.
-        assert_eq!(s.len(), 2 * 4 * 3 + 2 * 4 + 2 * 3 + 2 * 2 * 3 + 3 + 2 * 3 * 3);
+        // Every transport (iceoryx2, uds, crossbeam, zenoh) where the plan loops over them.
+        let t = BenchTransport::ALL.len();
+        assert_eq!(s.len(), 2 * 4 * t + 2 * 4 + 2 * 3 + 2 * 2 * t + t + 2 * 3 * t);
         for rule in [Rule::EveryTick, Rule::Paper] {
             for wait in ["block", "spin-then-block", "busy-poll", "predictive"] {
                 assert!(
@@ -1134,7 +1138,7 @@ mod tests {
             assert!(poll(Rule::Paper, "other-poll") && poll(Rule::EveryTick, "fifo-poll"), "{rate} Hz");
         }
         assert!(s.iter().any(|x| x.awake_cpu.is_some() && x.sched_slug() == "fifo-awake"));
-        assert!(s[..24].iter().all(|x| x.placement == Placement::SameCore && x.rt_priority.is_none()));
+        assert!(s[..2 * 4 * t].iter().all(|x| x.placement == Placement::SameCore && x.rt_priority.is_none()));
         assert!(s.iter().any(|x| x.rt_priority == Some(50) && x.rate_hz == 10_000));
         assert!(s.iter().any(|x| x.placement == Placement::Unpinned));
     }
