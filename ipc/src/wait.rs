@@ -131,6 +131,13 @@ impl WaitStrategy {
         Ok(WaitStrategy::SpinThenBlock { spin_ns })
     }
 
+    /// Whether a wait with this strategy has a spin phase
+    /// ([`WaitStrategy::spin_end`]); the blocking ones skip its clock read.
+    #[inline]
+    pub fn spins(self) -> bool {
+        matches!(self, WaitStrategy::SpinThenBlock { .. } | WaitStrategy::BusyPoll)
+    }
+
     /// When the spin phase of a wait starting at `now` ends (absolute ns);
     /// `None` for no spin. Never after `deadline`.
     pub fn spin_end(self, now: u64, deadline: Option<u64>) -> Option<u64> {
@@ -327,8 +334,10 @@ pub fn wait_on<T: Payload, R: Receiver<T> + ?Sized>(
     if rx.poll_ready()? {
         return Ok(WaitResult::Ready);
     }
-    let start = now_ns();
-    if let Some(spin_end) = strategy.spin_end(start, deadline_ns) {
+    // A blocking strategy goes straight to the block: no clock read for a
+    // spin phase it does not have (this wait runs once per message).
+    let spin_end = if strategy.spins() { strategy.spin_end(now_ns(), deadline_ns) } else { None };
+    if let Some(spin_end) = spin_end {
         loop {
             if rx.poll_ready()? {
                 return Ok(WaitResult::Ready);
@@ -392,6 +401,8 @@ mod tests {
     fn spins_are_bounded_by_spin_time_deadline_and_cap() {
         let now = 1_000;
         assert_eq!(WaitStrategy::Block.spin_end(now, Some(5_000)), None);
+        assert!(!WaitStrategy::Block.spins() && !WaitStrategy::Predictive { window_ns: 1 }.spins());
+        assert!(WaitStrategy::BusyPoll.spins() && s.spins());
         let s = WaitStrategy::SpinThenBlock { spin_ns: 100 };
         assert_eq!(s.spin_end(now, None), Some(1_100));
         assert_eq!(s.spin_end(now, Some(1_050)), Some(1_050));

@@ -18,8 +18,8 @@
 //! | `queue`   | X published               | Y woken                     | the send itself (enqueue, notify), the scheduler until Y runs |
 //! | `wake`    | Y woken                   | Y read                      | Y's way from its wait to the message in hand |
 //!
-//! The sender also times its send call alone (from the filled sample to
-//! the call's return, [`record_send`]): the part of `queue` that is its own
+//! The sender also times its send call alone (from its published stamp,
+//! the last field it fills, to the call's return, [`record_send`]): the part of `queue` that is its own
 //! work (enqueue, notification) rather than the scheduler's. It is a
 //! histogram of its own, not joined per message.
 //!
@@ -44,12 +44,19 @@ pub trait Stamped {
     fn stage(&self) -> StageStamps;
     /// Where the sender writes them, if the message carries them.
     fn stage_mut(&mut self) -> Option<&mut StageStamps>;
+    /// The sender's published stamp (its [`etcosim_core::wire::HopStamps`]
+    /// entry for this hop; 0 where the message has none).
+    fn published_ns(&self) -> u64;
 }
 
 macro_rules! stamped {
-    ($($t:ty),*) => {$(
+    ($($t:ty => $sent:ident),*) => {$(
         impl Stamped for $t {
             const ON_LOOP: bool = true;
+            #[inline]
+            fn published_ns(&self) -> u64 {
+                self.stamps.$sent
+            }
             #[inline]
             fn stage(&self) -> StageStamps {
                 self.stage
@@ -61,7 +68,7 @@ macro_rules! stamped {
         }
     )*};
 }
-stamped!(StateSample, EventSample, ControlUpdate);
+stamped!(StateSample => state_sent_ns, EventSample => event_sent_ns, ControlUpdate => control_sent_ns);
 
 impl Stamped for Verdict {
     const ON_LOOP: bool = false;
@@ -71,6 +78,9 @@ impl Stamped for Verdict {
     fn stage_mut(&mut self) -> Option<&mut StageStamps> {
         None
     }
+    fn published_ns(&self) -> u64 {
+        0
+    }
 }
 
 thread_local! {
@@ -78,11 +88,11 @@ thread_local! {
     static READ_NS: Cell<u64> = const { Cell::new(0) };
     /// Whether handling it published on the loop (an event tick).
     static PUBLISHED: Cell<bool> = const { Cell::new(false) };
-    /// How long this thread's sends on the loop took, sample filled → send returned.
+    /// How long this thread's sends on the loop took, published stamp → send returned.
     static SEND: RefCell<LatencyHistogram> = RefCell::new(LatencyHistogram::new());
 }
 
-/// Records how long one send on the loop took (filled → returned).
+/// Records how long one send on the loop took (published stamp → returned).
 #[inline]
 pub fn record_send(ns: u64) {
     SEND.with(|h| h.borrow_mut().record(ns));

@@ -278,7 +278,8 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
             if stopping() {
                 return Err(StageError::InterruptedAt { tick: k });
             }
-            breakdown::begin_handling(now_ns());
+            let tick_start = now_ns();
+            breakdown::begin_handling(tick_start);
             if k > first_tick {
                 self.model.advance(&self.switches);
                 self.switches.clear();
@@ -302,7 +303,7 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
                 self.live.record_cpu(now_ns());
             }
             if let Some(log) = &mut self.hlog {
-                let _ = log.maybe_flush(now_ns(), &mut self.loop_latency)?;
+                let _ = log.maybe_flush(tick_start, &mut self.loop_latency)?;
             }
             if k % per_second == 0 {
                 self.store_live_histograms();
@@ -435,7 +436,9 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
         loop {
             self.drain_controls(k, |recv| grid.fraction_of_tick(k, recv))?;
             // States held back by `--impair` leave when due: the wait ends then.
-            let wake = self.state.pump(now_ns())?.map_or(until, |due| due.min(until));
+            // `woken` is the latest clock read (the publish, or the last wait's
+            // return): close enough for the pump, and one read fewer a tick.
+            let wake = self.state.pump(self.woken)?.map_or(until, |due| due.min(until));
             let waited = match (aimed.take(), &mut self.poller) {
                 (Some(w), Some(p)) => p.wait_in(&mut self.control_rx, w, Some(wake))?,
                 _ => self.control_rx.wait(Some(wake), self.config.wait)?,

@@ -351,7 +351,7 @@ pub struct ProcessPart {
     pub breakdown: Option<BreakdownFigures>,
     /// getrusage around each handling, split by event and quiet ticks.
     pub tick_usage: Option<UsageSplit>,
-    /// How long its sends on the loop took, filled → returned (the hop
+    /// How long its sends on the loop took, published stamp → returned (the hop
     /// that starts here; see [`crate::breakdown`]).
     pub sends: Option<StoredHistogram>,
     /// `--wait predictive`: its poll windows (`None`: it did not poll).

@@ -149,7 +149,7 @@ impl<T: Transport, M: Payload + Message + Recordable + Stamped> Port<T, M> {
     ) -> Result<usize, IpcError> {
         let computed_ns = if M::ON_LOOP { now_ns() } else { 0 };
         let out = &mut self.out;
-        let mut filled_ns = 0;
+        let mut published_ns = 0;
         // The number is taken inside: a message dropped on purpose gets none.
         let reached = self.tx.send_with(|m| {
             fill(m, out.next_seq());
@@ -158,12 +158,11 @@ impl<T: Transport, M: Payload + Message + Recordable + Stamped> Port<T, M> {
                 st.computed_ns = computed_ns;
             }
             recorder::record_sent(m);
-            if M::ON_LOOP {
-                filled_ns = now_ns();
-            }
+            // The stamp `fill` wrote as its last act: no clock read of our own.
+            published_ns = m.published_ns();
         })?;
-        if M::ON_LOOP {
-            breakdown::record_send(now_ns().saturating_sub(filled_ns));
+        if M::ON_LOOP && published_ns != 0 {
+            breakdown::record_send(now_ns().saturating_sub(published_ns));
             breakdown::note_published();
         }
         if reached == 0 && !self.tx.dropped_last() {
@@ -377,8 +376,11 @@ fn react<T: Transport, R: Reactor<T>>(
             used = now;
             woken = now_ns();
         }
-        if let Some(rss) = rss.maybe_sample(now_ns(), &mut part.rss_samples) {
-            ctx.live.record_usage(now_ns(), rss);
+        // One clock read for the once-a-second checks, the pump and the
+        // deadline: a few ns stale at most, against a 200 ms slice.
+        let now = now_ns();
+        if let Some(rss) = rss.maybe_sample(now, &mut part.rss_samples) {
+            ctx.live.record_usage(now, rss);
             // What a kill cannot take: the hop as of now, with the count it covers.
             ctx.live.store_histograms(inbox.received(), &[(R::HOP.name(), &hop)]);
             recorder::hand_off();
@@ -387,8 +389,8 @@ fn react<T: Transport, R: Reactor<T>>(
         if stopping() {
             break;
         }
-        let due = stage.pump(now_ns())?.unwrap_or(u64::MAX);
-        let deadline = Some((now_ns() + SILENCE_SLICE_NS).min(due));
+        let due = stage.pump(now)?.unwrap_or(u64::MAX);
+        let deadline = Some((now + SILENCE_SLICE_NS).min(due));
         let (waited, quiet) = match &mut poller {
             Some(p) => p.wait(&mut rx, deadline)?,
             None => (rx.wait(deadline, config.wait)?, false),
