@@ -102,3 +102,27 @@ mod tests {
         assert_eq!((ts.tv_sec, ts.tv_nsec), (3, 7));
     }
 }
+
+/// This kernel's boot id (`/proc/sys/kernel/random/boot_id`), or an empty
+/// string where it cannot be read. Two processes with the same boot id run
+/// on one kernel and so read one CLOCK_MONOTONIC (unless a time namespace
+/// shifts it, which a measured offset still shows).
+pub fn boot_id() -> String {
+    std::fs::read_to_string("/proc/sys/kernel/random/boot_id")
+        .map(|s| s.trim().to_string())
+        .unwrap_or_default()
+}
+
+/// One timed round trip to a peer's clock (all in ns of CLOCK_MONOTONIC),
+/// see [`crate::Transport::probe_clock`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ClockProbe {
+    /// This process's clock when the probe left.
+    pub sent_ns: u64,
+    /// The peer's clock when it answered.
+    pub peer_ns: u64,
+    /// This process's clock when the answer came back.
+    pub received_ns: u64,
+    /// The peer's kernel boot id (the same on one host: one CLOCK_MONOTONIC).
+    pub boot_id: String,
+}

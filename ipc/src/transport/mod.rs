@@ -360,6 +360,15 @@ pub trait Transport {
 
     /// A receiver on `channel` carrying `T`.
     fn receiver<T: Payload>(&self, channel: &str) -> Result<Self::Receiver<T>, IpcError>;
+
+    /// One timed round trip to the clock of process `peer` (a role name),
+    /// for estimating the offset between two hosts' clocks. `None` where the
+    /// transport joins processes of one host only (iceoryx2, Unix sockets,
+    /// in-process: one CLOCK_MONOTONIC by construction), or the peer did not
+    /// answer within `timeout`.
+    fn probe_clock(&self, _peer: &str, _timeout: std::time::Duration) -> Option<crate::clock::ClockProbe> {
+        None
+    }
 }
 
 #[cfg(test)]

@@ -71,7 +71,7 @@ use zenoh::qos::CongestionControl;
 use zenoh::sample::{Sample, SampleKind};
 
 use super::{Payload, Receiver, Sender, Transport, TransportKind, describe_type, payload_type_name};
-use crate::clock::now_ns;
+use crate::clock::{ClockProbe, now_ns};
 use crate::error::IpcError;
 use crate::names::{RunId, service_name};
 use crate::settings::channel_settings;
@@ -473,6 +473,10 @@ impl Transport for ZenohTransport {
         })
     }
 
+    fn probe_clock(&self, peer: &str, timeout: Duration) -> Option<ClockProbe> {
+        self.probe_clock_of(peer, timeout)
+    }
+
     fn receiver<T: Payload>(&self, channel: &str) -> Result<ZenohReceiver<T>, IpcError> {
         let endpoint = service_name(&self.run_id, channel)?;
         check_payload::<T>(&endpoint)?;
@@ -677,9 +681,155 @@ impl<T: Payload> Receiver<T> for ZenohReceiver<T> {
     }
 }
 
+/// How a remote process's report part and clock reach the plant: Zenoh
+/// queries, answered, so that the sender knows whether it arrived.
+///
+/// - **Parts** (issue 16 item 3): at the end of a run a role asks
+///   `etcosim/<run-id>/part/<name>` with its postcard part as the query's
+///   payload; the plant's queryable on `etcosim/<run-id>/part/*` stores it
+///   and answers `ok` only once it is on disk, or an error saying why not.
+/// - **Clocks** (item 4): every process answers `etcosim/<run-id>/clock/<role>`
+///   with its CLOCK_MONOTONIC reading and its kernel's boot id; a peer that
+///   times a few such round trips estimates the offset between the two
+///   clocks (see `etcosim_runtime::clock_sync`).
+///
+/// Both are ordinary Zenoh queries over the links the session already has,
+/// with the run id in the key.
+impl ZenohTransport {
+    fn exchange_key(&self, kind: &str, name: &str) -> String {
+        format!("{}/{}/{kind}/{name}", crate::names::NAME_PREFIX, self.run_id)
+    }
+
+    /// Serves the parts of the other roles of this run: `take(name, bytes)`
+    /// stores one (e.g. `detector-0` and its postcard bytes) and says whether
+    /// it did; the sender gets `ok` or the error. Runs on Zenoh's threads
+    /// until the returned handle is dropped.
+    pub fn serve_parts(
+        &self,
+        take: impl Fn(&str, &[u8]) -> Result<(), String> + Send + Sync + 'static,
+    ) -> Result<ExchangeServer, IpcError> {
+        let key = self.exchange_key("part", "*");
+        let prefix = self.exchange_key("part", "");
+        let queryable = self
+            .session()
+            .declare_queryable(key.clone())
+            .callback(move |query: zenoh::query::Query| {
+                let name = query.key_expr().as_str().strip_prefix(prefix.as_str()).unwrap_or("").to_owned();
+                let bytes = query.payload().map(|p| p.to_bytes().into_owned()).unwrap_or_default();
+                let answer = match take(&name, &bytes) {
+                    Ok(()) => query.reply(query.key_expr().clone(), "ok").wait(),
+                    Err(e) => query.reply_err(e).wait(),
+                };
+                if let Err(e) = answer {
+                    tracing::warn!("zenoh: could not answer the part {name}: {e}");
+                }
+            })
+            .wait()
+            .map_err(|e| IpcError::backend(KIND, "serve the report parts on", &key, e))?;
+        Ok(ExchangeServer { _queryable: queryable })
+    }
+
+    /// Sends report part `name` (e.g. `detector-0`) to the plant and waits up
+    /// to `timeout` for its answer; `Err` says why it did not arrive (no
+    /// plant answered, the plant refused it, the link failed).
+    pub fn send_part(&self, name: &str, bytes: Vec<u8>, timeout: Duration) -> Result<(), String> {
+        let key = self.exchange_key("part", name);
+        let replies = self
+            .session()
+            .get(key.clone())
+            .payload(bytes)
+            .timeout(timeout)
+            .wait()
+            .map_err(|e| one_line(&e))?;
+        match replies.recv() {
+            Ok(reply) => match reply.result() {
+                Ok(_) => Ok(()),
+                Err(e) => {
+                    Err(format!("the plant refused it: {}", e.payload().try_to_string().unwrap_or_default()))
+                }
+            },
+            Err(_) => Err(format!("no plant answered on {key} within {} ms", timeout.as_millis())),
+        }
+    }
+
+    /// Answers clock probes to `role` (`etcosim/<run-id>/clock/<role>`) with
+    /// this process's CLOCK_MONOTONIC reading and boot id, until the handle
+    /// is dropped.
+    pub fn serve_clock(&self, role: &str) -> Result<ExchangeServer, IpcError> {
+        let key = self.exchange_key("clock", role);
+        let boot = crate::clock::boot_id();
+        let queryable = self
+            .session()
+            .declare_queryable(key.clone())
+            .callback(move |query: zenoh::query::Query| {
+                let mut answer = now_ns().to_le_bytes().to_vec();
+                answer.extend_from_slice(boot.as_bytes());
+                let _ = query.reply(query.key_expr().clone(), answer).wait();
+            })
+            .wait()
+            .map_err(|e| IpcError::backend(KIND, "serve the clock on", &key, e))?;
+        Ok(ExchangeServer { _queryable: queryable })
+    }
+
+    /// One timed round trip to `role`'s clock; `None` when it did not answer within `timeout`.
+    fn probe_clock_of(&self, role: &str, timeout: Duration) -> Option<ClockProbe> {
+        let key = self.exchange_key("clock", role);
+        let sent_ns = now_ns();
+        let replies = self.session().get(key).timeout(timeout).wait().ok()?;
+        let reply = replies.recv().ok()?;
+        let received_ns = now_ns();
+        let bytes = reply.result().ok()?.payload().to_bytes();
+        let peer_ns = u64::from_le_bytes(bytes.get(..8)?.try_into().ok()?);
+        let boot_id = String::from_utf8_lossy(&bytes[8..]).into_owned();
+        Some(ClockProbe { sent_ns, peer_ns, received_ns, boot_id })
+    }
+}
+
+/// Keeps a [`ZenohTransport::serve_parts`] or [`ZenohTransport::serve_clock`] answering while it lives.
+pub struct ExchangeServer {
+    _queryable: zenoh::query::Queryable<()>,
+}
+
+impl fmt::Debug for ExchangeServer {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("ExchangeServer").finish_non_exhaustive()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_part_is_answered_only_once_stored_and_a_missing_plant_is_an_error() {
+        let run = RunId::unique("tzpart").unwrap();
+        let t = ZenohTransport::new(&run, &ZenohOptions::default()).unwrap();
+        let timeout = Duration::from_millis(500);
+        let e = t.send_part("detector-0", vec![1, 2, 3], timeout).unwrap_err();
+        assert!(e.contains("no plant answered") && e.contains("/part/detector-0"), "{e}");
+        let got = Arc::new(Mutex::new(Vec::new()));
+        let seen = got.clone();
+        let _server = t
+            .serve_parts(move |name, bytes| {
+                if bytes.is_empty() {
+                    return Err(format!("{name}: empty"));
+                }
+                lock(&seen).push((name.to_owned(), bytes.to_vec()));
+                Ok(())
+            })
+            .unwrap();
+        t.send_part("detector-0", vec![1, 2, 3], timeout).unwrap();
+        assert_eq!(*lock(&got), vec![("detector-0".to_owned(), vec![1, 2, 3])]);
+        let e = t.send_part("controller-0", Vec::new(), timeout).unwrap_err();
+        assert!(e.contains("the plant refused it: controller-0: empty"), "{e}");
+
+        // The clock answers with this process's clock and boot id.
+        assert!(t.probe_clock("plant", timeout).is_none(), "nothing serves it yet");
+        let _clock = t.serve_clock("plant").unwrap();
+        let p = t.probe_clock("plant", timeout).unwrap();
+        assert!(p.sent_ns <= p.peer_ns && p.peer_ns <= p.received_ns, "{p:?}");
+        assert_eq!(p.boot_id, crate::clock::boot_id());
+    }
 
     #[test]
     fn endpoints_parse_or_say_what_is_allowed() {
