@@ -100,6 +100,8 @@ fn a_realtime_run_writes_the_same_keys() {
     let out = run.etcosim(&["run", "example1-static", "--duration", "1s"]);
     crate::util::assert_success(&out, "realtime run");
     assert_same_keys("realtime", &run.dir());
+    // iceoryx2 joins processes of one host: one clock, nothing to measure.
+    assert_eq!(run.report()["clock"], "shared");
 }
 
 #[test]

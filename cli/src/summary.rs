@@ -46,6 +46,23 @@ pub fn print_run(r: &Report, dir: &Path) {
     if let Some(a) = &r.actuation_delay_ticks {
         println!("actuation delay: p50 {} ticks, max {} ticks", a.p50, a.max);
     }
+    if let Some(offsets) = &r.clock_offsets {
+        // Across hosts (Zenoh): what the one-way hops above were corrected by.
+        let each: Vec<String> = offsets
+            .iter()
+            .map(|c| {
+                let how = if c.corrected { "corrected" } else { "one clock" };
+                format!(
+                    "{}→{} {:+.1} ± {:.1} µs ({how})",
+                    c.from,
+                    c.to,
+                    c.offset_ns as f64 / 1e3,
+                    c.uncertainty_ns as f64 / 1e3
+                )
+            })
+            .collect();
+        println!("clock {}: {}", r.clock.as_deref().unwrap_or("?"), each.join(", "));
+    }
     let pct = if r.ticks > 0 { 100.0 * r.overruns as f64 / r.ticks as f64 } else { 0.0 };
     println!("overruns: {} of {} ticks ({pct:.2} %)", r.overruns, r.ticks);
     let msgs: Vec<String> = r

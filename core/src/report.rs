@@ -610,6 +610,54 @@ pub struct QueueDepth {
     pub max: u64,
 }
 
+/// The clock offset of one hop's sender against its receiver, as the
+/// receiver estimated it at start-up from timed round trips (NTP style).
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ClockOffset {
+    /// The sender, whose clock was timed, e.g. `plant`.
+    pub from: String,
+    /// The receiver, which timed it, e.g. `detector`.
+    pub to: String,
+    /// The sender's clock minus the receiver's, ns (best-round-trip estimate).
+    pub offset_ns: i64,
+    /// Half the best round trip, ns: the true offset lies within ± this.
+    pub uncertainty_ns: u64,
+    /// The best round trip, ns.
+    pub best_round_trip_ns: u64,
+    /// Round trips timed.
+    pub round_trips: u32,
+    /// Whether both run on one kernel (the same boot id).
+    pub same_boot: bool,
+    /// Whether the hop's figures in `latency_ns` and `latency_breakdown_ns`
+    /// were corrected by `offset_ns` (false: one clock, nothing to correct).
+    pub corrected: bool,
+}
+
+/// [`ClockOffset`] per hop that crosses processes (`None`: not measured).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ClockOffsets {
+    /// The controller's clock against the plant's.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub controller_to_plant: Option<ClockOffset>,
+    /// The detector's clock against the controller's.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub detector_to_controller: Option<ClockOffset>,
+    /// The plant's clock against the detector's.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plant_to_detector: Option<ClockOffset>,
+}
+
+impl ClockOffsets {
+    /// The offsets measured, in the loop's order.
+    pub fn iter(&self) -> impl Iterator<Item = &ClockOffset> {
+        [&self.plant_to_detector, &self.detector_to_controller, &self.controller_to_plant]
+            .into_iter()
+            .flatten()
+    }
+}
+
 /// `report.json`: every key any mode writes. A key a mode does not have is
 /// left out, so the fields of process runs and of `sim` are `Option`s.
 /// Fields are in the order the keys have always been written in.
@@ -719,6 +767,16 @@ pub struct Report {
     /// Wall-clock length of the run, s (process runs).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub wall_s: Option<f64>,
+    /// `shared` when every hop's two ends read one clock (one host: iceoryx2,
+    /// Unix sockets, or Zenoh between processes of one kernel whose measured
+    /// offsets are within their uncertainty), `estimated` when a hop's
+    /// figures were corrected by an estimated offset (process runs).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub clock: Option<String>,
+    /// The measured offset per hop (process runs over a transport that can
+    /// cross hosts, i.e. Zenoh).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub clock_offsets: Option<ClockOffsets>,
 }
 
 impl Report {

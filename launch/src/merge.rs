@@ -11,8 +11,9 @@ use crate::supervisor::Gap;
 use anyhow::{Context, Result};
 use etcosim_core::metrics::interval_stats;
 use etcosim_core::report::{
-    ActuationDelay, GapRecord, HandlingUsage, HopStages, LatencyBreakdown, LatencySummary, MessageCounts,
-    PerChannel, PerHop, PollFigures, ProcessSummary, Processes, Report, TickUsage,
+    ActuationDelay, ClockOffset, ClockOffsets, GapRecord, HandlingUsage, HopStages, LatencyBreakdown,
+    LatencySummary, MessageCounts, PerChannel, PerHop, PollFigures, ProcessSummary, Processes, Report,
+    TickUsage,
 };
 use etcosim_runtime::config::Role;
 use etcosim_runtime::latency::{LatencyHistogram, SmallCounts};
@@ -135,6 +136,30 @@ fn hop_stages(parts: &Parts, role: Role) -> Option<HopStages> {
 }
 
 /// getrusage around the handlings of `role`, over its incarnations.
+/// The clock offset each hop's receiver measured (its last incarnation that
+/// did); `None` when no process measured one (one host's transports).
+fn clock_offsets(parts: &Parts) -> Option<ClockOffsets> {
+    let of = |role: Role| {
+        parts.of(role).filter_map(|p| p.clock.as_ref()).last().map(|c| ClockOffset {
+            from: c.peer.clone(),
+            to: role.name().to_string(),
+            offset_ns: c.offset_ns,
+            uncertainty_ns: c.uncertainty_ns,
+            best_round_trip_ns: c.best_round_trip_ns,
+            round_trips: c.round_trips,
+            same_boot: c.same_boot,
+            corrected: c.corrected,
+        })
+    };
+    let offsets = ClockOffsets {
+        plant_to_detector: of(Role::Detector),
+        detector_to_controller: of(Role::Controller),
+        controller_to_plant: of(Role::Plant),
+    };
+    let any = offsets.iter().next().is_some();
+    any.then_some(offsets)
+}
+
 fn tick_usage(ps: &[&ProcessPart]) -> Option<TickUsage> {
     let of = |f: &UsageFigures, into: &mut HandlingUsage| {
         into.handled += f.handled;
@@ -459,6 +484,10 @@ pub fn fill_report(
     // Received by a replacement detector while it started, but not evaluated.
     report.states_skipped_on_restart = Some(parts.detectors().map(|f| f.states_skipped_on_restart).sum());
     report.wall_s = Some(wall_s);
+    let offsets = clock_offsets(parts);
+    let estimated = offsets.iter().flat_map(|o| o.iter()).any(|c| c.corrected);
+    report.clock = Some(if estimated { "estimated" } else { "shared" }.into());
+    report.clock_offsets = offsets;
     let mut procs = Processes::default();
     for role in Role::ALL {
         let ps: Vec<&ProcessPart> = parts.of(role).collect();

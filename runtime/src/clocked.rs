@@ -39,6 +39,7 @@
 //! and the transport is a type parameter.
 
 use crate::breakdown::{self, HopBreakdown, Stamped, ThreadUsage, TickUsage};
+use crate::clock_sync::{self, shifted};
 use crate::config::{Mode, ProcessConfig, Role};
 use crate::exit::ProcessRun;
 use crate::impair;
@@ -121,6 +122,10 @@ pub fn run_clocked<T: Transport, C: Clocked>(
 /// Everything the clocked stage holds.
 struct Clock<'c, 'p, T: Transport, C> {
     config: &'c ProcessConfig,
+    transport: &'c T,
+    /// What the plant adds to its own instants to put them on the
+    /// controller's clock ([`clock_sync::shift_ns`]; 0 on one clock).
+    clock_shift: i64,
     part: &'p mut ProcessPart,
     run_hash: u64,
     model: C,
@@ -163,7 +168,11 @@ struct Clock<'c, 'p, T: Transport, C> {
 }
 
 impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
-    fn new(config: &'c ProcessConfig, transport: &T, part: &'p mut ProcessPart) -> Result<Self, StageError> {
+    fn new(
+        config: &'c ProcessConfig,
+        transport: &'c T,
+        part: &'p mut ProcessPart,
+    ) -> Result<Self, StageError> {
         let s = &config.scenario;
         std::fs::create_dir_all(&config.out_dir)?;
         // Started by hand, the processes have no launcher to record the
@@ -183,6 +192,8 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
         };
         Ok(Self {
             config,
+            transport,
+            clock_shift: 0,
             part,
             run_hash: etcosim_core::wire::run_id_hash(config.run_id.as_str()),
             model: C::new(config)?,
@@ -225,6 +236,7 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
         // Receivers connect to their senders in `wait_connected` (iceoryx2
         // drops what a sender published before the receiver connected).
         self.control_rx.wait_connected(1, timeout).map_err(startup)?;
+        self.time_controller_clock();
         self.verdict_rx.wait_connected(1, timeout).map_err(startup)?;
         self.state.wait_connected(1, timeout).map_err(startup)?;
         await_greeting(&mut self.verdict_rx, timeout, "detector", wait, |_| {})
@@ -340,8 +352,16 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
         let startup = |e: IpcError| StageError::Startup(e.to_string());
         let t = self.config.connect_timeout;
         self.control_rx.wait_connected(1, t).map_err(startup)?;
+        self.time_controller_clock();
         self.state.wait_connected(1, t).map_err(startup)?;
         Ok(())
+    }
+
+    /// Estimates the controller's clock offset (across hosts; nothing on one
+    /// host's transports), which the controller → plant hop is corrected by.
+    fn time_controller_clock(&mut self) {
+        self.part.clock = clock_sync::measure(self.transport, Role::Controller, self.config.connect_timeout);
+        self.clock_shift = clock_sync::shift_ns(self.part.clock.as_ref());
     }
 
     /// Continues from a checkpoint: the physical plant kept moving with the
@@ -528,7 +548,13 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
             if c.header.flags & FLAG_LAST != 0 {
                 continue;
             }
-            self.stages.record(c.stage(), c.stamps.control_sent_ns, self.woken, recv);
+            let shift = self.clock_shift;
+            self.stages.record(
+                c.stage(),
+                c.stamps.control_sent_ns,
+                shifted(self.woken, shift),
+                shifted(recv, shift),
+            );
             self.control_in.accept_from(c.header.incarnation, c.header.seq);
             recorder::record(Direction::Received, recv, &c);
             self.held_event = c.event_index;
@@ -538,7 +564,7 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
             u.as_mut_slice()[..m].copy_from_slice(&c.u[..m]);
             self.switches.push((f, u));
             record_since(&mut self.loop_latency, c.stamps.state_sent_ns, recv);
-            record_since(&mut self.controller_to_plant, c.stamps.control_sent_ns, recv);
+            record_since(&mut self.controller_to_plant, c.stamps.control_sent_ns, shifted(recv, shift));
             self.actuation_delay.record(k.saturating_sub(c.header.tick));
             self.write_control_row(&c, k, f, recv)?;
             self.tick_updates += 1;
@@ -589,7 +615,8 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
                     self.control_in.accept_from(c.header.incarnation, c.header.seq);
                     recorder::record(Direction::Received, recv, &c);
                     record_since(&mut self.loop_latency, c.stamps.state_sent_ns, recv);
-                    record_since(&mut self.controller_to_plant, c.stamps.control_sent_ns, recv);
+                    let on_their_clock = shifted(recv, self.clock_shift);
+                    record_since(&mut self.controller_to_plant, c.stamps.control_sent_ns, on_their_clock);
                     let _ = self.write_control_row(&c, k, 1.0, recv);
                 }
             }

@@ -18,6 +18,7 @@
 //! - [`part`]: the per-process share of the run report, written at exit
 //!   (postcard) and merged by the launcher;
 //! - [`exit`]: how a process starts and ends (transport, part, exit code);
+//! - [`clock_sync`]: clock offsets between hosts, estimated in the handshake;
 //! - [`stage`]: the loop of the detector and the controller (the stage
 //!   runtime), around each role's core step;
 //! - [`breakdown`]: the stages of each hop (compute, publish, queue, wake)
@@ -34,6 +35,7 @@
 #![allow(rustdoc::invalid_html_tags, rustdoc::broken_intra_doc_links)]
 
 pub mod breakdown;
+pub mod clock_sync;
 pub mod clocked;
 pub mod config;
 pub mod duration;

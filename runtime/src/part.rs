@@ -253,6 +253,27 @@ pub struct UsageSplit {
     pub quiet: UsageFigures,
 }
 
+/// The offset between the clock of the process that sends a hop and the
+/// clock of the one that receives it, estimated by the receiver at start-up
+/// (see [`crate::clock_sync`]).
+#[derive(Clone, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ClockFigures {
+    /// The sender, whose clock was timed (`plant`, `detector` or `controller`).
+    pub peer: String,
+    /// The sender's clock minus the receiver's, ns (best-round-trip estimate).
+    pub offset_ns: i64,
+    /// Half the best round trip, ns: the true offset lies within ± this.
+    pub uncertainty_ns: u64,
+    /// The best (shortest) round trip, ns.
+    pub best_round_trip_ns: u64,
+    /// Round trips that were answered.
+    pub round_trips: u32,
+    /// Whether the sender runs on the same kernel (the same boot id).
+    pub same_boot: bool,
+    /// Whether the hop's figures were corrected by `offset_ns` (false: one clock, shared).
+    pub corrected: bool,
+}
+
 /// What a process measured of its own role; the variant is the role.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub enum RoleFigures {
@@ -356,6 +377,9 @@ pub struct ProcessPart {
     pub sends: Option<StoredHistogram>,
     /// `--wait predictive`: its poll windows (`None`: it did not poll).
     pub poll: Option<etcosim_core::report::PollFigures>,
+    /// The clock offset to the sender of the hop that ends here (`None`: not
+    /// measured, the transport joins one host only).
+    pub clock: Option<ClockFigures>,
     /// CPU time and memory at exit.
     pub usage: Usage,
     /// Resident memory over time: (s since start, KiB).
@@ -383,6 +407,7 @@ impl ProcessPart {
             tick_usage: None,
             sends: None,
             poll: None,
+            clock: None,
             usage: Usage::default(),
             rss_samples: Vec::new(),
             notes: Vec::new(),
@@ -417,7 +442,9 @@ impl ProcessPart {
     /// Writes the part atomically into `dir`.
     pub fn write(&self, dir: &Path) -> std::io::Result<PathBuf> {
         let path = dir.join(self.file_name());
-        let tmp = dir.join(format!(".{}.tmp", self.file_name()));
+        // Per process: over Zenoh on one host the plant and the role itself
+        // both write a role's part into the same folder (the same bytes).
+        let tmp = dir.join(format!(".{}.{}.tmp", self.file_name(), std::process::id()));
         std::fs::write(&tmp, self.to_bytes())?;
         std::fs::rename(&tmp, &path)?;
         Ok(path)

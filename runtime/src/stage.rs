@@ -33,6 +33,7 @@
 //!   holds the wait, the wake-up and the handling of this message).
 
 use crate::breakdown::{self, HopBreakdown, Stamped, ThreadUsage, TickUsage};
+use crate::clock_sync::{self, shifted};
 use crate::config::{ProcessConfig, Role};
 use crate::exit::ProcessRun;
 use crate::impair::{self, ImpairedSender};
@@ -325,6 +326,9 @@ fn react<T: Transport, R: Reactor<T>>(
     let _impair = impair::scope(config);
     let mut stage = R::new(config, transport)?;
     rx.wait_connected(1, config.connect_timeout)?;
+    // Across hosts: the sender's clock offset, which this hop is corrected by.
+    part.clock = clock_sync::measure(transport, clock_sync::sender_to(R::ROLE), config.connect_timeout);
+    let shift = clock_sync::shift_ns(part.clock.as_ref());
     stage.start(config, run_hash)?;
     tracing::info!(incarnation = config.incarnation, "connected; greeted the plant");
     part.started_ns = now_ns();
@@ -365,13 +369,13 @@ fn react<T: Transport, R: Reactor<T>>(
             ctx.live.set(R::RECEIVED, inbox.received());
             ctx.live.set(Counter::SequenceGaps, inbox.gaps());
             let (tick, sent) = (m.header().tick, R::sent_ns(&m));
-            record_since(&mut hop, sent, recv);
+            record_since(&mut hop, sent, shifted(recv, shift));
             if let Some(p) = &mut poller {
                 // When it was sent, not when it was taken: a message that
                 // woke us from a block was taken late by the wake-up itself.
-                p.observe(tick, sent);
+                p.observe(tick, shifted(sent, -shift));
             }
-            stages.record(m.stage(), sent, woken, recv);
+            stages.record(m.stage(), sent, shifted(woken, shift), shifted(recv, shift));
             let now = ThreadUsage::now();
             tick_usage.add(breakdown::published(), now.since(used));
             used = now;
