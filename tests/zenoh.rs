@@ -37,6 +37,8 @@ fn a_realtime_run_over_zenoh_loses_nothing() {
     let r = run.report();
     assert_eq!(r["setup"]["transport"], "zenoh");
     assert_nothing_lost(&r, 3000);
+    assert_eq!(r["clock"], "shared", "three processes of one kernel");
+    assert!(r["clock_offsets"]["plant_to_detector"]["uncertainty_ns"].as_u64().unwrap() > 0);
     let p50 = r["latency_ns"]["loop"]["p50"].as_u64().unwrap();
     assert!((1_000..1_000_000_000).contains(&p50), "loop p50 {p50} ns");
     eprintln!(
@@ -70,13 +72,15 @@ fn lockstep_over_zenoh_equals_sim() {
     assert_eq!(run.report()["setup"]["transport"], "zenoh");
 }
 
-/// Each role started by hand with its own endpoints, as on three hosts:
-/// the plant listens, the detector listens and connects to the plant, the
-/// controller connects to both; the parts merge into one report.
+/// Each role started by hand with its own endpoints and its own folder, as
+/// on three hosts: the plant listens, the detector listens and connects to
+/// the plant, the controller connects to both; the detector and the
+/// controller send their parts to the plant, which writes the one report.
 #[test]
 fn roles_started_by_hand_with_their_endpoints_make_one_report() {
     let run = Run::new("zbh");
     let dir = run.dir();
+    let elsewhere = |role: &str| dir.parent().unwrap().join(format!("{role}-host"));
     let (plant, detector) =
         (format!("tcp/127.0.0.1:{}", free_port()), format!("tcp/127.0.0.1:{}", free_port()));
     let endpoints: [(&str, Vec<&str>); 3] = [
@@ -87,11 +91,13 @@ fn roles_started_by_hand_with_their_endpoints_make_one_report() {
     let mut children: Vec<_> = endpoints
         .iter()
         .map(|(role, flags)| {
+            let out = if *role == "plant" { dir.clone() } else { elsewhere(role) };
             let child = etcosim()
                 .args(["__role", role, "--scenario", "example1-static", "--duration", "1s"])
                 .args(["--transport", "zenoh", "--run-id", run.id.as_str(), "--out"])
-                .arg(&dir)
+                .arg(&out)
                 .args(flags)
+                .stdout(std::process::Stdio::piped())
                 .stderr(std::process::Stdio::piped())
                 .spawn()
                 .unwrap();
@@ -100,13 +106,35 @@ fn roles_started_by_hand_with_their_endpoints_make_one_report() {
         .collect();
     for (role, c) in &mut children {
         let out = c.0.take().unwrap().wait_with_output().unwrap();
-        assert!(out.status.success(), "{role}: {}", String::from_utf8_lossy(&out.stderr));
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{role}: {err}");
+        assert!(!err.contains("report part"), "{role} did not hand its part over: {err}");
     }
-    let out = etcosim().args(["report", "--no-plots"]).arg(&dir).output().unwrap();
-    assert_success(&out, "report");
+    // The plant's folder has every part and the report, without `etcosim report`.
+    for part in ["plant-0.part", "detector-0.part", "controller-0.part"] {
+        assert!(dir.join(part).exists(), "{part} is not in the plant's folder");
+    }
     let r = run.report();
     assert_eq!(r["run_id"], run.id.as_str());
     assert_nothing_lost(&r, 1000);
+    for role in ["detector", "controller"] {
+        assert!(r["processes"][role]["cpu_s"].as_f64().is_some(), "no {role} in the report: {r:#}");
+        // Each role kept its own copy too.
+        assert!(elsewhere(role).join(format!("{role}-0.part")).exists());
+        assert!(!elsewhere(role).join("report.json").exists());
+    }
+    // One host: each hop timed its sender's clock and found it to be its own.
+    assert_eq!(r["clock"], "shared");
+    for hop in ["plant_to_detector", "detector_to_controller", "controller_to_plant"] {
+        let c = &r["clock_offsets"][hop];
+        let (offset, uncertainty) = (c["offset_ns"].as_i64().unwrap(), c["uncertainty_ns"].as_u64().unwrap());
+        assert!(offset.unsigned_abs() <= uncertainty && c["corrected"] == false, "{hop}: {c}");
+        assert!(c["round_trips"].as_u64() == Some(8) && c["same_boot"] == true, "{hop}: {c}");
+    }
+    // Merging again by hand gives the same report (the command still works).
+    let out = etcosim().args(["report", "--no-plots"]).arg(&dir).output().unwrap();
+    assert_success(&out, "report");
+    assert_eq!(run.report()["messages"], r["messages"]);
 }
 
 /// Kills a child that was not waited for (a failing test leaves no process behind).

@@ -79,14 +79,55 @@ pub fn run<P: Process>(config: &ProcessConfig) -> Outcome {
 
 /// Runs `job` as `role` with the transport named in `config`, after the
 /// real-time set-up; set-up warnings go into the part's notes.
+///
+/// Over Zenoh the part is also handed over before the session closes
+/// ([`crate::handoff`]): the plant collects the other roles' parts into its
+/// run folder, the others send theirs to it.
 pub fn run_over<J: OverTransport<Output = Outcome>>(config: &ProcessConfig, role: Role, job: J) -> Outcome {
     let warnings = crate::config::prepare(config, role);
-    let (mut part, result) = over_transport(config, role, job)
-        .unwrap_or_else(|e| ProcessRun::failed(role, config.incarnation, e).into_text());
-    for (i, w) in warnings.into_iter().enumerate() {
-        part.notes.push((i as u64, format!("warning: {w}")));
-    }
-    (part, result)
+    let complete = |outcome: &mut Outcome| {
+        let part = &mut outcome.0;
+        for (i, w) in warnings.iter().enumerate() {
+            part.notes.push((i as u64, format!("warning: {w}")));
+        }
+        // Every part names its run, so a merge can refuse parts of another run.
+        if part.run_id.is_empty() {
+            part.run_id = config.run_id.as_str().to_string();
+        }
+    };
+    let run = match config.transport {
+        TransportKind::Zenoh => over_zenoh(config, role, job, &complete),
+        _ => over_transport(config, role, job).map(|mut outcome| {
+            complete(&mut outcome);
+            outcome
+        }),
+    };
+    run.unwrap_or_else(|e| {
+        let mut outcome = ProcessRun::failed(role, config.incarnation, e).into_text();
+        complete(&mut outcome);
+        outcome
+    })
+}
+
+/// [`run_over`] over Zenoh: the job, then the parts handed over on the same session.
+fn over_zenoh<J: OverTransport<Output = Outcome>>(
+    config: &ProcessConfig,
+    role: Role,
+    job: J,
+    complete: &dyn Fn(&mut Outcome),
+) -> Result<Outcome, TransportError> {
+    let options = config.zenoh.options(role, config.connect_timeout);
+    let transport = ZenohTransport::new(&config.run_id, &options)?;
+    // Before any port: a peer that sees our ports can time our clock.
+    let _clock = transport.serve_clock(role.name())?;
+    let inbox = match role {
+        Role::Plant => Some(crate::handoff::PartInbox::serve(&transport, config)?),
+        _ => None,
+    };
+    let mut outcome = job.run(&transport);
+    complete(&mut outcome);
+    crate::handoff::hand_over(&transport, inbox, config, &outcome);
+    Ok(outcome)
 }
 
 /// Something that runs over any transport (a process's loop).

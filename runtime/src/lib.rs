@@ -19,6 +19,7 @@
 //!   (postcard) and merged by the launcher;
 //! - [`exit`]: how a process starts and ends (transport, part, exit code);
 //! - [`clock_sync`]: clock offsets between hosts, estimated in the handshake;
+//! - [`handoff`]: over Zenoh, the remote roles' parts sent to the plant at the end;
 //! - [`stage`]: the loop of the detector and the controller (the stage
 //!   runtime), around each role's core step;
 //! - [`breakdown`]: the stages of each hop (compute, publish, queue, wake)
@@ -41,6 +42,7 @@ pub mod config;
 pub mod duration;
 pub mod exit;
 pub mod flags;
+pub mod handoff;
 pub mod impair;
 pub mod interval_log;
 pub mod latency;
