@@ -13,6 +13,7 @@ mod fleet;
 mod impair;
 mod leftovers;
 mod lockstep;
+mod netns;
 mod predictive;
 mod realtime;
 mod record;
