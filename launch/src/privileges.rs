@@ -7,6 +7,8 @@
 //!
 //! `auto` applies to realtime runs only: lockstep runs as fast as it can, and
 //! three SCHED_FIFO processes computing flat out would starve the machine.
+//! Over Zenoh `--rt-priority auto` takes no SCHED_FIFO either (its tokio
+//! threads would inherit it), and the wait defaults to `block`.
 
 use etcosim_ipc::rt::{self, PollIdle};
 use etcosim_runtime::config::Mode;
@@ -33,7 +35,7 @@ pub fn take(flags: &LoopFlags, loops: usize) -> Privileges {
     let mut fallbacks = BTreeMap::new();
     let realtime = flags.mode == Mode::Realtime;
     let (rt_priority, why) =
-        decide_rt(flags.rt_priority, realtime, |p| rt::fifo_permitted(p).map_err(|e| e.to_string()));
+        decide_rt(flags.rt_priority, flags.auto_fifo(), |p| rt::fifo_permitted(p).map_err(|e| e.to_string()));
     if let Some(why) = why {
         fallbacks.insert("rt_priority".to_string(), why);
     }
@@ -54,26 +56,24 @@ pub fn take(flags: &LoopFlags, loops: usize) -> Privileges {
         },
     }
     // One polling loop has the cores to itself; N would share them.
-    let wait = flags.wait_flag.unwrap_or(if loops > 1 {
-        etcosim_ipc::WaitStrategy::Block
-    } else {
-        LoopFlags::DEFAULT_WAIT
-    });
+    let wait =
+        flags.wait_flag.unwrap_or(if loops > 1 { etcosim_ipc::WaitStrategy::Block } else { flags.wait() });
     let flags = LoopFlags { rt_priority, idle_poll: Toggle::Off, wait_flag: Some(wait), ..flags.clone() };
     Privileges { flags, idle, idle_warning, fallbacks }
 }
 
 /// `--rt-priority` resolved: `auto` becomes its base where `probe` (may
 /// this process run SCHED_FIFO at that priority?) says yes, else `off` with
-/// the reason; in lockstep `auto` is `off`. An explicit base stays as it is
-/// (each process asks for it and warns when refused).
+/// the reason; where `auto` takes no SCHED_FIFO at all (lockstep, Zenoh:
+/// [`LoopFlags::auto_fifo`]) `auto` is `off`. An explicit base stays as it
+/// is (each process asks for it and warns when refused).
 fn decide_rt(
     asked: RtPriority,
-    realtime: bool,
+    auto_fifo: bool,
     probe: impl FnOnce(i32) -> Result<(), String>,
 ) -> (RtPriority, Option<String>) {
     match asked {
-        RtPriority::Auto if !realtime => (RtPriority::Off, None),
+        RtPriority::Auto if !auto_fifo => (RtPriority::Off, None),
         RtPriority::Auto => match probe(RtPriority::AUTO_BASE) {
             Ok(()) => (RtPriority::Base(RtPriority::AUTO_BASE), None),
             Err(e) => (RtPriority::Off, Some(format!("{e}; running with SCHED_OTHER"))),

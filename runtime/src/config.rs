@@ -348,7 +348,8 @@ pub fn prepare(config: &ProcessConfig, role: Role) -> Vec<String> {
     // A process started by the launcher gets `auto` resolved already (the
     // launcher probed once for all three); one started by hand resolves it
     // here, and says in one line when it falls back.
-    let auto_rt = config.mode == Mode::Realtime || config.rt_priority != RtPriority::Auto;
+    let auto_rt = (config.mode == Mode::Realtime && config.transport != TransportKind::Zenoh)
+        || config.rt_priority != RtPriority::Auto;
     if let Some(base) = config.rt_priority.wanted().filter(|_| auto_rt) {
         // Predictive polls yield between checks, which under SCHED_FIFO
         // reaches only threads of the same priority: a poller above its

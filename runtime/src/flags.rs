@@ -149,9 +149,21 @@ impl LoopFlags {
     pub const DEFAULT_WAIT: WaitStrategy =
         WaitStrategy::Predictive { window_ns: etcosim_ipc::wait::DEFAULT_PREDICTIVE_WINDOW_NS };
 
-    /// The wait strategy: `--wait` as given, else [`Self::DEFAULT_WAIT`].
+    /// The wait strategy: `--wait` as given, else [`Self::DEFAULT_WAIT`];
+    /// over Zenoh `block` (its own threads, not our wait, set its latency,
+    /// so the predictive polls would cost CPU for nothing).
     pub fn wait(&self) -> WaitStrategy {
-        self.wait_flag.unwrap_or(Self::DEFAULT_WAIT)
+        self.wait_flag.unwrap_or(match self.transport {
+            TransportKind::Zenoh => WaitStrategy::Block,
+            _ => Self::DEFAULT_WAIT,
+        })
+    }
+
+    /// Whether `--rt-priority auto` may take SCHED_FIFO: in realtime mode,
+    /// and not over Zenoh, whose tokio threads would inherit it and, at
+    /// FIFO priority, shut out everything else on their core.
+    pub fn auto_fifo(&self) -> bool {
+        self.mode == Mode::Realtime && self.transport != TransportKind::Zenoh
     }
 
     /// Where the processes are pinned: `--pin` as given; without it, under
@@ -400,6 +412,16 @@ mod tests {
         assert_eq!((p.flags.rt_priority, p.flags.idle_poll), (RtPriority::Auto, Toggle::Auto));
         assert_eq!((p.flags.pin, p.flags.hlog_interval), (None, None));
         assert!(p.flags.impair.is_empty());
+    }
+
+    #[test]
+    fn zenoh_blocks_and_takes_no_fifo_unless_asked() {
+        let flags = |args: &[&str]| parse(&strings(args)).unwrap().flags;
+        let z = flags(&["--transport", "zenoh"]);
+        assert_eq!((z.wait(), z.auto_fifo(), z.effective_pin()), (WaitStrategy::Block, false, None));
+        let asked = flags(&["--transport", "zenoh", "--wait", "busy-poll"]);
+        assert_eq!(asked.wait(), WaitStrategy::BusyPoll);
+        assert!(flags(&[]).auto_fifo() && !flags(&["--mode", "lockstep"]).auto_fifo());
     }
 
     #[test]
