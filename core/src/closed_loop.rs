@@ -650,19 +650,59 @@ fn padded<const N: usize>(y: &SVector<f64, N>) -> State {
     x
 }
 
+/// `w(t, x)` in the stages of [`adaptive_in`]: a [`MixedDisturbance`] for any
+/// disturbance, or, for the paper's plants at the bound, a
+/// [`WaveDisturbance`], the same arithmetic without the branch on the kind.
+/// The wave's own type keeps `w` out of memory: with the library's
+/// [`Disturbance::eval`] in the other arm of the same closure, the compiler
+/// kept `w` on the stack and stored all its entries in every stage, where
+/// the plant reads only the first.
+trait StageDisturbance: Clone {
+    /// `w(t, x)` for `plant`.
+    fn eval<P: Plant>(&self, plant: &P, t: f64, x: &State) -> Dist;
+}
+
+/// `w = amplitude·γ3(|x|)·cos(ωt + φ)` along the plant's direction, the
+/// `cos` from a [`Wave`]: [`MixedDisturbance`]'s first arm on its own.
+#[derive(Clone)]
+struct WaveDisturbance {
+    amplitude: f64,
+    wave: Wave,
+    direction: Dist,
+}
+
+impl WaveDisturbance {
+    /// The wave of a `bound-cos` or `bound-sin` disturbance, `None` for the other kinds.
+    fn new<P: Plant>(plant: &P, disturbance: &Disturbance) -> Option<Self> {
+        match MixedDisturbance::new(plant, disturbance).wave {
+            Some((amplitude, wave)) => {
+                Some(Self { amplitude, wave, direction: plant.disturbance_direction() })
+            }
+            None => None,
+        }
+    }
+}
+
+impl StageDisturbance for WaveDisturbance {
+    #[inline(always)]
+    fn eval<P: Plant>(&self, plant: &P, t: f64, x: &State) -> Dist {
+        self.direction * (self.amplitude * plant.disturbance_bound(x) * self.wave.cos(t))
+    }
+}
+
 /// `w(t, x)` as the adaptive simulator evaluates it: [`Disturbance::eval`],
 /// except for the two kinds at the bound driven by a sinusoid,
 /// `w = amplitude·γ3(|x|)·cos(ωt + φ)` (`bound-sin`: `sin`), whose `cos` it
 /// takes from a [`Wave`] instead of calling the library's `cos` in every stage.
 /// The two agree to a few units in the last place (see the tests).
 #[derive(Clone)]
-struct StageDisturbance<'a> {
+struct MixedDisturbance<'a> {
     disturbance: &'a Disturbance,
     wave: Option<(f64, Wave)>,
     direction: Dist,
 }
 
-impl<'a> StageDisturbance<'a> {
+impl<'a> MixedDisturbance<'a> {
     fn new<P: Plant>(plant: &P, disturbance: &'a Disturbance) -> Self {
         let wave = match *disturbance {
             Disturbance::BoundCos { amplitude, omega, phase } => Some((amplitude, Wave::new(omega, phase))),
@@ -673,7 +713,9 @@ impl<'a> StageDisturbance<'a> {
         };
         Self { disturbance, wave, direction: plant.disturbance_direction() }
     }
+}
 
+impl StageDisturbance for MixedDisturbance<'_> {
     #[inline(always)]
     fn eval<P: Plant>(&self, plant: &P, t: f64, x: &State) -> Dist {
         match &self.wave {
@@ -684,6 +726,7 @@ impl<'a> StageDisturbance<'a> {
         }
     }
 }
+
 /// `cos(ωt + φ)` at the stage times of a run, which advance in small steps:
 /// one `sin_cos` at an anchor time `t_a`, then the angle-addition formula
 /// with Taylor polynomials of `cos δ` and `sin δ` for `δ = ω(t − t_a)`,
@@ -700,6 +743,32 @@ struct Wave {
     /// are at the same time, and so is the first stage after a landing on a
     /// deadline.
     last: std::cell::Cell<(f64, f64)>,
+}
+
+/// The Taylor coefficients of [`Wave`] in `z = δ²`, highest first: pairs
+/// `[cos δ, sin δ / δ]`, `(−1)^k/(2k)!` and `(−1)^k/(2k + 1)!` for `k = 6, …, 0`.
+const TAYLOR: [[f64; 2]; 7] = [
+    [1.0 / 479_001_600.0, 1.0 / 6_227_020_800.0],
+    [-1.0 / 3_628_800.0, -1.0 / 39_916_800.0],
+    [1.0 / 40_320.0, 1.0 / 362_880.0],
+    [-1.0 / 720.0, -1.0 / 5040.0],
+    [1.0 / 24.0, 1.0 / 120.0],
+    [-1.0 / 2.0, -1.0 / 6.0],
+    [1.0, 1.0],
+];
+
+/// `(cos δ, sin δ / δ)` from [`TAYLOR`] at `z = δ²`: the two Horner chains
+/// side by side as one chain on pairs, which the compiler turns into one
+/// packed multiply and one packed add per step (as two scalar chains it left
+/// them, twice the instructions). Each entry does the operations of its
+/// scalar chain in the same order, so the results are the same bits.
+#[inline(always)]
+fn taylor_pair(z: f64) -> (f64, f64) {
+    let mut p = nalgebra::Vector2::from(TAYLOR[0]);
+    for c in &TAYLOR[1..] {
+        p = nalgebra::Vector2::from(*c) + p * z;
+    }
+    (p[0], p[1])
 }
 
 impl Wave {
@@ -731,19 +800,8 @@ impl Wave {
             self.anchor.set((t, c, s));
             return c;
         }
-        let z = d * d;
-        let cos_d = 1.0
-            + z * (-1.0 / 2.0
-                + z * (1.0 / 24.0
-                    + z * (-1.0 / 720.0
-                        + z * (1.0 / 40_320.0 + z * (-1.0 / 3_628_800.0 + z * (1.0 / 479_001_600.0))))));
-        let sin_d = d
-            * (1.0
-                + z * (-1.0 / 6.0
-                    + z * (1.0 / 120.0
-                        + z * (-1.0 / 5040.0
-                            + z * (1.0 / 362_880.0
-                                + z * (-1.0 / 39_916_800.0 + z * (1.0 / 6_227_020_800.0)))))));
+        let (cos_d, sin_d_over_d) = taylor_pair(d * d);
+        let sin_d = d * sin_d_over_d;
         ca * cos_d - sa * sin_d
     }
 }
@@ -752,9 +810,9 @@ impl Wave {
 /// without `energies` the quadrature integrands are left at zero (and `z` is
 /// not evaluated).
 #[inline]
-fn held_rate_in<'a, const N: usize, P: Plant>(
+fn held_rate_in<'a, const N: usize, P: Plant, W: StageDisturbance>(
     plant: &'a P,
-    disturbance: &'a StageDisturbance<'a>,
+    disturbance: &'a W,
     u: Input,
     energies: bool,
 ) -> impl Fn(f64, &SVector<f64, N>) -> Rate<N, 2> + 'a {
@@ -770,7 +828,7 @@ fn held_rate_in<'a, const N: usize, P: Plant>(
 /// One trajectory of [`adaptive_in`], shared by the rules (`members`,
 /// indices into its `rules`) whose runs have coincided so far: the same
 /// events at the same instants, so the same steps bit for bit.
-struct Lane<'a, const N: usize> {
+struct Lane<const N: usize, W> {
     members: Vec<usize>,
     t: f64,
     x: SVector<f64, N>,
@@ -779,7 +837,7 @@ struct Lane<'a, const N: usize> {
     u: Input,
     /// The lane's own copy: its [`Wave`] anchor moves with the stage times
     /// the lane has evaluated, and a run alone would have evaluated those.
-    disturbance: StageDisturbance<'a>,
+    disturbance: W,
 }
 
 /// What every lane of one [`adaptive_in`] call shares.
@@ -823,12 +881,34 @@ struct Scratch {
     quiet: Vec<Option<bool>>,
 }
 
+/// [`adaptive_with`] with the stage disturbance that fits: the paper's
+/// plants at the bound get a [`WaveDisturbance`] of their own (a copy of
+/// the simulator, which the other plants, rare in `reproduce`, are spared).
 fn adaptive_in<const N: usize, P: Plant>(
     plant: &P,
     model: &LoopModel,
     rules: &[RuleModel],
     x0: State,
     opts: &AdaptiveOptions,
+) -> Vec<AdaptiveOutcome> {
+    let paper =
+        matches!(model.plant, PlantModel::Example1(_) | PlantModel::Example2(_) | PlantModel::Example3(_));
+    match WaveDisturbance::new(plant, &model.disturbance) {
+        Some(wave) if paper => adaptive_with::<N, P, _>(plant, model, rules, x0, opts, wave),
+        _ => {
+            let mixed = MixedDisturbance::new(plant, &model.disturbance);
+            adaptive_with::<N, P, _>(plant, model, rules, x0, opts, mixed)
+        }
+    }
+}
+
+fn adaptive_with<const N: usize, P: Plant, W: StageDisturbance>(
+    plant: &P,
+    model: &LoopModel,
+    rules: &[RuleModel],
+    x0: State,
+    opts: &AdaptiveOptions,
+    disturbance: W,
 ) -> Vec<AdaptiveOutcome> {
     let cx = LaneContext::<N, P> {
         plant,
@@ -848,7 +928,7 @@ fn adaptive_in<const N: usize, P: Plant>(
         h: opts.h_max.min(1e-3),
         last: LastEvent { t: 0.0, x: x0, index: 0 },
         u: cx.controller.on_event(&x0),
-        disturbance: StageDisturbance::new(plant, &model.disturbance),
+        disturbance,
     }];
     let mut scratch = Scratch::default();
     while let Some(lane) = lanes.pop() {
@@ -877,10 +957,10 @@ fn dominators(rules: &[RuleModel]) -> Vec<Option<usize>> {
 /// that have different deadlines or find a crossing in a step the others do
 /// not go on in lanes of their own, pushed onto `lanes`. A lane of one rule
 /// goes on from its own crossings in place.
-fn run_lane<'a, const N: usize, P: Plant>(
+fn run_lane<const N: usize, P: Plant, W: StageDisturbance>(
     cx: &LaneContext<'_, N, P>,
-    lane: Lane<'a, N>,
-    lanes: &mut Vec<Lane<'a, N>>,
+    lane: Lane<N, W>,
+    lanes: &mut Vec<Lane<N, W>>,
     outs: &mut [AdaptiveOutcome],
     scratch: &mut Scratch,
 ) {
@@ -903,7 +983,7 @@ fn run_lane<'a, const N: usize, P: Plant>(
             return;
         }
         let deadline = f64::from_bits(first);
-        let f = held_rate_in::<N, P>(cx.plant, &disturbance, u, opts.energies);
+        let f = held_rate_in::<N, P, W>(cx.plant, &disturbance, u, opts.energies);
         let mut k = f(t, &x);
         loop {
             let to_deadline = deadline - t;
@@ -973,7 +1053,7 @@ fn run_lane<'a, const N: usize, P: Plant>(
                         };
                         match &own {
                             None => locate(&f),
-                            Some(own) => locate(&held_rate_in::<N, P>(cx.plant, own, u, opts.energies)),
+                            Some(own) => locate(&held_rate_in::<N, P, W>(cx.plant, own, u, opts.energies)),
                         }
                     };
                     let out = &mut outs[m];
@@ -1422,13 +1502,17 @@ mod tests {
             Disturbance::Zero,
         ];
         for d in &kinds {
-            let stage = StageDisturbance::new(&plant, d);
+            let stage = MixedDisturbance::new(&plant, d);
+            let wave = WaveDisturbance::new(&plant, d);
             // Forward in small and large strides, and back (a rejected step).
             let mut t = 0.0;
             for i in 0..5000 {
                 t += [0.003, 0.04, 0.2, -0.05, 1.7][i % 5];
                 let x = crate::state_from(&[(0.37 * i as f64).sin(), -0.6 + 1e-3 * i as f64]);
                 let (a, b) = (stage.eval(&plant, t, &x)[0], d.eval(&plant, t, &x)[0]);
+                if let Some(wave) = &wave {
+                    assert_eq!(wave.eval(&plant, t, &x)[0].to_bits(), a.to_bits(), "{d:?} t={t}");
+                }
                 // Both round the angle ωt + φ, to a few ulp of it.
                 let ulps = 4.0 * f64::EPSILON * (1.0 + 2.5 * t.abs());
                 assert!((a - b).abs() <= ulps * plant.disturbance_bound(&x), "{d:?} t={t}: {a} vs {b}");
@@ -1440,10 +1524,10 @@ mod tests {
     fn a_step_ends_on_a_kink_of_the_bound_not_across_it() {
         // Example 3 from x0 = (0.6, −0.3): |x1| − |x2| changes sign within 0.1 s.
         let m = Scenario::builtin("example3-static").unwrap().loop_model();
-        let stage = StageDisturbance::new(&m.plant, &m.disturbance);
+        let stage = MixedDisturbance::new(&m.plant, &m.disturbance);
         let x0 = nalgebra::Vector2::new(0.6, -0.3);
         let u = ControllerStep::new(m.controller.clone()).on_event(&padded(&x0));
-        let f = held_rate_in::<2, _>(&m.plant, &stage, u, false);
+        let f = held_rate_in::<2, _, _>(&m.plant, &stage, u, false);
         let tol = Tolerance { rtol: 1e-8, atol: 1e-300, h_max: 0.2 };
         let a = pair::attempt(&f, 0.0, &x0, &f(0.0, &x0), 0.1, &tol);
         let switch = |t: f64| m.plant.disturbance_bound_switch(&padded(&a.dense.eval(t))).unwrap();
