@@ -894,6 +894,11 @@ fn adaptive_in<const N: usize, P: Plant>(
     let paper =
         matches!(model.plant, PlantModel::Example1(_) | PlantModel::Example2(_) | PlantModel::Example3(_));
     match WaveDisturbance::new(plant, &model.disturbance) {
+        #[cfg(target_arch = "x86_64")]
+        Some(wave) if paper && std::arch::is_x86_feature_detected!("avx") => {
+            // SAFETY: the processor has AVX, the one feature the function enables.
+            unsafe { adaptive_wave_avx::<N, P>(plant, model, rules, x0, opts, wave) }
+        }
         Some(wave) if paper => adaptive_with::<N, P, _>(plant, model, rules, x0, opts, wave),
         _ => {
             let mixed = MixedDisturbance::new(plant, &model.disturbance);
@@ -902,6 +907,27 @@ fn adaptive_in<const N: usize, P: Plant>(
     }
 }
 
+/// [`adaptive_with`] of a paper plant at the bound (`reproduce`'s runs),
+/// compiled for processors with AVX: the same operations (Rust fuses no
+/// multiply and add unless told), so the same bits, in the three-operand
+/// VEX encoding, which needs none of the register copies that SSE2's
+/// two-operand form spends a quarter of the step's instructions on. Every
+/// function of the step is `#[inline(always)]` so that it is compiled into
+/// this one with the feature.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+fn adaptive_wave_avx<const N: usize, P: Plant>(
+    plant: &P,
+    model: &LoopModel,
+    rules: &[RuleModel],
+    x0: State,
+    opts: &AdaptiveOptions,
+    wave: WaveDisturbance,
+) -> Vec<AdaptiveOutcome> {
+    adaptive_with::<N, P, _>(plant, model, rules, x0, opts, wave)
+}
+
+#[inline(always)]
 fn adaptive_with<const N: usize, P: Plant, W: StageDisturbance>(
     plant: &P,
     model: &LoopModel,
@@ -957,6 +983,7 @@ fn dominators(rules: &[RuleModel]) -> Vec<Option<usize>> {
 /// that have different deadlines or find a crossing in a step the others do
 /// not go on in lanes of their own, pushed onto `lanes`. A lane of one rule
 /// goes on from its own crossings in place.
+#[inline(always)]
 fn run_lane<const N: usize, P: Plant, W: StageDisturbance>(
     cx: &LaneContext<'_, N, P>,
     lane: Lane<N, W>,
@@ -989,19 +1016,24 @@ fn run_lane<const N: usize, P: Plant, W: StageDisturbance>(
             let to_deadline = deadline - t;
             let mut landing = h >= to_deadline * (1.0 - 1e-12);
             let mut step = if landing { to_deadline } else { h };
-            let mut a = pair::attempt(&f, t, &x, &k, step, tol);
             let mut at_kink = false;
             // A kink of the disturbance bound inside the step: end the step on
-            // it (the attempt's dense output places it) rather than let the
-            // step control shrink the step around it.
-            if cx.kinks
-                && let Some(t_kink) = find_kink(cx.plant, &x, &a.dense, t, t + step)
-            {
-                landing = false;
-                at_kink = true;
-                step = t_kink - t;
-                a = pair::attempt(&f, t, &x, &k, step, tol);
-            }
+            // it (the first attempt's dense output places it) rather than let
+            // the step control shrink the step around it. (One call site of
+            // the step, so that it is inlined once.)
+            let a = loop {
+                let a = pair::attempt(&f, t, &x, &k, step, tol);
+                if cx.kinks
+                    && !at_kink
+                    && let Some(t_kink) = find_kink(cx.plant, &x, &a.dense, t, t + step)
+                {
+                    landing = false;
+                    at_kink = true;
+                    step = t_kink - t;
+                    continue;
+                }
+                break a;
+            };
             if !(a.err <= 1.0) {
                 if step < 1e-14 * t.abs().max(1.0) {
                     members.iter().for_each(|&m| outs[m].diverged = true);
@@ -1137,6 +1169,7 @@ fn scales_with_bound(d: &Disturbance) -> bool {
 /// would find nothing there. A kink within 1e-6 of the step from either end
 /// is left to the step control: straddling it costs next to nothing, and
 /// stopping there would only add tiny steps.
+#[inline(always)]
 fn find_kink<const N: usize, P: Plant>(
     plant: &P,
     x0: &SVector<f64, N>,
@@ -1206,6 +1239,7 @@ const SCAN_POINTS: u32 = 4;
 /// crosses). The state at a scan point is interpolated once for all members.
 /// A member whose `dominator` shares the lane and is quiet over the step is
 /// quiet too.
+#[inline(always)]
 fn scan_for_crossings<const N: usize>(
     rules: &[RuleModel],
     dominator: &[Option<usize>],
@@ -1283,6 +1317,7 @@ fn scan_for_crossings<const N: usize>(
 /// `(t0, x0)` where the margin reaches zero, on the dense output, and the
 /// state there (with the quadrature increments from `t0` if `energies`).
 #[allow(clippy::too_many_arguments)]
+#[inline(always)]
 fn locate_crossing<const N: usize>(
     f: &dyn Fn(f64, &SVector<f64, N>) -> Rate<N, 2>,
     rule: &RuleModel,

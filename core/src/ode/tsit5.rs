@@ -112,7 +112,7 @@ impl<const N: usize> Dense<N> {
 }
 
 /// Attempts one step of size `h` from `(t, y)`, given the rate `k1` at `(t, y)`.
-#[inline]
+#[inline(always)]
 pub fn attempt<const N: usize, const Q: usize, F>(
     f: &F,
     t: f64,
