@@ -1256,7 +1256,11 @@ fn scan_for_crossings<const N: usize>(
     // find nothing at the scan points: it is not scanned.
     let (centre, radius) = dense.bounds();
     let bounds = StateBounds { centre: padded(&centre), radius: padded(&radius) };
-    let quiet = |m: usize| rules[m].quiet_over((t0, t1), &bounds, last);
+    // Inlined where it is called (so into the AVX copy too), not a function of its own.
+    let quiet = {
+        #[inline(always)]
+        |m: usize| rules[m].quiet_over((t0, t1), &bounds, last)
+    };
     if let [m] = *members {
         // One rule (most lanes): the same scan without the bookkeeping.
         if quiet(m) {
@@ -1329,9 +1333,13 @@ fn locate_crossing<const N: usize>(
     time_tol: f64,
     energies: bool,
 ) -> (f64, SVector<f64, N>, [f64; 2]) {
-    let margin = |t: f64| -> f64 {
-        let x = padded(&step.dense.eval(t));
-        rule.margin(t, &x, last).unwrap_or(-1.0)
+    // Inlined where it is called (as the step is), not a function of its own.
+    let margin = {
+        #[inline(always)]
+        |t: f64| -> f64 {
+            let x = padded(&step.dense.eval(t));
+            rule.margin(t, &x, last).unwrap_or(-1.0)
+        }
     };
     let (mut a, mut b) = (bracket.lo, bracket.hi);
     let mut fb = bracket.margin_hi;

@@ -111,7 +111,7 @@ impl RuleModel {
     /// Whether the state condition certainly does not hold at any time in
     /// `span` and any state in `bounds` after `last`; `false` when the rule
     /// cannot tell (only the paper's rules bound their margins).
-    #[inline]
+    #[inline(always)]
     pub fn quiet_over(&self, span: (f64, f64), bounds: &StateBounds, last: &LastEvent) -> bool {
         match self {
             RuleModel::Paper(r) => r.quiet_over(span, bounds, last),

@@ -184,7 +184,7 @@ impl PaperDesign {
     /// is nondecreasing in `|x|` and in `p`, the error weight nondecreasing
     /// in `|x|`, so the bound takes the largest error and weight and the
     /// smallest threshold the box allows.
-    #[inline]
+    #[inline(always)]
     pub fn margin_upper_bound(&self, bounds: &StateBounds, x_last: &State, p_lo: f64) -> Option<(f64, f64)> {
         let (c0, c1) = (bounds.centre[0], bounds.centre[1]);
         let (d0, d1) = (bounds.radius[0], bounds.radius[1]);
@@ -368,7 +368,7 @@ impl Perturbation {
 
     /// A lower bound of [`Perturbation::value`] over `t ∈ [t0, t1]` after
     /// event `last_index`; `None` for a schedule that is not nonincreasing in `t`.
-    #[inline]
+    #[inline(always)]
     pub fn lower_bound(&self, (_t0, t1): (f64, f64), last_index: u64) -> Option<f64> {
         match *self {
             Perturbation::Static | Perturbation::Discrete { .. } => Some(self.value(t1, last_index)),
@@ -409,7 +409,7 @@ impl PaperRule {
     /// cannot tell). The bound must clear zero by far more than the
     /// rounding of [`PaperDesign::margin`], so that a `true` here never
     /// hides a margin that evaluates to `≥ 0`.
-    #[inline]
+    #[inline(always)]
     pub fn quiet_over(&self, span: (f64, f64), bounds: &StateBounds, last: &LastEvent) -> bool {
         let Some(p_lo) = self.perturbation.lower_bound(span, last.index) else { return false };
         match self.design.margin_upper_bound(bounds, &last.x, p_lo) {
