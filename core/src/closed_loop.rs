@@ -1536,6 +1536,36 @@ mod tests {
     }
 
     #[test]
+    fn the_avx_copy_gives_the_same_bits_as_the_sse2_one() {
+        // `simulate_adaptive_rules` takes the AVX copy where the processor
+        // has AVX; `adaptive_with` called here is the SSE2 build.
+        for name in ["example3-static", "example3-continuous", "example2-discrete"] {
+            let m = Scenario::builtin(name).unwrap().loop_model();
+            let rules = vec![m.rule.clone()];
+            let opts = AdaptiveOptions { horizon: 10.0, rtol: 1e-8, ..AdaptiveOptions::default() };
+            let x0 = crate::state_from(&[0.6, -0.3]);
+            let sse2 = match &m.plant {
+                PlantModel::Example2(p) => {
+                    let wave = WaveDisturbance::new(p, &m.disturbance).unwrap();
+                    adaptive_with::<2, _, _>(p, &m, &rules, x0, &opts, wave)
+                }
+                PlantModel::Example3(p) => {
+                    let wave = WaveDisturbance::new(p, &m.disturbance).unwrap();
+                    adaptive_with::<2, _, _>(p, &m, &rules, x0, &opts, wave)
+                }
+                _ => unreachable!(),
+            };
+            let dispatched = simulate_adaptive_rules(&m, &rules, x0, &opts);
+            let bits = |o: &AdaptiveOutcome| {
+                let times: Vec<u64> = o.event_times.iter().map(|t| t.to_bits()).collect();
+                (times, o.z_energy.to_bits(), o.w_energy.to_bits(), o.steps)
+            };
+            assert_eq!(bits(&sse2[0]), bits(&dispatched[0]), "{name}");
+            assert!(sse2[0].event_times.len() > 2, "{name}");
+        }
+    }
+
+    #[test]
     fn the_stage_disturbance_is_the_disturbance() {
         let plant = Scenario::builtin("example3-static").unwrap().loop_model().plant;
         let kinds = [
