@@ -674,12 +674,12 @@ struct WaveDisturbance {
 impl WaveDisturbance {
     /// The wave of a `bound-cos` or `bound-sin` disturbance, `None` for the other kinds.
     fn new<P: Plant>(plant: &P, disturbance: &Disturbance) -> Option<Self> {
-        match MixedDisturbance::new(plant, disturbance).wave {
-            Some((amplitude, wave)) => {
-                Some(Self { amplitude, wave, direction: plant.disturbance_direction() })
-            }
-            None => None,
-        }
+        let direction = plant.disturbance_direction();
+        MixedDisturbance::new(plant, disturbance).wave.map(|(amplitude, wave)| Self {
+            amplitude,
+            wave,
+            direction,
+        })
     }
 }
 
