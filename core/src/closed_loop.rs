@@ -650,19 +650,59 @@ fn padded<const N: usize>(y: &SVector<f64, N>) -> State {
     x
 }
 
+/// `w(t, x)` in the stages of [`adaptive_in`]: a [`MixedDisturbance`] for any
+/// disturbance, or, for the paper's plants at the bound, a
+/// [`WaveDisturbance`], the same arithmetic without the branch on the kind.
+/// The wave's own type keeps `w` out of memory: with the library's
+/// [`Disturbance::eval`] in the other arm of the same closure, the compiler
+/// kept `w` on the stack and stored all its entries in every stage, where
+/// the plant reads only the first.
+trait StageDisturbance: Clone {
+    /// `w(t, x)` for `plant`.
+    fn eval<P: Plant>(&self, plant: &P, t: f64, x: &State) -> Dist;
+}
+
+/// `w = amplitude·γ3(|x|)·cos(ωt + φ)` along the plant's direction, the
+/// `cos` from a [`Wave`]: [`MixedDisturbance`]'s first arm on its own.
+#[derive(Clone)]
+struct WaveDisturbance {
+    amplitude: f64,
+    wave: Wave,
+    direction: Dist,
+}
+
+impl WaveDisturbance {
+    /// The wave of a `bound-cos` or `bound-sin` disturbance, `None` for the other kinds.
+    fn new<P: Plant>(plant: &P, disturbance: &Disturbance) -> Option<Self> {
+        let direction = plant.disturbance_direction();
+        MixedDisturbance::new(plant, disturbance).wave.map(|(amplitude, wave)| Self {
+            amplitude,
+            wave,
+            direction,
+        })
+    }
+}
+
+impl StageDisturbance for WaveDisturbance {
+    #[inline(always)]
+    fn eval<P: Plant>(&self, plant: &P, t: f64, x: &State) -> Dist {
+        self.direction * (self.amplitude * plant.disturbance_bound(x) * self.wave.cos(t))
+    }
+}
+
 /// `w(t, x)` as the adaptive simulator evaluates it: [`Disturbance::eval`],
 /// except for the two kinds at the bound driven by a sinusoid,
 /// `w = amplitude·γ3(|x|)·cos(ωt + φ)` (`bound-sin`: `sin`), whose `cos` it
 /// takes from a [`Wave`] instead of calling the library's `cos` in every stage.
 /// The two agree to a few units in the last place (see the tests).
 #[derive(Clone)]
-struct StageDisturbance<'a> {
+struct MixedDisturbance<'a> {
     disturbance: &'a Disturbance,
     wave: Option<(f64, Wave)>,
     direction: Dist,
 }
 
-impl<'a> StageDisturbance<'a> {
+impl<'a> MixedDisturbance<'a> {
     fn new<P: Plant>(plant: &P, disturbance: &'a Disturbance) -> Self {
         let wave = match *disturbance {
             Disturbance::BoundCos { amplitude, omega, phase } => Some((amplitude, Wave::new(omega, phase))),
@@ -673,7 +713,9 @@ impl<'a> StageDisturbance<'a> {
         };
         Self { disturbance, wave, direction: plant.disturbance_direction() }
     }
+}
 
+impl StageDisturbance for MixedDisturbance<'_> {
     #[inline(always)]
     fn eval<P: Plant>(&self, plant: &P, t: f64, x: &State) -> Dist {
         match &self.wave {
@@ -684,6 +726,7 @@ impl<'a> StageDisturbance<'a> {
         }
     }
 }
+
 /// `cos(ωt + φ)` at the stage times of a run, which advance in small steps:
 /// one `sin_cos` at an anchor time `t_a`, then the angle-addition formula
 /// with Taylor polynomials of `cos δ` and `sin δ` for `δ = ω(t − t_a)`,
@@ -700,6 +743,32 @@ struct Wave {
     /// are at the same time, and so is the first stage after a landing on a
     /// deadline.
     last: std::cell::Cell<(f64, f64)>,
+}
+
+/// The Taylor coefficients of [`Wave`] in `z = δ²`, highest first: pairs
+/// `[cos δ, sin δ / δ]`, `(−1)^k/(2k)!` and `(−1)^k/(2k + 1)!` for `k = 6, …, 0`.
+const TAYLOR: [[f64; 2]; 7] = [
+    [1.0 / 479_001_600.0, 1.0 / 6_227_020_800.0],
+    [-1.0 / 3_628_800.0, -1.0 / 39_916_800.0],
+    [1.0 / 40_320.0, 1.0 / 362_880.0],
+    [-1.0 / 720.0, -1.0 / 5040.0],
+    [1.0 / 24.0, 1.0 / 120.0],
+    [-1.0 / 2.0, -1.0 / 6.0],
+    [1.0, 1.0],
+];
+
+/// `(cos δ, sin δ / δ)` from [`TAYLOR`] at `z = δ²`: the two Horner chains
+/// side by side as one chain on pairs, which the compiler turns into one
+/// packed multiply and one packed add per step (as two scalar chains it left
+/// them, twice the instructions). Each entry does the operations of its
+/// scalar chain in the same order, so the results are the same bits.
+#[inline(always)]
+fn taylor_pair(z: f64) -> (f64, f64) {
+    let mut p = nalgebra::Vector2::from(TAYLOR[0]);
+    for c in &TAYLOR[1..] {
+        p = nalgebra::Vector2::from(*c) + p * z;
+    }
+    (p[0], p[1])
 }
 
 impl Wave {
@@ -731,19 +800,8 @@ impl Wave {
             self.anchor.set((t, c, s));
             return c;
         }
-        let z = d * d;
-        let cos_d = 1.0
-            + z * (-1.0 / 2.0
-                + z * (1.0 / 24.0
-                    + z * (-1.0 / 720.0
-                        + z * (1.0 / 40_320.0 + z * (-1.0 / 3_628_800.0 + z * (1.0 / 479_001_600.0))))));
-        let sin_d = d
-            * (1.0
-                + z * (-1.0 / 6.0
-                    + z * (1.0 / 120.0
-                        + z * (-1.0 / 5040.0
-                            + z * (1.0 / 362_880.0
-                                + z * (-1.0 / 39_916_800.0 + z * (1.0 / 6_227_020_800.0)))))));
+        let (cos_d, sin_d_over_d) = taylor_pair(d * d);
+        let sin_d = d * sin_d_over_d;
         ca * cos_d - sa * sin_d
     }
 }
@@ -752,9 +810,9 @@ impl Wave {
 /// without `energies` the quadrature integrands are left at zero (and `z` is
 /// not evaluated).
 #[inline]
-fn held_rate_in<'a, const N: usize, P: Plant>(
+fn held_rate_in<'a, const N: usize, P: Plant, W: StageDisturbance>(
     plant: &'a P,
-    disturbance: &'a StageDisturbance<'a>,
+    disturbance: &'a W,
     u: Input,
     energies: bool,
 ) -> impl Fn(f64, &SVector<f64, N>) -> Rate<N, 2> + 'a {
@@ -770,7 +828,7 @@ fn held_rate_in<'a, const N: usize, P: Plant>(
 /// One trajectory of [`adaptive_in`], shared by the rules (`members`,
 /// indices into its `rules`) whose runs have coincided so far: the same
 /// events at the same instants, so the same steps bit for bit.
-struct Lane<'a, const N: usize> {
+struct Lane<const N: usize, W> {
     members: Vec<usize>,
     t: f64,
     x: SVector<f64, N>,
@@ -779,7 +837,7 @@ struct Lane<'a, const N: usize> {
     u: Input,
     /// The lane's own copy: its [`Wave`] anchor moves with the stage times
     /// the lane has evaluated, and a run alone would have evaluated those.
-    disturbance: StageDisturbance<'a>,
+    disturbance: W,
 }
 
 /// What every lane of one [`adaptive_in`] call shares.
@@ -823,12 +881,60 @@ struct Scratch {
     quiet: Vec<Option<bool>>,
 }
 
+/// [`adaptive_with`] with the stage disturbance that fits: the paper's
+/// plants at the bound get a [`WaveDisturbance`] of their own (a copy of
+/// the simulator, which the other plants, rare in `reproduce`, are spared).
 fn adaptive_in<const N: usize, P: Plant>(
     plant: &P,
     model: &LoopModel,
     rules: &[RuleModel],
     x0: State,
     opts: &AdaptiveOptions,
+) -> Vec<AdaptiveOutcome> {
+    let paper =
+        matches!(model.plant, PlantModel::Example1(_) | PlantModel::Example2(_) | PlantModel::Example3(_));
+    match WaveDisturbance::new(plant, &model.disturbance) {
+        #[cfg(target_arch = "x86_64")]
+        Some(wave) if paper && std::arch::is_x86_feature_detected!("avx") => {
+            // SAFETY: the processor has AVX, the one feature the function enables.
+            unsafe { adaptive_wave_avx::<N, P>(plant, model, rules, x0, opts, wave) }
+        }
+        Some(wave) if paper => adaptive_with::<N, P, _>(plant, model, rules, x0, opts, wave),
+        _ => {
+            let mixed = MixedDisturbance::new(plant, &model.disturbance);
+            adaptive_with::<N, P, _>(plant, model, rules, x0, opts, mixed)
+        }
+    }
+}
+
+/// [`adaptive_with`] of a paper plant at the bound (`reproduce`'s runs),
+/// compiled for processors with AVX: the same operations (Rust fuses no
+/// multiply and add unless told), so the same bits, in the three-operand
+/// VEX encoding, which needs none of the register copies that SSE2's
+/// two-operand form spends a quarter of the step's instructions on. Every
+/// function of the step is `#[inline(always)]` so that it is compiled into
+/// this one with the feature.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+fn adaptive_wave_avx<const N: usize, P: Plant>(
+    plant: &P,
+    model: &LoopModel,
+    rules: &[RuleModel],
+    x0: State,
+    opts: &AdaptiveOptions,
+    wave: WaveDisturbance,
+) -> Vec<AdaptiveOutcome> {
+    adaptive_with::<N, P, _>(plant, model, rules, x0, opts, wave)
+}
+
+#[inline(always)]
+fn adaptive_with<const N: usize, P: Plant, W: StageDisturbance>(
+    plant: &P,
+    model: &LoopModel,
+    rules: &[RuleModel],
+    x0: State,
+    opts: &AdaptiveOptions,
+    disturbance: W,
 ) -> Vec<AdaptiveOutcome> {
     let cx = LaneContext::<N, P> {
         plant,
@@ -848,7 +954,7 @@ fn adaptive_in<const N: usize, P: Plant>(
         h: opts.h_max.min(1e-3),
         last: LastEvent { t: 0.0, x: x0, index: 0 },
         u: cx.controller.on_event(&x0),
-        disturbance: StageDisturbance::new(plant, &model.disturbance),
+        disturbance,
     }];
     let mut scratch = Scratch::default();
     while let Some(lane) = lanes.pop() {
@@ -877,10 +983,11 @@ fn dominators(rules: &[RuleModel]) -> Vec<Option<usize>> {
 /// that have different deadlines or find a crossing in a step the others do
 /// not go on in lanes of their own, pushed onto `lanes`. A lane of one rule
 /// goes on from its own crossings in place.
-fn run_lane<'a, const N: usize, P: Plant>(
+#[inline(always)]
+fn run_lane<const N: usize, P: Plant, W: StageDisturbance>(
     cx: &LaneContext<'_, N, P>,
-    lane: Lane<'a, N>,
-    lanes: &mut Vec<Lane<'a, N>>,
+    lane: Lane<N, W>,
+    lanes: &mut Vec<Lane<N, W>>,
     outs: &mut [AdaptiveOutcome],
     scratch: &mut Scratch,
 ) {
@@ -903,25 +1010,30 @@ fn run_lane<'a, const N: usize, P: Plant>(
             return;
         }
         let deadline = f64::from_bits(first);
-        let f = held_rate_in::<N, P>(cx.plant, &disturbance, u, opts.energies);
+        let f = held_rate_in::<N, P, W>(cx.plant, &disturbance, u, opts.energies);
         let mut k = f(t, &x);
         loop {
             let to_deadline = deadline - t;
             let mut landing = h >= to_deadline * (1.0 - 1e-12);
             let mut step = if landing { to_deadline } else { h };
-            let mut a = pair::attempt(&f, t, &x, &k, step, tol);
             let mut at_kink = false;
             // A kink of the disturbance bound inside the step: end the step on
-            // it (the attempt's dense output places it) rather than let the
-            // step control shrink the step around it.
-            if cx.kinks
-                && let Some(t_kink) = find_kink(cx.plant, &x, &a.dense, t, t + step)
-            {
-                landing = false;
-                at_kink = true;
-                step = t_kink - t;
-                a = pair::attempt(&f, t, &x, &k, step, tol);
-            }
+            // it (the first attempt's dense output places it) rather than let
+            // the step control shrink the step around it. (One call site of
+            // the step, so that it is inlined once.)
+            let a = loop {
+                let a = pair::attempt(&f, t, &x, &k, step, tol);
+                if cx.kinks
+                    && !at_kink
+                    && let Some(t_kink) = find_kink(cx.plant, &x, &a.dense, t, t + step)
+                {
+                    landing = false;
+                    at_kink = true;
+                    step = t_kink - t;
+                    continue;
+                }
+                break a;
+            };
             if !(a.err <= 1.0) {
                 if step < 1e-14 * t.abs().max(1.0) {
                     members.iter().for_each(|&m| outs[m].diverged = true);
@@ -973,7 +1085,7 @@ fn run_lane<'a, const N: usize, P: Plant>(
                         };
                         match &own {
                             None => locate(&f),
-                            Some(own) => locate(&held_rate_in::<N, P>(cx.plant, own, u, opts.energies)),
+                            Some(own) => locate(&held_rate_in::<N, P, W>(cx.plant, own, u, opts.energies)),
                         }
                     };
                     let out = &mut outs[m];
@@ -1057,6 +1169,7 @@ fn scales_with_bound(d: &Disturbance) -> bool {
 /// would find nothing there. A kink within 1e-6 of the step from either end
 /// is left to the step control: straddling it costs next to nothing, and
 /// stopping there would only add tiny steps.
+#[inline(always)]
 fn find_kink<const N: usize, P: Plant>(
     plant: &P,
     x0: &SVector<f64, N>,
@@ -1126,6 +1239,7 @@ const SCAN_POINTS: u32 = 4;
 /// crosses). The state at a scan point is interpolated once for all members.
 /// A member whose `dominator` shares the lane and is quiet over the step is
 /// quiet too.
+#[inline(always)]
 fn scan_for_crossings<const N: usize>(
     rules: &[RuleModel],
     dominator: &[Option<usize>],
@@ -1142,7 +1256,11 @@ fn scan_for_crossings<const N: usize>(
     // find nothing at the scan points: it is not scanned.
     let (centre, radius) = dense.bounds();
     let bounds = StateBounds { centre: padded(&centre), radius: padded(&radius) };
-    let quiet = |m: usize| rules[m].quiet_over((t0, t1), &bounds, last);
+    // Inlined where it is called (so into the AVX copy too), not a function of its own.
+    let quiet = {
+        #[inline(always)]
+        |m: usize| rules[m].quiet_over((t0, t1), &bounds, last)
+    };
     if let [m] = *members {
         // One rule (most lanes): the same scan without the bookkeeping.
         if quiet(m) {
@@ -1203,6 +1321,7 @@ fn scan_for_crossings<const N: usize>(
 /// `(t0, x0)` where the margin reaches zero, on the dense output, and the
 /// state there (with the quadrature increments from `t0` if `energies`).
 #[allow(clippy::too_many_arguments)]
+#[inline(always)]
 fn locate_crossing<const N: usize>(
     f: &dyn Fn(f64, &SVector<f64, N>) -> Rate<N, 2>,
     rule: &RuleModel,
@@ -1214,9 +1333,13 @@ fn locate_crossing<const N: usize>(
     time_tol: f64,
     energies: bool,
 ) -> (f64, SVector<f64, N>, [f64; 2]) {
-    let margin = |t: f64| -> f64 {
-        let x = padded(&step.dense.eval(t));
-        rule.margin(t, &x, last).unwrap_or(-1.0)
+    // Inlined where it is called (as the step is), not a function of its own.
+    let margin = {
+        #[inline(always)]
+        |t: f64| -> f64 {
+            let x = padded(&step.dense.eval(t));
+            rule.margin(t, &x, last).unwrap_or(-1.0)
+        }
     };
     let (mut a, mut b) = (bracket.lo, bracket.hi);
     let mut fb = bracket.margin_hi;
@@ -1413,6 +1536,36 @@ mod tests {
     }
 
     #[test]
+    fn the_avx_copy_gives_the_same_bits_as_the_sse2_one() {
+        // `simulate_adaptive_rules` takes the AVX copy where the processor
+        // has AVX; `adaptive_with` called here is the SSE2 build.
+        for name in ["example3-static", "example3-continuous", "example2-discrete"] {
+            let m = Scenario::builtin(name).unwrap().loop_model();
+            let rules = vec![m.rule.clone()];
+            let opts = AdaptiveOptions { horizon: 10.0, rtol: 1e-8, ..AdaptiveOptions::default() };
+            let x0 = crate::state_from(&[0.6, -0.3]);
+            let sse2 = match &m.plant {
+                PlantModel::Example2(p) => {
+                    let wave = WaveDisturbance::new(p, &m.disturbance).unwrap();
+                    adaptive_with::<2, _, _>(p, &m, &rules, x0, &opts, wave)
+                }
+                PlantModel::Example3(p) => {
+                    let wave = WaveDisturbance::new(p, &m.disturbance).unwrap();
+                    adaptive_with::<2, _, _>(p, &m, &rules, x0, &opts, wave)
+                }
+                _ => unreachable!(),
+            };
+            let dispatched = simulate_adaptive_rules(&m, &rules, x0, &opts);
+            let bits = |o: &AdaptiveOutcome| {
+                let times: Vec<u64> = o.event_times.iter().map(|t| t.to_bits()).collect();
+                (times, o.z_energy.to_bits(), o.w_energy.to_bits(), o.steps)
+            };
+            assert_eq!(bits(&sse2[0]), bits(&dispatched[0]), "{name}");
+            assert!(sse2[0].event_times.len() > 2, "{name}");
+        }
+    }
+
+    #[test]
     fn the_stage_disturbance_is_the_disturbance() {
         let plant = Scenario::builtin("example3-static").unwrap().loop_model().plant;
         let kinds = [
@@ -1422,13 +1575,17 @@ mod tests {
             Disturbance::Zero,
         ];
         for d in &kinds {
-            let stage = StageDisturbance::new(&plant, d);
+            let stage = MixedDisturbance::new(&plant, d);
+            let wave = WaveDisturbance::new(&plant, d);
             // Forward in small and large strides, and back (a rejected step).
             let mut t = 0.0;
             for i in 0..5000 {
                 t += [0.003, 0.04, 0.2, -0.05, 1.7][i % 5];
                 let x = crate::state_from(&[(0.37 * i as f64).sin(), -0.6 + 1e-3 * i as f64]);
                 let (a, b) = (stage.eval(&plant, t, &x)[0], d.eval(&plant, t, &x)[0]);
+                if let Some(wave) = &wave {
+                    assert_eq!(wave.eval(&plant, t, &x)[0].to_bits(), a.to_bits(), "{d:?} t={t}");
+                }
                 // Both round the angle ωt + φ, to a few ulp of it.
                 let ulps = 4.0 * f64::EPSILON * (1.0 + 2.5 * t.abs());
                 assert!((a - b).abs() <= ulps * plant.disturbance_bound(&x), "{d:?} t={t}: {a} vs {b}");
@@ -1440,10 +1597,10 @@ mod tests {
     fn a_step_ends_on_a_kink_of_the_bound_not_across_it() {
         // Example 3 from x0 = (0.6, −0.3): |x1| − |x2| changes sign within 0.1 s.
         let m = Scenario::builtin("example3-static").unwrap().loop_model();
-        let stage = StageDisturbance::new(&m.plant, &m.disturbance);
+        let stage = MixedDisturbance::new(&m.plant, &m.disturbance);
         let x0 = nalgebra::Vector2::new(0.6, -0.3);
         let u = ControllerStep::new(m.controller.clone()).on_event(&padded(&x0));
-        let f = held_rate_in::<2, _>(&m.plant, &stage, u, false);
+        let f = held_rate_in::<2, _, _>(&m.plant, &stage, u, false);
         let tol = Tolerance { rtol: 1e-8, atol: 1e-300, h_max: 0.2 };
         let a = pair::attempt(&f, 0.0, &x0, &f(0.0, &x0), 0.1, &tol);
         let switch = |t: f64| m.plant.disturbance_bound_switch(&padded(&a.dense.eval(t))).unwrap();
