@@ -311,7 +311,10 @@ fn delay_across_the_link_lengthens_the_loop_by_about_two_ticks() {
     assert!(min_ms >= 2.0, "an update arrived before its 2 ms: loop min {min_ms:.3} ms");
     assert!((0.5..=10.0).contains(&grew_ms), "the loop grew by {grew_ms:.3} ms, not about 2");
     assert!(actuation_p50(&r) >= 2.0, "held 2 ms, an update acts 2 ticks later at least: {r:#}");
-    assert!((1.0..=15.0).contains(&grew_ticks), "the actuation delay grew by {grew_ticks} ticks, not about 2");
+    assert!(
+        (1.0..=15.0).contains(&grew_ticks),
+        "the actuation delay grew by {grew_ticks} ticks, not about 2"
+    );
 
     // The same on the link itself, where the kernel can delay packets.
     let netem = [
