@@ -402,8 +402,8 @@ mod tests {
         let now = 1_000;
         assert_eq!(WaitStrategy::Block.spin_end(now, Some(5_000)), None);
         assert!(!WaitStrategy::Block.spins() && !WaitStrategy::Predictive { window_ns: 1 }.spins());
-        assert!(WaitStrategy::BusyPoll.spins() && s.spins());
         let s = WaitStrategy::SpinThenBlock { spin_ns: 100 };
+        assert!(WaitStrategy::BusyPoll.spins() && s.spins());
         assert_eq!(s.spin_end(now, None), Some(1_100));
         assert_eq!(s.spin_end(now, Some(1_050)), Some(1_050));
         assert_eq!(WaitStrategy::BusyPoll.spin_end(now, Some(9_000)), Some(9_000));
