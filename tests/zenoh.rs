@@ -72,38 +72,63 @@ fn lockstep_over_zenoh_equals_sim() {
     assert_eq!(run.report()["setup"]["transport"], "zenoh");
 }
 
-/// Each role started by hand with its own endpoints and its own folder, as
-/// on three hosts: the plant listens, the detector listens and connects to
-/// the plant, the controller connects to both; the detector and the
-/// controller send their parts to the plant, which writes the one report.
-#[test]
-fn roles_started_by_hand_with_their_endpoints_make_one_report() {
-    let run = Run::new("zbh");
-    let dir = run.dir();
-    let elsewhere = |role: &str| dir.parent().unwrap().join(format!("{role}-host"));
+/// How a role started by hand is wrapped: `None` runs the binary itself,
+/// `Some(prefix)` runs `prefix… etcosim …` (as `unshare` does).
+type Wrap = fn(&str) -> Option<Vec<String>>;
+
+/// The folder of `role`'s host in a run by hand: the run's own for the
+/// plant, a sibling in the run's temporary folder for the others.
+fn host_dir(run: &Run, role: &str) -> std::path::PathBuf {
+    if role == "plant" { run.dir() } else { run.dir().parent().unwrap().join(format!("{role}-host")) }
+}
+
+/// Starts each role by hand with its own endpoints and its own folder, as
+/// on three hosts (the plant listens, the detector listens and connects to
+/// the plant, the controller connects to both), each wrapped by `wrap` and
+/// given `extra` flags; the children come back in the order controller,
+/// detector, plant.
+fn start_by_hand(run: &Run, seconds: u32, wrap: Wrap, extra: &[&str]) -> Vec<(&'static str, KillOnDrop)> {
     let (plant, detector) =
         (format!("tcp/127.0.0.1:{}", free_port()), format!("tcp/127.0.0.1:{}", free_port()));
-    let endpoints: [(&str, Vec<&str>); 3] = [
+    let endpoints: [(&'static str, Vec<&str>); 3] = [
         ("controller", vec!["--zenoh-connect", &plant, "--zenoh-connect", &detector]),
         ("detector", vec!["--zenoh-listen", &detector, "--zenoh-connect", &plant]),
         ("plant", vec!["--zenoh-listen", &plant]),
     ];
-    let mut children: Vec<_> = endpoints
+    let duration = format!("{seconds}s");
+    endpoints
         .iter()
         .map(|(role, flags)| {
-            let out = if *role == "plant" { dir.clone() } else { elsewhere(role) };
-            let child = etcosim()
-                .args(["__role", role, "--scenario", "example1-static", "--duration", "1s"])
+            let mut cmd = match wrap(role) {
+                None => etcosim(),
+                Some(prefix) => {
+                    let mut c = std::process::Command::new(&prefix[0]);
+                    c.args(&prefix[1..]).arg(env!("CARGO_BIN_EXE_etcosim"));
+                    c.env("ETCOSIM_WAIT", "block")
+                        .env("ETCOSIM_RT_PRIORITY", "off")
+                        .env("ETCOSIM_IDLE_POLL", "off");
+                    c
+                }
+            };
+            let child = cmd
+                .args(["__role", role, "--scenario", "example1-static", "--duration", duration.as_str()])
                 .args(["--transport", "zenoh", "--run-id", run.id.as_str(), "--out"])
-                .arg(&out)
+                .arg(host_dir(run, role))
                 .args(flags)
+                .args(extra)
                 .stdout(std::process::Stdio::piped())
                 .stderr(std::process::Stdio::piped())
                 .spawn()
                 .unwrap();
-            (role, KillOnDrop(Some(child)))
+            (*role, KillOnDrop(Some(child)))
         })
-        .collect();
+        .collect()
+}
+
+/// [`start_by_hand`], then waits for each role, asserts each succeeded and
+/// handed its part over, and returns the plant's report.
+fn run_by_hand(run: &Run, seconds: u32, wrap: Wrap) -> serde_json::Value {
+    let mut children = start_by_hand(run, seconds, wrap, &[]);
     for (role, c) in &mut children {
         let out = c.0.take().unwrap().wait_with_output().unwrap();
         let err = String::from_utf8_lossy(&out.stderr);
@@ -112,17 +137,27 @@ fn roles_started_by_hand_with_their_endpoints_make_one_report() {
     }
     // The plant's folder has every part and the report, without `etcosim report`.
     for part in ["plant-0.part", "detector-0.part", "controller-0.part"] {
-        assert!(dir.join(part).exists(), "{part} is not in the plant's folder");
+        assert!(run.dir().join(part).exists(), "{part} is not in the plant's folder");
     }
     let r = run.report();
     assert_eq!(r["run_id"], run.id.as_str());
-    assert_nothing_lost(&r, 1000);
+    assert_nothing_lost(&r, u64::from(seconds) * 1000);
     for role in ["detector", "controller"] {
         assert!(r["processes"][role]["cpu_s"].as_f64().is_some(), "no {role} in the report: {r:#}");
         // Each role kept its own copy too.
-        assert!(elsewhere(role).join(format!("{role}-0.part")).exists());
-        assert!(!elsewhere(role).join("report.json").exists());
+        assert!(host_dir(run, role).join(format!("{role}-0.part")).exists());
+        assert!(!host_dir(run, role).join("report.json").exists());
     }
+    r
+}
+
+/// Each role started by hand with its own endpoints and its own folder, as
+/// on three hosts: the detector and the controller send their parts to the
+/// plant, which writes the one report; one host's clock is found shared.
+#[test]
+fn roles_started_by_hand_with_their_endpoints_make_one_report() {
+    let run = Run::new("zbh");
+    let r = run_by_hand(&run, 1, |_| None);
     // One host: each hop timed its sender's clock and found it to be its own.
     assert_eq!(r["clock"], "shared");
     for hop in ["plant_to_detector", "detector_to_controller", "controller_to_plant"] {
@@ -132,9 +167,185 @@ fn roles_started_by_hand_with_their_endpoints_make_one_report() {
         assert!(c["round_trips"].as_u64() == Some(8) && c["same_boot"] == true, "{hop}: {c}");
     }
     // Merging again by hand gives the same report (the command still works).
-    let out = etcosim().args(["report", "--no-plots"]).arg(&dir).output().unwrap();
+    let out = etcosim().args(["report", "--no-plots"]).arg(run.dir()).output().unwrap();
     assert_success(&out, "report");
     assert_eq!(run.report()["messages"], r["messages"]);
+}
+
+/// Waits until `role`'s first incarnation is in its loop (its live file
+/// exists), at most 60 s.
+fn wait_in_loop(run: &Run, role: &str) {
+    let live = host_dir(run, role).join(format!("{role}-0.live"));
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    while !live.exists() {
+        assert!(std::time::Instant::now() < deadline, "the {role} never started its loop");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(300));
+}
+
+/// Sends SIGTERM to `child` and collects its output (killed after 30 s).
+fn terminate(child: &mut KillOnDrop) -> std::process::Output {
+    let pid = child.0.as_ref().expect("not waited for yet").id();
+    // SAFETY: kill has no memory preconditions; the pid is our own child's, not yet reaped.
+    unsafe { libc::kill(pid as libc::pid_t, libc::SIGTERM) };
+    wait_until(child, std::time::Instant::now() + std::time::Duration::from_secs(30))
+}
+
+/// The plant's host gone before the end (killed): the detector and the
+/// controller, stopped, cannot hand their parts over, and each says so in
+/// one line naming the files it keeps, which are in its own folder.
+#[test]
+fn a_role_that_cannot_send_its_part_keeps_it_and_says_so() {
+    let run = Run::new("zns");
+    let mut children = start_by_hand(&run, 60, |_| None, &["--connect-timeout", "3s"]);
+    wait_in_loop(&run, "controller");
+    let plant = &mut children[2].1;
+    let mut p = plant.0.take().unwrap();
+    p.kill().unwrap();
+    p.wait().unwrap();
+    for (role, child) in &mut children[..2] {
+        let out = terminate(child);
+        let err = String::from_utf8_lossy(&out.stderr);
+        let lines: Vec<&str> = err.lines().filter(|l| l.contains("could not send its report part")).collect();
+        assert_eq!(lines.len(), 1, "{role}: {err}");
+        let part = format!("{role}-0.part");
+        assert!(
+            lines[0].starts_with(&format!("warning: {role}: could not send its report part to the plant ("))
+        );
+        assert!(
+            lines[0].contains(&format!("it stays in {}", host_dir(&run, role).display())),
+            "{}",
+            lines[0]
+        );
+        assert!(lines[0].contains(&part), "the line names the part: {}", lines[0]);
+        let bytes = std::fs::metadata(host_dir(&run, role).join(&part)).map(|m| m.len());
+        assert!(bytes.as_ref().is_ok_and(|n| *n > 0), "{role}: its part is not on its disk: {bytes:?}");
+    }
+    assert!(!run.dir().join("report.json").exists(), "a report from a killed plant");
+}
+
+/// The controller killed mid-run: the plant ends its run, waits for the
+/// parts its peers hand over, and names in one line the one that did not
+/// come and how to add it by hand; the detector's part did arrive.
+#[test]
+fn a_part_that_never_comes_is_named_by_the_plant() {
+    let run = Run::new("znm");
+    let mut children = start_by_hand(&run, 3, |_| None, &["--connect-timeout", "3s"]);
+    wait_in_loop(&run, "controller");
+    let mut c = children[0].1.0.take().unwrap();
+    c.kill().unwrap();
+    c.wait().unwrap();
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    let plant = wait_until(&mut children[2].1, deadline);
+    let err = String::from_utf8_lossy(&plant.stderr);
+    let missing: Vec<&str> = err.lines().filter(|l| l.contains("no report part from")).collect();
+    let dir = run.dir().display().to_string();
+    assert_eq!(missing.len(), 1, "{err}");
+    assert!(
+        missing[0].starts_with("warning: plant: no report part from the controller within 3.0 s: copy its controller-<n>.part into ")
+            && missing[0].ends_with(&format!("and run `etcosim report {dir}`")),
+        "{}",
+        missing[0]
+    );
+    assert!(run.dir().join("detector-0.part").exists(), "the detector's part did not arrive: {err}");
+    assert!(!run.dir().join("controller-0.part").exists());
+    let detector = wait_until(&mut children[1].1, deadline);
+    let err = String::from_utf8_lossy(&detector.stderr);
+    assert!(!err.contains("could not send its report part"), "{err}");
+}
+
+/// Waits for `child` at most until `deadline`, then kills it; its output either way.
+fn wait_until(child: &mut KillOnDrop, deadline: std::time::Instant) -> std::process::Output {
+    let mut c = child.0.take().expect("waited once");
+    while std::time::Instant::now() < deadline {
+        if c.try_wait().ok().flatten().is_some() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let _ = c.kill();
+    c.wait_with_output().unwrap()
+}
+
+/// Seconds each role's CLOCK_MONOTONIC is moved by in the test of three
+/// clocks: the plant keeps the host's, the others run in time namespaces.
+fn clock_ahead_s(role: &str) -> i64 {
+    match role {
+        "detector" => 1000,
+        "controller" => 3000,
+        _ => 0,
+    }
+}
+
+/// Three clocks, for real: the detector and the controller run in Linux
+/// time namespaces (`unshare --time --monotonic`, root only; skipped
+/// saying why elsewhere) whose CLOCK_MONOTONIC is 1000 s and 3000 s ahead of
+/// the plant's, as on three hosts booted at different times. Each hop's
+/// receiver finds its sender's offset within the uncertainty it claims, the
+/// report says `clock: "estimated"`, and the corrected one-way figures are
+/// latencies of a loopback hop, not the thousands of seconds between the
+/// clocks. The loop latency (the plant's clock alone) needs nothing.
+#[test]
+fn three_clocks_in_time_namespaces_are_measured_and_corrected() {
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } != 0 {
+        eprintln!("skipped: not root (a time namespace needs CAP_SYS_ADMIN)");
+        return;
+    }
+    let probe =
+        std::process::Command::new("unshare").args(["--time", "--fork", "--monotonic", "1", "true"]).output();
+    if let Err(why) = probe.as_ref().map_err(|e| e.to_string()).and_then(|o| {
+        if o.status.success() { Ok(()) } else { Err(String::from_utf8_lossy(&o.stderr).trim().to_string()) }
+    }) {
+        eprintln!("skipped: `unshare --time` is not available here ({why})");
+        return;
+    }
+    let run = Run::new("ztns");
+    let r = run_by_hand(&run, 2, |role| {
+        let ahead = clock_ahead_s(role);
+        (ahead != 0).then(|| {
+            ["unshare", "--time", "--fork", "--monotonic", &ahead.to_string()].map(String::from).to_vec()
+        })
+    });
+    assert_eq!(r["clock"], "estimated", "{r:#}");
+    for (hop, from, to) in [
+        ("plant_to_detector", "plant", "detector"),
+        ("detector_to_controller", "detector", "controller"),
+        ("controller_to_plant", "controller", "plant"),
+    ] {
+        let c = &r["clock_offsets"][hop];
+        assert_eq!((c["from"].as_str(), c["to"].as_str()), (Some(from), Some(to)), "{c}");
+        // The offset is the sender's clock less the receiver's.
+        let truth = (clock_ahead_s(from) - clock_ahead_s(to)) as i128 * 1_000_000_000;
+        let (offset, uncertainty) = (c["offset_ns"].as_i64().unwrap(), c["uncertainty_ns"].as_u64().unwrap());
+        let error = (i128::from(offset) - truth).unsigned_abs();
+        assert!(
+            error <= u128::from(uncertainty),
+            "{hop}: off by {error} ns, more than its ±{uncertainty}: {c}"
+        );
+        assert!(uncertainty < 50_000_000, "{hop}: a loopback round trip of over 100 ms: {c}");
+        assert!(c["same_boot"] == true && c["corrected"] == true, "{hop}: {c}");
+        // Corrected: a loopback hop's one-way latency, positive and short.
+        let l = &r["latency_ns"][hop];
+        let (min, p50) = (l["min"].as_u64().unwrap(), l["p50"].as_u64().unwrap());
+        assert!(p50 < 100_000_000, "{hop}: p50 {p50} ns after the correction: {l}");
+        assert!(min < 50_000_000, "{hop}: min {min} ns: {l}");
+    }
+    let p50 = r["latency_ns"]["loop"]["p50"].as_u64().unwrap();
+    assert!((1_000..100_000_000).contains(&p50), "loop p50 {p50} ns");
+    eprintln!(
+        "three clocks: offsets {} / {} / {} ns ±{} / {} / {}; hop p50 {} / {} / {} ns, loop p50 {p50} ns",
+        r["clock_offsets"]["plant_to_detector"]["offset_ns"],
+        r["clock_offsets"]["detector_to_controller"]["offset_ns"],
+        r["clock_offsets"]["controller_to_plant"]["offset_ns"],
+        r["clock_offsets"]["plant_to_detector"]["uncertainty_ns"],
+        r["clock_offsets"]["detector_to_controller"]["uncertainty_ns"],
+        r["clock_offsets"]["controller_to_plant"]["uncertainty_ns"],
+        r["latency_ns"]["plant_to_detector"]["p50"],
+        r["latency_ns"]["detector_to_controller"]["p50"],
+        r["latency_ns"]["controller_to_plant"]["p50"],
+    );
 }
 
 /// Kills a child that was not waited for (a failing test leaves no process behind).

@@ -19,8 +19,10 @@
 //! add its own noise); any other hop's receiver adds the offset to its own
 //! instants before it records the hop and its stages, so the report's
 //! per-hop figures are one-way latencies corrected by the estimate, good to
-//! its uncertainty. The loop latency needs nothing: it is measured on the
-//! plant's clock alone.
+//! its uncertainty. A one-way latency shorter than the estimate's error
+//! would come out below zero; it is taken as 0 ([`on_sender_clock`]), so a
+//! corrected hop still counts every message. The loop latency needs
+//! nothing: it is measured on the plant's clock alone.
 
 use crate::config::Role;
 use crate::part::ClockFigures;
@@ -96,6 +98,17 @@ pub fn shifted(t: u64, shift: i64) -> u64 {
     if t == 0 { 0 } else { t.saturating_add_signed(shift) }
 }
 
+/// The receive instant `recv` of a message sent at `sent` (the sender's
+/// clock), put on the sender's clock by `shift`. On a corrected hop a
+/// one-way latency shorter than the estimate's error comes out below zero;
+/// it is taken as 0 (the instant is at least `sent`), so the hop's figures
+/// still count every message, each within the uncertainty of the truth.
+/// A shared clock (`shift` 0) is left as read.
+#[inline]
+pub fn on_sender_clock(recv: u64, sent: u64, shift: i64) -> u64 {
+    if shift == 0 { recv } else { shifted(recv, shift).max(sent) }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -136,6 +149,15 @@ mod tests {
         assert!(estimate(Role::Detector, &[], "k").is_none());
         assert_eq!(shift_ns(None), 0);
         assert!(estimate(Role::Detector, &[probe(1, 1, 1, "")], "").is_some_and(|f| !f.same_boot));
+    }
+
+    #[test]
+    fn a_corrected_latency_below_zero_counts_as_zero_and_a_shared_one_is_left_alone() {
+        // Sent at 1 000 on the sender's clock, read at 5 000 on ours, which is
+        // 4 100 ahead as estimated: −100 ns one way, inside the error.
+        assert_eq!(on_sender_clock(5_000, 1_000, -4_100), 1_000);
+        assert_eq!(on_sender_clock(5_000, 1_000, -3_000), 2_000);
+        assert_eq!(on_sender_clock(900, 1_000, 0), 900, "one clock: as read");
     }
 
     #[test]

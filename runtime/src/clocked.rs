@@ -39,7 +39,7 @@
 //! and the transport is a type parameter.
 
 use crate::breakdown::{self, HopBreakdown, Stamped, ThreadUsage, TickUsage};
-use crate::clock_sync::{self, shifted};
+use crate::clock_sync::{self, on_sender_clock, shifted};
 use crate::config::{Mode, ProcessConfig, Role};
 use crate::exit::ProcessRun;
 use crate::impair;
@@ -552,12 +552,8 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
                 continue;
             }
             let shift = self.clock_shift;
-            self.stages.record(
-                c.stage(),
-                c.stamps.control_sent_ns,
-                shifted(self.woken, shift),
-                shifted(recv, shift),
-            );
+            let read = on_sender_clock(recv, c.stamps.control_sent_ns, shift);
+            self.stages.record(c.stage(), c.stamps.control_sent_ns, shifted(self.woken, shift), read);
             self.control_in.accept_from(c.header.incarnation, c.header.seq);
             recorder::record(Direction::Received, recv, &c);
             self.held_event = c.event_index;
@@ -567,7 +563,7 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
             u.as_mut_slice()[..m].copy_from_slice(&c.u[..m]);
             self.switches.push((f, u));
             record_since(&mut self.loop_latency, c.stamps.state_sent_ns, recv);
-            record_since(&mut self.controller_to_plant, c.stamps.control_sent_ns, shifted(recv, shift));
+            record_since(&mut self.controller_to_plant, c.stamps.control_sent_ns, read);
             self.actuation_delay.record(k.saturating_sub(c.header.tick));
             self.write_control_row(&c, k, f, recv)?;
             self.tick_updates += 1;
@@ -618,7 +614,7 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
                     self.control_in.accept_from(c.header.incarnation, c.header.seq);
                     recorder::record(Direction::Received, recv, &c);
                     record_since(&mut self.loop_latency, c.stamps.state_sent_ns, recv);
-                    let on_their_clock = shifted(recv, self.clock_shift);
+                    let on_their_clock = on_sender_clock(recv, c.stamps.control_sent_ns, self.clock_shift);
                     record_since(&mut self.controller_to_plant, c.stamps.control_sent_ns, on_their_clock);
                     let _ = self.write_control_row(&c, k, 1.0, recv);
                 }

@@ -33,7 +33,7 @@
 //!   holds the wait, the wake-up and the handling of this message).
 
 use crate::breakdown::{self, HopBreakdown, Stamped, ThreadUsage, TickUsage};
-use crate::clock_sync::{self, shifted};
+use crate::clock_sync::{self, on_sender_clock, shifted};
 use crate::config::{ProcessConfig, Role};
 use crate::exit::ProcessRun;
 use crate::impair::{self, ImpairedSender};
@@ -368,13 +368,14 @@ fn react<T: Transport, R: Reactor<T>>(
             ctx.live.set(R::RECEIVED, inbox.received());
             ctx.live.set(Counter::SequenceGaps, inbox.gaps());
             let (tick, sent) = (m.header().tick, R::sent_ns(&m));
-            record_since(&mut hop, sent, shifted(recv, shift));
+            let read = on_sender_clock(recv, sent, shift);
+            record_since(&mut hop, sent, read);
             if let Some(p) = &mut poller {
                 // When it was sent, not when it was taken: a message that
                 // woke us from a block was taken late by the wake-up itself.
                 p.observe(tick, shifted(sent, -shift));
             }
-            stages.record(m.stage(), sent, shifted(woken, shift), shifted(recv, shift));
+            stages.record(m.stage(), sent, shifted(woken, shift), read);
             let now = ThreadUsage::now();
             tick_usage.add(breakdown::published(), now.since(used));
             used = now;
