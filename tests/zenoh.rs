@@ -82,47 +82,74 @@ fn host_dir(run: &Run, role: &str) -> std::path::PathBuf {
     if role == "plant" { run.dir() } else { run.dir().parent().unwrap().join(format!("{role}-host")) }
 }
 
-/// Starts each role by hand with its own endpoints and its own folder, as
-/// on three hosts (the plant listens, the detector listens and connects to
-/// the plant, the controller connects to both), each wrapped by `wrap` and
-/// given `extra` flags; the children come back in the order controller,
-/// detector, plant.
+/// The endpoints of a run by hand: where the plant and the detector listen.
+struct Endpoints {
+    plant: String,
+    detector: String,
+}
+
+impl Endpoints {
+    /// Two free loopback ports.
+    fn new() -> Self {
+        Endpoints {
+            plant: format!("tcp/127.0.0.1:{}", free_port()),
+            detector: format!("tcp/127.0.0.1:{}", free_port()),
+        }
+    }
+
+    /// `role`'s own flags: the plant listens, the detector listens and
+    /// connects to the plant, the controller connects to both.
+    fn flags(&self, role: &str) -> Vec<&str> {
+        match role {
+            "plant" => vec!["--zenoh-listen", &self.plant],
+            "detector" => vec!["--zenoh-listen", &self.detector, "--zenoh-connect", &self.plant],
+            _ => vec!["--zenoh-connect", &self.plant, "--zenoh-connect", &self.detector],
+        }
+    }
+}
+
+/// One role of a run by hand, as on its own host: its endpoints, its own
+/// folder, wrapped by `wrap`, with `extra` flags.
+fn by_hand(run: &Run, role: &str, seconds: u32, at: &Endpoints, wrap: Wrap, extra: &[&str]) -> KillOnDrop {
+    let mut cmd = match wrap(role) {
+        None => etcosim(),
+        Some(prefix) => {
+            let mut c = std::process::Command::new(&prefix[0]);
+            c.args(&prefix[1..]).arg(env!("CARGO_BIN_EXE_etcosim"));
+            c.env("ETCOSIM_WAIT", "block").env("ETCOSIM_RT_PRIORITY", "off").env("ETCOSIM_IDLE_POLL", "off");
+            c
+        }
+    };
+    let child = cmd
+        .args(["__role", role, "--scenario", "example1-static", "--duration", &format!("{seconds}s")])
+        .args(["--transport", "zenoh", "--run-id", run.id.as_str(), "--out"])
+        .arg(host_dir(run, role))
+        .args(at.flags(role))
+        .args(extra)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    KillOnDrop(Some(child))
+}
+
+/// Starts the three roles by hand ([`by_hand`]); the children come back in
+/// the order controller, detector, plant.
 fn start_by_hand(run: &Run, seconds: u32, wrap: Wrap, extra: &[&str]) -> Vec<(&'static str, KillOnDrop)> {
-    let (plant, detector) =
-        (format!("tcp/127.0.0.1:{}", free_port()), format!("tcp/127.0.0.1:{}", free_port()));
-    let endpoints: [(&'static str, Vec<&str>); 3] = [
-        ("controller", vec!["--zenoh-connect", &plant, "--zenoh-connect", &detector]),
-        ("detector", vec!["--zenoh-listen", &detector, "--zenoh-connect", &plant]),
-        ("plant", vec!["--zenoh-listen", &plant]),
-    ];
-    let duration = format!("{seconds}s");
-    endpoints
-        .iter()
-        .map(|(role, flags)| {
-            let mut cmd = match wrap(role) {
-                None => etcosim(),
-                Some(prefix) => {
-                    let mut c = std::process::Command::new(&prefix[0]);
-                    c.args(&prefix[1..]).arg(env!("CARGO_BIN_EXE_etcosim"));
-                    c.env("ETCOSIM_WAIT", "block")
-                        .env("ETCOSIM_RT_PRIORITY", "off")
-                        .env("ETCOSIM_IDLE_POLL", "off");
-                    c
-                }
-            };
-            let child = cmd
-                .args(["__role", role, "--scenario", "example1-static", "--duration", duration.as_str()])
-                .args(["--transport", "zenoh", "--run-id", run.id.as_str(), "--out"])
-                .arg(host_dir(run, role))
-                .args(flags)
-                .args(extra)
-                .stdout(std::process::Stdio::piped())
-                .stderr(std::process::Stdio::piped())
-                .spawn()
-                .unwrap();
-            (*role, KillOnDrop(Some(child)))
-        })
-        .collect()
+    start_at(run, seconds, &Endpoints::new(), wrap, extra)
+}
+
+/// [`start_by_hand`] at the endpoints `at`.
+fn start_at(
+    run: &Run,
+    seconds: u32,
+    at: &Endpoints,
+    wrap: Wrap,
+    extra: &[&str],
+) -> Vec<(&'static str, KillOnDrop)> {
+    ["controller", "detector", "plant"]
+        .map(|role| (role, by_hand(run, role, seconds, at, wrap, extra)))
+        .into()
 }
 
 /// [`start_by_hand`], then waits for each role, asserts each succeeded and
@@ -278,6 +305,29 @@ fn clock_ahead_s(role: &str) -> i64 {
     }
 }
 
+/// Whether this test may make time namespaces (root and `unshare --time`), or why not.
+fn time_namespaces() -> Result<(), String> {
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } != 0 {
+        return Err("not root (a time namespace needs CAP_SYS_ADMIN)".into());
+    }
+    let probe =
+        std::process::Command::new("unshare").args(["--time", "--fork", "--monotonic", "1", "true"]).output();
+    match probe {
+        Ok(o) if o.status.success() => Ok(()),
+        Ok(o) => Err(format!("`unshare --time` failed: {}", String::from_utf8_lossy(&o.stderr).trim())),
+        Err(e) => Err(format!("no `unshare`: {e}")),
+    }
+}
+
+/// Runs `role` in a time namespace of its own, [`clock_ahead_s`] ahead (the plant in none).
+fn in_time_namespace(role: &str) -> Option<Vec<String>> {
+    let ahead = clock_ahead_s(role);
+    (ahead != 0).then(|| {
+        ["unshare", "--time", "--fork", "--monotonic", &ahead.to_string()].map(String::from).to_vec()
+    })
+}
+
 /// Three clocks, for real: the detector and the controller run in Linux
 /// time namespaces (`unshare --time --monotonic`, root only; skipped
 /// saying why elsewhere) whose CLOCK_MONOTONIC is 1000 s and 3000 s ahead of
@@ -288,26 +338,12 @@ fn clock_ahead_s(role: &str) -> i64 {
 /// clocks. The loop latency (the plant's clock alone) needs nothing.
 #[test]
 fn three_clocks_in_time_namespaces_are_measured_and_corrected() {
-    // SAFETY: geteuid has no preconditions.
-    if unsafe { libc::geteuid() } != 0 {
-        eprintln!("skipped: not root (a time namespace needs CAP_SYS_ADMIN)");
-        return;
-    }
-    let probe =
-        std::process::Command::new("unshare").args(["--time", "--fork", "--monotonic", "1", "true"]).output();
-    if let Err(why) = probe.as_ref().map_err(|e| e.to_string()).and_then(|o| {
-        if o.status.success() { Ok(()) } else { Err(String::from_utf8_lossy(&o.stderr).trim().to_string()) }
-    }) {
-        eprintln!("skipped: `unshare --time` is not available here ({why})");
+    if let Err(why) = time_namespaces() {
+        eprintln!("skipped: {why}");
         return;
     }
     let run = Run::new("ztns");
-    let r = run_by_hand(&run, 2, |role| {
-        let ahead = clock_ahead_s(role);
-        (ahead != 0).then(|| {
-            ["unshare", "--time", "--fork", "--monotonic", &ahead.to_string()].map(String::from).to_vec()
-        })
-    });
+    let r = run_by_hand(&run, 2, in_time_namespace);
     assert_eq!(r["clock"], "estimated", "{r:#}");
     for (hop, from, to) in [
         ("plant_to_detector", "plant", "detector"),
@@ -412,4 +448,52 @@ fn bad_zenoh_flags_are_one_line_naming_the_flag() {
         assert_eq!(err.trim_end().lines().count(), 1, "{flags:?}: {err}");
     }
     assert!(!run.dir().join("report.json").exists());
+}
+
+/// A plant restarted by hand across clocks: killed mid-run and started again
+/// (incarnation 1, same endpoints and folder) while the detector and the
+/// controller run on their own clocks (time namespaces, as
+/// [`three_clocks_in_time_namespaces_are_measured_and_corrected`]). The new
+/// plant times the controller's clock again, so its controller → plant
+/// figures are a loopback hop's, not the 3000 s between the clocks, and the
+/// report's offset is the one it measured.
+#[test]
+fn a_plant_restarted_across_clocks_times_the_controller_again() {
+    if let Err(why) = time_namespaces() {
+        eprintln!("skipped: {why}");
+        return;
+    }
+    let run = Run::new("ztnr");
+    let at = Endpoints::new();
+    let mut children = start_at(&run, 5, &at, in_time_namespace, &[]);
+    wait_in_loop(&run, "controller");
+    std::thread::sleep(std::time::Duration::from_millis(700));
+    let mut first = children[2].1.0.take().unwrap();
+    first.kill().unwrap();
+    first.wait().unwrap();
+    children[2].1 = by_hand(&run, "plant", 5, &at, in_time_namespace, &["--incarnation", "1"]);
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(60);
+    for (role, child) in children.iter_mut().rev() {
+        let out = wait_until(child, deadline);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "{role}: {:?}\n{err}", out.status);
+    }
+    let part = run.dir().join("plant-1.part");
+    assert!(part.exists(), "the restarted plant left no part");
+    let r = run.report();
+    assert_eq!(r["clock"], "estimated", "{r:#}");
+    let c = &r["clock_offsets"]["controller_to_plant"];
+    let error = (i128::from(c["offset_ns"].as_i64().unwrap()) - 3_000_000_000_000).unsigned_abs();
+    assert!(error <= u128::from(c["uncertainty_ns"].as_u64().unwrap()), "{c}");
+    let hop = &r["latency_ns"]["controller_to_plant"];
+    let (count, max) = (hop["count"].as_u64().unwrap(), hop["max"].as_u64().unwrap());
+    // Every update counted: a plant that had not corrected would have seen
+    // each of its updates arrive 3000 s before it was sent, and dropped it.
+    assert_eq!(Some(count), r["messages"]["control"]["received"].as_u64(), "{hop} {}", r["messages"]);
+    // Both plants' samples: had either not corrected, its would be ~3000 s.
+    assert!(max < 1_000_000_000, "a controller → plant sample of {max} ns: {hop}");
+    eprintln!(
+        "restarted plant: controller → plant offset {} ± {} ns, hop p50 {} ns over {count} updates, max {max} ns",
+        c["offset_ns"], c["uncertainty_ns"], hop["p50"]
+    );
 }
