@@ -214,6 +214,26 @@ pub fn yield_on_send() -> bool {
     YIELD_ON_SEND.load(std::sync::atomic::Ordering::Relaxed)
 }
 
+/// Whether a sender over `kind` gives up the CPU once after a send on the
+/// loop that reached a receiver (`sched_yield`), so that on a shared core the
+/// receiver it just woke runs before the sender's own bookkeeping and its way
+/// back into its wait. Only between processes over iceoryx2 and Unix
+/// sockets, where in a `bench loop` A/B (2026-12-24, same build, blocking
+/// waits on one core) it made the loop p50 0.71× (iceoryx2) and 0.72× (Unix
+/// sockets) every tick, 0.97× and 0.90× under the paper's rule; not between
+/// threads (crossbeam's receivers spin and yield in their own back-off, and
+/// there it made the loop 1.19× and 1.09× slower), not over Zenoh (its own
+/// threads carry the message; not measured), and the caller skips it while
+/// [`yield_on_send`] already yields (`--wait predictive`). Under SCHED_FIFO
+/// with priorities rising along the chain the receiver preempts anyway and
+/// the call returns at once.
+/// `ETCOSIM_YIELD_AFTER_SEND=0` in the environment turns it off.
+pub fn yield_after_send(kind: crate::TransportKind) -> bool {
+    static OFF: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    let off = *OFF.get_or_init(|| std::env::var_os("ETCOSIM_YIELD_AFTER_SEND").is_some_and(|v| v == "0"));
+    !off && matches!(kind, crate::TransportKind::Iceoryx2 | crate::TransportKind::UnixSocket)
+}
+
 /// Gives the CPU to another runnable thread of the same priority
 /// (`sched_yield`): what the plant does when it catches up after a stall, so
 /// the detector on the same core takes what is queued.

@@ -90,16 +90,43 @@ thread_local! {
     static PUBLISHED: Cell<bool> = const { Cell::new(false) };
     /// How long this thread's sends on the loop took, published stamp → send returned.
     static SEND: RefCell<LatencyHistogram> = RefCell::new(LatencyHistogram::new());
+    /// Send timings not yet in [`SEND`] (the receiver may still be waiting for this thread).
+    static SEND_HELD: RefCell<Vec<u64>> = RefCell::new(Vec::with_capacity(DEFERRED));
 }
 
 /// Records how long one send on the loop took (published stamp → returned).
+/// Right after a send the receiver may be waiting for this thread to
+/// block, so the timing is only stored; [`fold_sends`] puts it in the
+/// histogram (by itself once [`DEFERRED`] are held).
 #[inline]
 pub fn record_send(ns: u64) {
-    SEND.with(|h| h.borrow_mut().record(ns));
+    let full = SEND_HELD.with(|h| {
+        let mut h = h.borrow_mut();
+        h.push(ns);
+        h.len() >= DEFERRED
+    });
+    if full {
+        fold_sends();
+    }
 }
 
-/// This thread's send histogram so far ([`record_send`]).
+/// Folds the send timings held back into this thread's send histogram
+/// (where no message waits: the once-a-second slot, or at the end).
+pub fn fold_sends() {
+    SEND_HELD.with(|held| {
+        SEND.with(|h| {
+            let mut h = h.borrow_mut();
+            for &ns in held.borrow().iter() {
+                h.record(ns);
+            }
+        });
+        held.borrow_mut().clear();
+    });
+}
+
+/// This thread's send histogram so far ([`record_send`]), folded first.
 pub fn sends() -> LatencyHistogram {
+    fold_sends();
     SEND.with(|h| h.borrow().clone())
 }
 
@@ -181,6 +208,102 @@ impl HopBreakdown {
     pub fn figures(&self) -> BreakdownFigures {
         let [compute, publish, queue, wake, total] = self.stages.each_ref().map(StoredHistogram::of);
         BreakdownFigures { compute, publish, queue, wake, total, sums_ns: self.sums, skipped: self.skipped }
+    }
+}
+
+/// How many messages a [`HopRecorder`] holds back before it folds them.
+pub const DEFERRED: usize = 1024;
+
+/// The stamps of one message taken in by a stage, as the receiver saw them.
+#[derive(Clone, Copy, Debug)]
+struct Arrival {
+    sender: StageStamps,
+    /// The sender's published stamp, on the receiver's clock.
+    published_ns: u64,
+    /// When the receiver's wait returned, on the sender's clock.
+    woken_ns: u64,
+    /// When the receiver had it in hand, on the sender's clock.
+    read_ns: u64,
+}
+
+/// A stage's hop histogram and its stage breakdown, with the recording of
+/// a message that put something on the loop held back until later.
+///
+/// On one core the receiver of a send runs only once its sender blocks
+/// (unless the scheduler preempts the sender), so whatever the sender does
+/// after its publish (six histogram records, cold after a quiet stretch
+/// under a rare-event rule) is paid by the next hop. A message whose
+/// handling published is kept as raw stamps (one store into a buffer)
+/// and folded into the histograms where no message waits on this stage:
+/// after the next handling that published nothing, in the once-a-second
+/// slot, when [`DEFERRED`] are held, and before the figures are read.
+#[derive(Clone, Debug)]
+pub struct HopRecorder {
+    hop: LatencyHistogram,
+    stages: HopBreakdown,
+    held: Vec<Arrival>,
+}
+
+impl Default for HopRecorder {
+    fn default() -> Self {
+        HopRecorder {
+            hop: LatencyHistogram::new(),
+            stages: HopBreakdown::default(),
+            held: Vec::with_capacity(DEFERRED),
+        }
+    }
+}
+
+impl HopRecorder {
+    /// Records one message: its sender's stage stamps and published stamp,
+    /// and when this stage was woken and read it (both on the sender's
+    /// clock). `defer`: its handling put a message on the loop, so the
+    /// histograms wait.
+    #[inline]
+    pub fn record(
+        &mut self,
+        sender: StageStamps,
+        published_ns: u64,
+        woken_ns: u64,
+        read_ns: u64,
+        defer: bool,
+    ) {
+        let a = Arrival { sender, published_ns, woken_ns, read_ns };
+        if defer && self.held.len() < DEFERRED {
+            self.held.push(a);
+            return;
+        }
+        self.fold();
+        self.add(a);
+    }
+
+    /// Folds the messages held back into the histograms.
+    pub fn fold(&mut self) {
+        for i in 0..self.held.len() {
+            let a = self.held[i];
+            self.add(a);
+        }
+        self.held.clear();
+    }
+
+    fn add(&mut self, a: Arrival) {
+        crate::session::record_since(&mut self.hop, a.published_ns, a.read_ns);
+        self.stages.record(a.sender, a.published_ns, a.woken_ns, a.read_ns);
+    }
+
+    /// Messages held back, not yet in the histograms.
+    pub fn held(&self) -> usize {
+        self.held.len()
+    }
+
+    /// The hop histogram (publish stamp → read), folded so far.
+    pub fn hop(&self) -> &LatencyHistogram {
+        &self.hop
+    }
+
+    /// The stage breakdown, folded so far.
+    pub fn stages(&self) -> &HopBreakdown {
+        &self.stages
     }
 }
 
@@ -298,6 +421,52 @@ mod tests {
         b.record(sender(100, 150), 500, 400, 420);
         assert!(b.is_empty());
         assert_eq!(b.figures().skipped, 3);
+    }
+
+    #[test]
+    fn a_recorder_folds_what_it_held_back_and_holds_no_more_than_its_bound() {
+        let mut r = HopRecorder::default();
+        // Two messages whose handling published: held, not yet in the histograms.
+        r.record(sender(100, 150), 170, 400, 420, true);
+        r.record(sender(1000, 1010), 1030, 900, 1100, true);
+        assert_eq!((r.held(), r.hop().len(), r.stages().len()), (2, 0, 0));
+        // A quiet one folds them first, then goes in itself.
+        r.record(sender(2000, 2010), 2020, 2100, 2130, false);
+        assert_eq!((r.held(), r.hop().len(), r.stages().len()), (0, 3, 3));
+        // The hop runs publish stamp → read: 250, 70 and 110 ns.
+        assert_eq!(r.hop().inner().min(), 70);
+        assert_eq!(r.hop().inner().max(), 250);
+        assert_eq!(r.stages().figures().sums_ns[4], 320 + 100 + 130);
+        // Past the bound, a held-back message folds the others.
+        for i in 0..DEFERRED as u64 + 5 {
+            let t = 10_000 + i * 1000;
+            r.record(sender(t, t + 10), t + 20, t + 30, t + 40, true);
+        }
+        assert!(r.held() <= DEFERRED);
+        r.fold();
+        assert_eq!(r.held(), 0);
+        assert_eq!(r.hop().len(), 3 + DEFERRED as u64 + 5);
+        assert_eq!(r.stages().len(), r.hop().len());
+    }
+
+    #[test]
+    fn send_timings_held_back_are_in_the_histogram_when_read() {
+        // A thread of its own: the timings are per thread.
+        std::thread::spawn(|| {
+            for ns in [100, 200, 300] {
+                record_send(ns);
+            }
+            let h = sends();
+            assert_eq!((h.len(), h.inner().min(), h.inner().max()), (3, 100, 300));
+            // Past the bound they fold by themselves; none is lost.
+            for _ in 0..DEFERRED + 3 {
+                record_send(50);
+            }
+            assert!(SEND_HELD.with(|h| h.borrow().len()) < DEFERRED);
+            assert_eq!(sends().len(), 3 + DEFERRED as u64 + 3);
+        })
+        .join()
+        .unwrap();
     }
 
     #[test]

@@ -318,6 +318,7 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
                 let _ = log.maybe_flush(tick_start, &mut self.loop_latency)?;
             }
             if k % per_second == 0 {
+                breakdown::fold_sends();
                 self.store_live_histograms();
                 recorder::hand_off();
                 self.model.idle();

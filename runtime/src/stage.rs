@@ -11,7 +11,7 @@
 //! | `start`      | role    | waits for its receivers and greets the plant                 |
 //! | receive      | runtime | drains the input, drops other runs' messages and greetings, stops at the end marker |
 //! | `process`    | role    | the core step on one data message; maybe publishes           |
-//! | bookkeeping  | runtime | sequence numbers, live counters, the hop histogram (after `process`: off the path to the next stage) |
+//! | bookkeeping  | runtime | sequence numbers, live counters, the hop histogram and its stages (after `process`; after a publish only raw stamps, folded later: [`HopRecorder`]) |
 //! | `idle`       | role    | once a second between messages, after the usage sample and the hop's store in the live file |
 //! | wait         | runtime | blocks on the input (with the configured wait strategy)      |
 //! | `stop`       | role    | end marker down the loop, flushes                            |
@@ -32,17 +32,16 @@
 //!   read once after each `process` (the window since the previous one
 //!   holds the wait, the wake-up and the handling of this message).
 
-use crate::breakdown::{self, HopBreakdown, Stamped, ThreadUsage, TickUsage};
+use crate::breakdown::{self, HopRecorder, Stamped, ThreadUsage, TickUsage};
 use crate::clock_sync::{self, on_sender_clock, shifted};
 use crate::config::{ProcessConfig, Role};
 use crate::exit::ProcessRun;
 use crate::impair::{self, ImpairedSender};
-use crate::latency::LatencyHistogram;
 use crate::live::{Counter, LiveCounters};
 use crate::part::{ChannelCounts, Histogram, ProcessPart, RoleFigures, StoredHistogram};
 use crate::predict::Poller;
 use crate::recorder::{self, Direction, Recordable};
-use crate::session::{Inbox, Outbox, RssSampler, counts, greet, record_since, send_end, stopping};
+use crate::session::{Inbox, Outbox, RssSampler, counts, greet, send_end, stopping};
 use etcosim_core::wire::{FLAG_HELLO, FLAG_LAST, Message, run_id_hash};
 use etcosim_ipc::clock::now_ns;
 use etcosim_ipc::{Channel, IpcError, Payload, Receiver, Sender, Transport, WaitResult};
@@ -110,13 +109,17 @@ pub struct Port<T: Transport, M: Payload + Message + Recordable + Stamped> {
     tx: ImpairedSender<M, T::Sender<M>>,
     out: Outbox,
     counter: Counter,
+    /// Whether a send on the loop that reached a receiver is followed by a
+    /// `sched_yield` ([`etcosim_ipc::rt::yield_after_send`]).
+    yields: bool,
 }
 
 impl<T: Transport, M: Payload + Message + Recordable + Stamped> Port<T, M> {
     /// Opens a sender on `channel`; `counter` is its live `sent` counter.
     pub fn open(transport: &T, channel: Channel, counter: Counter) -> Result<Self, IpcError> {
         let tx = ImpairedSender::for_thread(transport.sender(channel.name())?, channel);
-        Ok(Port { tx, out: Outbox::default(), counter })
+        let yields = M::ON_LOOP && etcosim_ipc::rt::yield_after_send(tx.kind());
+        Ok(Port { tx, out: Outbox::default(), counter, yields })
     }
 
     /// Waits until `n` receivers are connected.
@@ -165,6 +168,11 @@ impl<T: Transport, M: Payload + Message + Recordable + Stamped> Port<T, M> {
         if M::ON_LOOP && published_ns != 0 {
             breakdown::record_send(now_ns().saturating_sub(published_ns));
             breakdown::note_published();
+            // On a shared core the receiver just woken runs before what
+            // this process still has to do (etcosim_ipc::rt::yield_after_send).
+            if reached > 0 && self.yields && !etcosim_ipc::rt::yield_on_send() {
+                etcosim_ipc::rt::yield_cpu();
+            }
         }
         if reached == 0 && !self.tx.dropped_last() {
             self.out.missed();
@@ -338,8 +346,8 @@ fn react<T: Transport, R: Reactor<T>>(
 
     let _recording = recorder::start(config, R::ROLE)?;
     let mut inbox = Inbox::default();
-    let mut hop = LatencyHistogram::new();
-    let mut stages = HopBreakdown::default();
+    // The hop and its stages; a message that published waits to be folded.
+    let mut hop = HopRecorder::default();
     let mut tick_usage = TickUsage::default();
     let mut rss = RssSampler::new(part.started_ns);
     // `--wait predictive`: poll where the next message is due on the plant's grid.
@@ -369,15 +377,15 @@ fn react<T: Transport, R: Reactor<T>>(
             ctx.live.set(Counter::SequenceGaps, inbox.gaps());
             let (tick, sent) = (m.header().tick, R::sent_ns(&m));
             let read = on_sender_clock(recv, sent, shift);
-            record_since(&mut hop, sent, read);
             if let Some(p) = &mut poller {
                 // When it was sent, not when it was taken: a message that
                 // woke us from a block was taken late by the wake-up itself.
                 p.observe(tick, shifted(sent, -shift));
             }
-            stages.record(m.stage(), sent, shifted(woken, shift), read);
+            let published = breakdown::published();
+            hop.record(m.stage(), sent, shifted(woken, shift), read, published);
             let now = ThreadUsage::now();
-            tick_usage.add(breakdown::published(), now.since(used));
+            tick_usage.add(published, now.since(used));
             used = now;
             woken = now_ns();
         }
@@ -387,7 +395,9 @@ fn react<T: Transport, R: Reactor<T>>(
         if let Some(rss) = rss.maybe_sample(now, &mut part.rss_samples) {
             ctx.live.record_usage(now, rss);
             // What a kill cannot take: the hop as of now, with the count it covers.
-            ctx.live.store_histograms(inbox.received(), &[(R::HOP.name(), &hop)]);
+            hop.fold();
+            breakdown::fold_sends();
+            ctx.live.store_histograms(inbox.received(), &[(R::HOP.name(), hop.hop())]);
             recorder::hand_off();
             stage.idle();
         }
@@ -408,15 +418,16 @@ fn react<T: Transport, R: Reactor<T>>(
             WaitResult::Shutdown => break,
         }
     }
-    part.breakdown = Some(stages.figures());
+    hop.fold();
+    part.breakdown = Some(hop.stages().figures());
     part.sends = Some(StoredHistogram::of(&breakdown::sends()));
     part.tick_usage = Some(tick_usage.figures());
     part.poll = poller.map(|p| p.figures());
     let stopped = stage.stop(&ctx);
     recorder::finish_into(part);
     // Recorded even if `stop` failed: what was measured is not lost with it.
-    part.figures =
-        stage.figures(InputFigures { counts: counts(None, Some(&inbox)), hop: StoredHistogram::of(&hop) });
+    part.figures = stage
+        .figures(InputFigures { counts: counts(None, Some(&inbox)), hop: StoredHistogram::of(hop.hop()) });
     stopped?;
     if ended { Ok(()) } else { Err(StageError::Interrupted) }
 }
