@@ -487,9 +487,17 @@ fn a_plant_restarted_across_clocks_times_the_controller_again() {
     assert!(error <= u128::from(c["uncertainty_ns"].as_u64().unwrap()), "{c}");
     let hop = &r["latency_ns"]["controller_to_plant"];
     let (count, max) = (hop["count"].as_u64().unwrap(), hop["max"].as_u64().unwrap());
-    // Every update counted: a plant that had not corrected would have seen
-    // each of its updates arrive 3000 s before it was sent, and dropped it.
-    assert_eq!(Some(count), r["messages"]["control"]["received"].as_u64(), "{hop} {}", r["messages"]);
+    // What the killed plant received after its last once-a-second store of
+    // its histograms went with it; the live file says how many that was.
+    let dead = etcosim_runtime::live::LiveCounters::read(&run.dir().join("plant-0.live")).unwrap();
+    let (dead_received, covered) =
+        (dead.get(etcosim_runtime::live::Counter::ControlReceived), dead.histograms_cover());
+    assert!(covered <= dead_received, "covered {covered} of {dead_received}");
+    // Every other update counted: a plant that had not corrected would have
+    // seen each of its updates arrive 3000 s before it was sent, and dropped it.
+    let received = r["messages"]["control"]["received"].as_u64().unwrap();
+    assert!(received > dead_received, "the restarted plant received no update: {}", r["messages"]);
+    assert_eq!(count, received - (dead_received - covered), "{hop} {}", r["messages"]);
     // Both plants' samples: had either not corrected, its would be ~3000 s.
     assert!(max < 1_000_000_000, "a controller → plant sample of {max} ns: {hop}");
     eprintln!(
