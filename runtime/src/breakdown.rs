@@ -35,6 +35,7 @@ use crate::latency::LatencyHistogram;
 use crate::part::{BreakdownFigures, StoredHistogram, UsageFigures, UsageSplit};
 use etcosim_core::wire::{ControlUpdate, EventSample, StageStamps, StateSample, Verdict};
 use std::cell::{Cell, RefCell};
+use std::collections::VecDeque;
 
 /// A message that carries its sender's [`StageStamps`].
 pub trait Stamped {
@@ -91,23 +92,28 @@ thread_local! {
     /// How long this thread's sends on the loop took, published stamp → send returned.
     static SEND: RefCell<LatencyHistogram> = RefCell::new(LatencyHistogram::new());
     /// Send timings not yet in [`SEND`] (the receiver may still be waiting for this thread).
-    static SEND_HELD: RefCell<Vec<u64>> = RefCell::new(Vec::with_capacity(DEFERRED));
+    static SEND_HELD: RefCell<VecDeque<u64>> = RefCell::new(VecDeque::with_capacity(DEFERRED));
 }
 
 /// Records how long one send on the loop took (published stamp → returned).
 /// Right after a send the receiver may be waiting for this thread to
 /// block, so the timing is only stored; [`fold_sends`] puts it in the
-/// histogram (by itself once [`DEFERRED`] are held).
+/// histogram. With [`DEFERRED`] held, the oldest [`FOLD_CHUNK`] are folded
+/// first, so that no single send pays for a thousand.
 #[inline]
 pub fn record_send(ns: u64) {
-    let full = SEND_HELD.with(|h| {
-        let mut h = h.borrow_mut();
-        h.push(ns);
-        h.len() >= DEFERRED
+    SEND_HELD.with(|held| {
+        let mut held = held.borrow_mut();
+        if held.len() >= DEFERRED {
+            SEND.with(|h| {
+                let mut h = h.borrow_mut();
+                for ns in held.drain(..FOLD_CHUNK) {
+                    h.record(ns);
+                }
+            });
+        }
+        held.push_back(ns);
     });
-    if full {
-        fold_sends();
-    }
 }
 
 /// Folds the send timings held back into this thread's send histogram
@@ -116,11 +122,10 @@ pub fn fold_sends() {
     SEND_HELD.with(|held| {
         SEND.with(|h| {
             let mut h = h.borrow_mut();
-            for &ns in held.borrow().iter() {
+            for ns in held.borrow_mut().drain(..) {
                 h.record(ns);
             }
         });
-        held.borrow_mut().clear();
     });
 }
 
@@ -211,8 +216,15 @@ impl HopBreakdown {
     }
 }
 
-/// How many messages a [`HopRecorder`] holds back before it folds them.
+/// How many messages a [`HopRecorder`] (and a thread's send timings) hold
+/// back at most.
 pub const DEFERRED: usize = 1024;
+
+/// How many of the oldest held-back messages a full buffer folds to make
+/// room: a handling that finds the buffer full pays for these, not for all
+/// [`DEFERRED`] (at 20 kHz with an event on every tick, where no quiet
+/// handling comes, one fold of all of them overran ticks).
+pub const FOLD_CHUNK: usize = 32;
 
 /// The stamps of one message taken in by a stage, as the receiver saw them.
 #[derive(Clone, Copy, Debug)]
@@ -236,12 +248,13 @@ struct Arrival {
 /// handling published is kept as raw stamps (one store into a buffer)
 /// and folded into the histograms where no message waits on this stage:
 /// after the next handling that published nothing, in the once-a-second
-/// slot, when [`DEFERRED`] are held, and before the figures are read.
+/// slot, and before the figures are read; a full buffer folds its oldest
+/// [`FOLD_CHUNK`].
 #[derive(Clone, Debug)]
 pub struct HopRecorder {
     hop: LatencyHistogram,
     stages: HopBreakdown,
-    held: Vec<Arrival>,
+    held: VecDeque<Arrival>,
 }
 
 impl Default for HopRecorder {
@@ -249,7 +262,7 @@ impl Default for HopRecorder {
         HopRecorder {
             hop: LatencyHistogram::new(),
             stages: HopBreakdown::default(),
-            held: Vec::with_capacity(DEFERRED),
+            held: VecDeque::with_capacity(DEFERRED),
         }
     }
 }
@@ -269,21 +282,28 @@ impl HopRecorder {
         defer: bool,
     ) {
         let a = Arrival { sender, published_ns, woken_ns, read_ns };
-        if defer && self.held.len() < DEFERRED {
-            self.held.push(a);
+        if !defer {
+            self.fold();
+            self.add(a);
             return;
         }
-        self.fold();
-        self.add(a);
+        if self.held.len() >= DEFERRED {
+            self.fold_oldest(FOLD_CHUNK);
+        }
+        self.held.push_back(a);
     }
 
     /// Folds the messages held back into the histograms.
     pub fn fold(&mut self) {
-        for i in 0..self.held.len() {
-            let a = self.held[i];
+        self.fold_oldest(self.held.len());
+    }
+
+    /// Folds the `n` oldest messages held back (in the order they came).
+    fn fold_oldest(&mut self, n: usize) {
+        for _ in 0..n {
+            let Some(a) = self.held.pop_front() else { break };
             self.add(a);
         }
-        self.held.clear();
     }
 
     fn add(&mut self, a: Arrival) {
@@ -437,12 +457,16 @@ mod tests {
         assert_eq!(r.hop().inner().min(), 70);
         assert_eq!(r.hop().inner().max(), 250);
         assert_eq!(r.stages().figures().sums_ns[4], 320 + 100 + 130);
-        // Past the bound, a held-back message folds the others.
+        // Past the bound, a held-back message folds the oldest chunk, not all.
         for i in 0..DEFERRED as u64 + 5 {
             let t = 10_000 + i * 1000;
-            r.record(sender(t, t + 10), t + 20, t + 30, t + 40, true);
+            // The i-th one's hop is 20 + i ns.
+            r.record(sender(t, t + 10), t + 20, t + 30, t + 40 + i, true);
         }
-        assert!(r.held() <= DEFERRED);
+        assert_eq!(r.held(), DEFERRED + 5 - FOLD_CHUNK);
+        assert_eq!(r.hop().len(), 3 + FOLD_CHUNK as u64);
+        // The oldest went first: hops 20 ..= 20 + FOLD_CHUNK - 1 ns.
+        assert_eq!(r.hop().inner().count_between(20, 20 + FOLD_CHUNK as u64 - 1), FOLD_CHUNK as u64);
         r.fold();
         assert_eq!(r.held(), 0);
         assert_eq!(r.hop().len(), 3 + DEFERRED as u64 + 5);
@@ -458,11 +482,11 @@ mod tests {
             }
             let h = sends();
             assert_eq!((h.len(), h.inner().min(), h.inner().max()), (3, 100, 300));
-            // Past the bound they fold by themselves; none is lost.
+            // Past the bound the oldest chunk folds by itself; none is lost.
             for _ in 0..DEFERRED + 3 {
                 record_send(50);
             }
-            assert!(SEND_HELD.with(|h| h.borrow().len()) < DEFERRED);
+            assert_eq!(SEND_HELD.with(|h| h.borrow().len()), DEFERRED + 3 - FOLD_CHUNK);
             assert_eq!(sends().len(), 3 + DEFERRED as u64 + 3);
         })
         .join()
