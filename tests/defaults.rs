@@ -49,6 +49,26 @@ fn a_run_with_no_flags_polls_predictively_and_takes_what_it_may() {
     assert!(run.leftovers().is_empty(), "leftovers {:?}", run.leftovers());
 }
 
+/// Above 5000 ticks a second the predictive windows are shorter than the
+/// timer's lateness: the default then blocks, all three on one CPU.
+#[test]
+fn a_fast_run_with_no_flags_blocks_on_one_cpu() {
+    let run = Run::new("defaults-fast");
+    let out = run.etcosim_with_defaults(&["run", "example1-static", "--duration", "0.5s", "--rate", "10000"]);
+    assert_success(&out, "a 10 kHz run with the defaults");
+    let r = run.report();
+    assert_complete(&r, 5000);
+    let s = &r["setup"];
+    assert_eq!((&s["wait"], &s["pin"]), (&Value::from("block"), &Value::from("same")), "{s:#}");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("setup: iceoryx2, wait block, pin same"), "{stdout}");
+    for role in ["plant", "detector", "controller"] {
+        let p = &r["processes"][role];
+        assert!(p["poll"].is_null(), "{role} polled under a blocking wait: {p:#}");
+    }
+    assert!(run.leftovers().is_empty(), "leftovers {:?}", run.leftovers());
+}
+
 #[test]
 fn each_privileged_default_is_turned_off_by_its_flag() {
     let run = Run::new("defaults-off");

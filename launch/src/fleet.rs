@@ -100,7 +100,8 @@ pub fn launch_fleet(
     let (n, scenarios) = (plan.scenarios.len(), &plan.scenarios);
     // The children get what was decided, no `auto`; the idle-poll request
     // is held until the fleet is over.
-    let privileges = crate::privileges::take(&args.flags, n);
+    let fastest = scenarios.iter().map(|s| s.timing.wall_rate_hz()).fold(0.0, f64::max);
+    let privileges = crate::privileges::take(&args.flags, n, fastest);
     let flags = &privileges.flags.clone();
     let phase = plan.phase;
     let base = match &args.run_id {
@@ -174,7 +175,7 @@ pub fn launch_fleet(
     let wall_s = started.elapsed().as_secs_f64();
     let launcher = LauncherSetup {
         transport: flags.transport.to_string(),
-        wait: flags.wait().to_string(),
+        wait: flags.wait_at(fastest).to_string(),
         idle_poll: privileges.idle.is_some(),
         idle_poll_warning: privileges.idle_warning.clone(),
         fallbacks: privileges.fallbacks.clone(),

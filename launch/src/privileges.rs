@@ -29,9 +29,11 @@ pub struct Privileges {
     pub fallbacks: BTreeMap<String, String>,
 }
 
-/// Decides the privileged settings of a run of `loops` loops with `flags`,
-/// probing what this process may do and taking the idle-poll request.
-pub fn take(flags: &LoopFlags, loops: usize) -> Privileges {
+/// Decides the privileged settings of a run of `loops` loops with `flags`
+/// whose plants tick `wall_rate_hz` times a wall-clock second (the fastest
+/// of them), probing what this process may do and taking the idle-poll
+/// request.
+pub fn take(flags: &LoopFlags, loops: usize, wall_rate_hz: f64) -> Privileges {
     let mut fallbacks = BTreeMap::new();
     let realtime = flags.mode == Mode::Realtime;
     let (rt_priority, why) =
@@ -55,10 +57,21 @@ pub fn take(flags: &LoopFlags, loops: usize) -> Privileges {
             }
         },
     }
-    // One polling loop has the cores to itself; N would share them.
-    let wait =
-        flags.wait_flag.unwrap_or(if loops > 1 { etcosim_ipc::WaitStrategy::Block } else { flags.wait() });
-    let flags = LoopFlags { rt_priority, idle_poll: Toggle::Off, wait_flag: Some(wait), ..flags.clone() };
+    // One polling loop has the cores to itself; N would share them. Above
+    // the predictive wait's rate one loop blocks too, all three on one CPU
+    // (the children get that pin, as they get the wait, resolved).
+    let wait = flags.wait_flag.unwrap_or(if loops > 1 {
+        etcosim_ipc::WaitStrategy::Block
+    } else {
+        flags.wait_at(wall_rate_hz)
+    });
+    let pin = if loops == 1 && flags.fast_rate(wall_rate_hz) {
+        flags.effective_pin_at(wall_rate_hz)
+    } else {
+        flags.pin.clone()
+    };
+    let flags =
+        LoopFlags { rt_priority, idle_poll: Toggle::Off, wait_flag: Some(wait), pin, ..flags.clone() };
     Privileges { flags, idle, idle_warning, fallbacks }
 }
 

@@ -117,7 +117,7 @@ pub fn launch(args: &RunArgs, on_poll: &mut dyn FnMut(&mut Supervisor)) -> Resul
         .with_context(|| format!("writing {}", scenario_file.display()))?;
     // Held until the run is over (the idle-poll request: the kernel drops it
     // if the launcher dies); the children get what was decided, no `auto`.
-    let privileges = privileges::take(asked, 1);
+    let privileges = privileges::take(asked, 1, scenario.timing.wall_rate_hz());
     let flags = &privileges.flags.clone();
     let common = child_argv(flags, &scenario_file, &run_id, &dir);
 
@@ -137,12 +137,12 @@ pub fn launch(args: &RunArgs, on_poll: &mut dyn FnMut(&mut Supervisor)) -> Resul
 
     let setup = Setup::Launcher(LauncherSetup {
         transport: flags.transport.to_string(),
-        wait: flags.wait().to_string(),
+        wait: flags.wait_at(scenario.timing.wall_rate_hz()).to_string(),
         idle_poll,
         idle_poll_warning: idle_warning,
         fallbacks,
         keep_warm: flags.keep_warm,
-        pin: flags.effective_pin().as_ref().map(|p| p.to_string()),
+        pin: flags.effective_pin_at(scenario.timing.wall_rate_hz()).as_ref().map(|p| p.to_string()),
         rt_priority: flags.rt_priority.wanted(),
         restart: format!("{:?}", args.restart).to_lowercase(),
         cpus: std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1),

@@ -127,7 +127,8 @@ impl ProcessArgs {
         scenario.validate()?;
         let impair = flags.impairment(&scenario, flags.mode).map_err(ConfigError::Argument)?;
         flags.zenoh.check(flags.transport).map_err(ConfigError::Argument)?;
-        let pin = flags.effective_pin();
+        let wall_rate_hz = scenario.timing.wall_rate_hz();
+        let pin = flags.effective_pin_at(wall_rate_hz);
         if let (Some(plan), Ok(allowed)) = (&pin, rt::current_affinity()) {
             plan.check_available(&allowed).map_err(ConfigError::Argument)?;
         }
@@ -139,7 +140,7 @@ impl ProcessArgs {
             out_dir,
             pin,
             rt_priority: flags.rt_priority,
-            wait: flags.wait(),
+            wait: flags.wait_at(wall_rate_hz),
             idle_poll: flags.idle_poll,
             keep_warm: flags.keep_warm,
             transport: flags.transport,

@@ -85,9 +85,12 @@ pub struct LoopFlags {
     /// without --pin it puts the plant on one CPU and the detector and
     /// controller on another, and under --rt-priority gives all three the
     /// same priority so that polls on a shared core yield to each other).
-    /// The default is predictive for one realtime loop (the fastest wait
-    /// that needs no privilege) and block for --loops > 1 (N polling loops
-    /// would share two cores); see [`LoopFlags::wait`].
+    /// The default is predictive for one realtime loop at up to 5000 ticks
+    /// a wall-clock second (the fastest wait that needs no privilege there),
+    /// block with all three on one CPU above that rate (faster there, and
+    /// within 1 % overruns at 20 kHz under SCHED_FIFO), and block for
+    /// --loops > 1 (N polling loops would share two cores); see
+    /// [`LoopFlags::wait_at`].
     #[arg(long = "wait", value_name = "WAIT", env = "ETCOSIM_WAIT", value_parser = NamedFlag::<WaitStrategy>::new())]
     pub wait_flag: Option<WaitStrategy>,
     /// Keep idle CPUs polling instead of halting (a 0 µs PM QoS request on
@@ -145,18 +148,43 @@ pub struct LoopFlags {
 }
 
 impl LoopFlags {
-    /// The wait of one loop when `--wait` is not given.
+    /// The wait of one loop when `--wait` is not given, at up to
+    /// [`Self::PREDICTIVE_MAX_RATE_HZ`].
     pub const DEFAULT_WAIT: WaitStrategy =
         WaitStrategy::Predictive { window_ns: etcosim_ipc::wait::DEFAULT_PREDICTIVE_WINDOW_NS };
 
-    /// The wait strategy: `--wait` as given, else [`Self::DEFAULT_WAIT`];
-    /// over Zenoh `block` (its own threads, not our wait, set its latency,
-    /// so the predictive polls would cost CPU for nothing).
-    pub fn wait(&self) -> WaitStrategy {
-        self.wait_flag.unwrap_or(match self.transport {
-            TransportKind::Zenoh => WaitStrategy::Block,
-            _ => Self::DEFAULT_WAIT,
+    /// The fastest wall-clock tick rate at which a realtime loop waits
+    /// predictively by default. Above it the default is `block` with all
+    /// three processes on one CPU: the predictive windows are cut to a
+    /// quarter of the tick (25 µs at 10 kHz), less than this VM's timer
+    /// lateness. Measured with the defaults against `--wait block --pin same
+    /// --rt-priority 50 --idle-poll=on` (README, "Where it stops paying"),
+    /// loop p50: at 5 kHz 4.9–6.1 against 23.6–23.8 µs every tick and
+    /// 67–111 against 67–69 µs under the paper's rule; at 10 kHz 40–55
+    /// against 23 µs and 98–100 against 72–74 µs.
+    pub const PREDICTIVE_MAX_RATE_HZ: f64 = 5_000.0;
+
+    /// The wait strategy of a loop whose plant ticks `wall_rate_hz` times a
+    /// wall-clock second ([`etcosim_core::scenario::Timing::wall_rate_hz`]):
+    /// `--wait` as given; else over Zenoh `block` (its own threads, not our
+    /// wait, set its latency, so the predictive polls would cost CPU for
+    /// nothing); else in realtime above [`Self::PREDICTIVE_MAX_RATE_HZ`]
+    /// `block`; else [`Self::DEFAULT_WAIT`].
+    pub fn wait_at(&self, wall_rate_hz: f64) -> WaitStrategy {
+        self.wait_flag.unwrap_or(if self.transport == TransportKind::Zenoh || self.fast_rate(wall_rate_hz) {
+            WaitStrategy::Block
+        } else {
+            Self::DEFAULT_WAIT
         })
+    }
+
+    /// Whether the wait is defaulted to `block` because of the rate (no
+    /// `--wait`, realtime, not Zenoh, above [`Self::PREDICTIVE_MAX_RATE_HZ`]).
+    pub fn fast_rate(&self, wall_rate_hz: f64) -> bool {
+        self.wait_flag.is_none()
+            && self.mode == Mode::Realtime
+            && self.transport != TransportKind::Zenoh
+            && wall_rate_hz > Self::PREDICTIVE_MAX_RATE_HZ
     }
 
     /// Whether `--rt-priority auto` may take SCHED_FIFO: in realtime mode,
@@ -166,16 +194,21 @@ impl LoopFlags {
         self.mode == Mode::Realtime && self.transport != TransportKind::Zenoh
     }
 
-    /// Where the processes are pinned: `--pin` as given; without it, under
-    /// `--wait predictive` on two or more CPUs, the plant alone on the first
-    /// and the detector and controller on the second (the placement the
-    /// predictive wait is built for: each poll has a core to itself or
-    /// yields it); otherwise unpinned.
-    pub fn effective_pin(&self) -> Option<PinPlan> {
+    /// Where the processes of a loop ticking `wall_rate_hz` times a second
+    /// are pinned: `--pin` as given; without it, under `--wait predictive`
+    /// on two or more CPUs, the plant alone on the first and the detector
+    /// and controller on the second (the placement the predictive wait is
+    /// built for: each poll has a core to itself or yields it); where the
+    /// rate made the default wait `block`, all three on one CPU (`same`: the
+    /// fastest blocking placement here); otherwise unpinned.
+    pub fn effective_pin_at(&self, wall_rate_hz: f64) -> Option<PinPlan> {
         if self.pin.is_some() {
             return self.pin.clone();
         }
-        self.wait().predictive_window_ns()?;
+        if self.fast_rate(wall_rate_hz) {
+            return Some(PinPlan::All(etcosim_ipc::rt::PinSpec::Same));
+        }
+        self.wait_at(wall_rate_hz).predictive_window_ns()?;
         let allowed = etcosim_ipc::rt::current_affinity().ok()?;
         PinPlan::split(&allowed)
     }
@@ -405,7 +438,7 @@ mod tests {
         assert_eq!(p.overrides, ScenarioOverrides::default());
         assert_eq!(p.flags.mode, Mode::Realtime);
         // The fastest settings: predictive, and the privileged ones where permitted.
-        assert_eq!(p.flags.wait(), WaitStrategy::Predictive { window_ns: 50_000 });
+        assert_eq!(p.flags.wait_at(1000.0), WaitStrategy::Predictive { window_ns: 50_000 });
         assert_eq!(p.flags.wait_flag, None);
         assert_eq!(p.flags.transport, TransportKind::Iceoryx2);
         assert_eq!(p.flags.connect_timeout, Seconds(10.0));
@@ -418,10 +451,46 @@ mod tests {
     fn zenoh_blocks_and_takes_no_fifo_unless_asked() {
         let flags = |args: &[&str]| parse(&strings(args)).unwrap().flags;
         let z = flags(&["--transport", "zenoh"]);
-        assert_eq!((z.wait(), z.auto_fifo(), z.effective_pin()), (WaitStrategy::Block, false, None));
+        assert_eq!(
+            (z.wait_at(1000.0), z.auto_fifo(), z.effective_pin_at(1000.0)),
+            (WaitStrategy::Block, false, None)
+        );
+        assert_eq!((z.wait_at(20_000.0), z.effective_pin_at(20_000.0)), (WaitStrategy::Block, None));
         let asked = flags(&["--transport", "zenoh", "--wait", "busy-poll"]);
-        assert_eq!(asked.wait(), WaitStrategy::BusyPoll);
+        assert_eq!(asked.wait_at(1000.0), WaitStrategy::BusyPoll);
         assert!(flags(&[]).auto_fifo() && !flags(&["--mode", "lockstep"]).auto_fifo());
+    }
+
+    #[test]
+    fn above_5_khz_the_default_blocks_on_one_cpu_and_a_given_flag_still_wins() {
+        let flags = |args: &[&str]| parse(&strings(args)).unwrap().flags;
+        let same = Some(PinPlan::All(etcosim_ipc::rt::PinSpec::Same));
+        let d = flags(&[]);
+        // Up to the bound: predictive (pinned split where there are two CPUs).
+        let predictive = WaitStrategy::Predictive { window_ns: 50_000 };
+        assert_eq!(
+            (d.wait_at(1000.0), d.wait_at(LoopFlags::PREDICTIVE_MAX_RATE_HZ)),
+            (predictive, predictive)
+        );
+        assert_ne!(d.effective_pin_at(5000.0), same);
+        // Above it: block, all three on one CPU.
+        assert_eq!((d.wait_at(5001.0), d.effective_pin_at(5001.0)), (WaitStrategy::Block, same.clone()));
+        assert_eq!((d.wait_at(20_000.0), d.effective_pin_at(20_000.0)), (WaitStrategy::Block, same));
+        // An explicit wait or pin is kept at any rate.
+        let asked = flags(&["--wait", "predictive"]);
+        assert_eq!(asked.wait_at(20_000.0), predictive);
+        assert_ne!(asked.effective_pin_at(20_000.0), Some(PinPlan::All(etcosim_ipc::rt::PinSpec::Same)));
+        let explicit = flags(&["--wait", "block"]);
+        assert_eq!(
+            (explicit.wait_at(20_000.0), explicit.effective_pin_at(20_000.0)),
+            (WaitStrategy::Block, None)
+        );
+        let pinned = flags(&["--pin", "0"]);
+        assert_eq!(pinned.effective_pin_at(20_000.0), Some(PinPlan::parse("0").unwrap()));
+        assert_eq!(pinned.wait_at(20_000.0), WaitStrategy::Block);
+        // Lockstep has no wall-clock rate: its default is as before.
+        let lockstep = flags(&["--mode", "lockstep"]);
+        assert_eq!(lockstep.wait_at(20_000.0), predictive);
     }
 
     #[test]

@@ -315,6 +315,12 @@ impl Default for Timing {
 }
 
 impl Timing {
+    /// Ticks per wall-clock second in realtime mode: the rate times the
+    /// real-time factor.
+    pub fn wall_rate_hz(&self) -> f64 {
+        self.rate_hz * self.realtime_factor
+    }
+
     /// Tick length `h` in s.
     pub fn h(&self) -> f64 {
         1.0 / self.rate_hz
