@@ -36,15 +36,17 @@ use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result, anyhow, bail};
-use etcosim_core::report::{LatencySummary, Processes};
+use etcosim_core::report::{LatencySummary, Processes, Setup};
 use etcosim_core::wire::StateSample;
 use etcosim_ipc::clock::{now_ns, sleep_until_ns};
+use etcosim_ipc::rt::PinSpec;
 use etcosim_ipc::rt::{AwakeSpinner, thread_cpu_ns};
 use etcosim_ipc::wait::DEFAULT_PREDICTIVE_WINDOW_NS;
 use etcosim_ipc::{LocalTransport, RunId, TransportKind, WaitStrategy};
 use etcosim_launch::role::run_role_with;
 use etcosim_launch::run::{RunArgs, launch};
-use etcosim_runtime::config::{Role, prepare};
+use etcosim_runtime::config::{PinPlan, Role, prepare};
+use etcosim_runtime::flags::{LoopFlags, RtPriority};
 use etcosim_runtime::latency::LatencyHistogram;
 use etcosim_runtime::part::{Histogram, ProcessPart, read_parts};
 use serde::Serialize;
@@ -120,6 +122,10 @@ pub struct LoopSpec {
     pub idle_poll: bool,
     /// How the processes wait (`--wait`).
     pub wait: WaitStrategy,
+    /// Launched with no loop flags at all, as `etcosim run` is by a new
+    /// user: the other fields say what the defaults resolve to on this
+    /// machine ([`defaults_spec`]), and the run's report confirms it.
+    pub defaults: bool,
 }
 
 impl LoopSpec {
@@ -128,10 +134,13 @@ impl LoopSpec {
     /// kept awake` with the spinner.
     pub fn sched(&self) -> String {
         let step = if self.wait.predictive_window_ns().is_some() { 0 } else { 1 };
-        let base = match self.rt_priority {
+        let mut base = match self.rt_priority {
             None => "SCHED_OTHER".to_string(),
             Some(p) => format!("SCHED_FIFO {}/{}/{}", p, p + step, p + 2 * step),
         };
+        if self.defaults {
+            base = format!("defaults: {base}");
+        }
         if self.awake_cpu.is_some() {
             format!("{base}, core kept awake")
         } else if self.idle_poll {
@@ -141,8 +150,12 @@ impl LoopSpec {
         }
     }
 
-    /// Short form for ids: `other`, `fifo`, `fifo-awake`, `other-poll`, `fifo-poll`.
+    /// Short form for ids: `other`, `fifo`, `fifo-awake`, `other-poll`,
+    /// `fifo-poll`, or `defaults` for a run with no loop flags.
     pub fn sched_slug(&self) -> String {
+        if self.defaults {
+            return "defaults".to_string();
+        }
         let base = if self.rt_priority.is_some() { "fifo" } else { "other" };
         if self.awake_cpu.is_some() {
             format!("{base}-awake")
@@ -191,6 +204,7 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
                     awake_cpu: None,
                     idle_poll: false,
                     wait: WaitStrategy::Block,
+                    defaults: false,
                 });
             }
         }
@@ -218,6 +232,7 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
                     awake_cpu: None,
                     idle_poll: false,
                     wait,
+                    defaults: false,
                 });
             }
         }
@@ -239,8 +254,16 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
                     awake_cpu: None,
                     idle_poll: true,
                     wait: WaitStrategy::Predictive { window_ns: DEFAULT_PREDICTIVE_WINDOW_NS },
+                    defaults: false,
                 });
             }
+        }
+        // `etcosim run` with no flags, at the same rates: what a new user gets.
+        for rate_hz in plan.rates.iter().copied().filter(|r| plan.variant_rates().contains(r) || *r == 20_000)
+        {
+            // The paper's rule as long as the headline rows: 40 events, not 20.
+            v.push(defaults_spec(Rule::EveryTick, rate_hz, plan.variant_duration_s));
+            v.push(defaults_spec(Rule::Paper, rate_hz, plan.loop_duration_s));
         }
         for (placement, rt) in [(Placement::SameCore, Some(plan.rt_priority)), (Placement::Unpinned, None)] {
             for rate_hz in plan.variant_rates() {
@@ -255,6 +278,7 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
                         awake_cpu: None,
                         idle_poll: false,
                         wait: WaitStrategy::Block,
+                        defaults: false,
                     });
                 }
             }
@@ -272,6 +296,7 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
                     awake_cpu: Some(plan.first_cpu),
                     idle_poll: false,
                     wait: WaitStrategy::Block,
+                    defaults: false,
                 });
             }
         }
@@ -294,6 +319,7 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
                         awake_cpu: None,
                         idle_poll: true,
                         wait: WaitStrategy::Block,
+                        defaults: false,
                     });
                 }
             }
@@ -302,6 +328,54 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
     // `--transport` leaves out the rows of the transports not asked for.
     v.retain(|s| plan.transports.contains(&s.transport));
     v
+}
+
+/// The loop `etcosim run` starts with no loop flags over iceoryx2 at
+/// `rate_hz`: the wait and placement of [`LoopFlags::wait_at`] and
+/// [`LoopFlags::effective_pin_at`], SCHED_FIFO at the `auto` base and idle
+/// polling where this process may take them (what the launcher's `auto`
+/// probes). The run itself gets none of these as flags.
+pub fn defaults_spec(rule: Rule, rate_hz: u32, duration_s: f64) -> LoopSpec {
+    let flags = RunArgs::from_args(["example1-static"]).map(|a| a.flags).ok();
+    let rate = rate_hz as f64;
+    let wait = flags.as_ref().map_or(LoopFlags::DEFAULT_WAIT, |f| f.wait_at(rate));
+    let pin = flags.as_ref().and_then(|f| f.effective_pin_at(rate));
+    let placement = match pin {
+        Some(PinPlan::All(PinSpec::Same)) => Placement::SameCore,
+        Some(_) => Placement::SplitCores,
+        None => Placement::Unpinned,
+    };
+    let fifo = etcosim_ipc::rt::fifo_permitted(RtPriority::AUTO_BASE).is_ok();
+    let idle_poll = std::fs::OpenOptions::new().write(true).open(etcosim_ipc::rt::CPU_LATENCY_QOS).is_ok();
+    LoopSpec {
+        transport: BenchTransport::Iceoryx2,
+        rule,
+        rate_hz,
+        duration_s,
+        placement,
+        rt_priority: fifo.then_some(RtPriority::AUTO_BASE),
+        awake_cpu: None,
+        idle_poll,
+        wait,
+        defaults: true,
+    }
+}
+
+/// Where a run with the defaults did not do what its row names (`None`: it did).
+fn defaults_mismatch(spec: &LoopSpec, setup: Option<&Setup>) -> Option<String> {
+    let Some(Setup::Launcher(s)) = setup else {
+        return Some("the run reported no launcher setup".into());
+    };
+    let pin = match spec.placement {
+        Placement::SameCore => Some("same".to_string()),
+        Placement::SplitCores => {
+            etcosim_ipc::rt::current_affinity().ok().and_then(|a| PinPlan::split(&a)).map(|p| p.to_string())
+        }
+        Placement::Unpinned => None,
+    };
+    let named = (spec.wait.to_string(), pin, spec.rt_priority, spec.idle_poll);
+    let did = (s.wait.clone(), s.pin.clone(), s.rt_priority, s.idle_poll);
+    (named != did).then(|| format!("the defaults ran as {did:?}, not as the row names them ({named:?})"))
 }
 
 /// Runs every loop row and the bare-timer baselines.
@@ -454,7 +528,8 @@ pub fn measure(spec: &LoopSpec, scratch: &Path) -> Vec<Row> {
         })
         .transpose();
     // Held by this process for the run, so it covers the crossbeam loop too.
-    let idle = spec.idle_poll.then(etcosim_ipc::rt::PollIdle::hold).transpose();
+    // A run with the defaults takes the request itself (its launcher's `auto`).
+    let idle = (spec.idle_poll && !spec.defaults).then(etcosim_ipc::rt::PollIdle::hold).transpose();
     let refused = idle.as_ref().err().map(|e| format!("--idle-poll: {e}"));
     let (outcome, spinner_ns) = match spinner {
         _ if refused.is_some() => (Err(anyhow!("{}", refused.clone().unwrap_or_default())), 0),
@@ -594,18 +669,21 @@ fn scenario_arg(spec: &LoopSpec, scratch: &Path) -> Result<String> {
 /// The arguments every loop run gets (scenario, duration, rate, wait, out, hlog, pinning, priority).
 fn common_args(spec: &LoopSpec, scenario: String, dir: &Path) -> Vec<String> {
     let mut a = vec![
+        scenario,
         "--duration".to_string(),
         format!("{}s", spec.duration_s),
         "--rate".into(),
         spec.rate_hz.to_string(),
-        "--wait".into(),
-        spec.wait.to_string(),
         "--out".into(),
         dir.display().to_string(),
         "--hlog-interval".into(),
         "1s".into(),
     ];
-    a.insert(0, scenario);
+    if spec.defaults {
+        // No wait, pin, priority or idle-poll flag: what `auto` decides.
+        return a;
+    }
+    a.extend(["--wait".into(), spec.wait.to_string()]);
     match spec.placement {
         Placement::SameCore => a.extend(["--pin".into(), "same".into()]),
         Placement::SplitCores => {
@@ -649,6 +727,12 @@ fn run_processes(spec: &LoopSpec, run_id: &RunId, scratch: &Path, dir: &Path) ->
         wall_s: r.wall_s.unwrap_or(0.0),
         ..LoopOutcome::default()
     };
+    if spec.defaults {
+        // The row names what the defaults resolve to here; the run says what they did.
+        if let Some(note) = defaults_mismatch(spec, r.setup.as_ref()) {
+            o.warnings.push(note);
+        }
+    }
     for (role, p) in r.processes.iter().flat_map(Processes::iter) {
         o.cpu_percent += p.cpu_percent;
         // Peak of the sampled resident set: the report's max_rss_kib is
@@ -1115,7 +1199,28 @@ mod tests {
         // wait's best settings on both rules at 1, 10 and 20 kHz, then the variants.
         // Every transport (iceoryx2, uds, crossbeam, zenoh) where the plan loops over them.
         let t = BenchTransport::ALL.len();
-        assert_eq!(s.len(), 2 * 4 * t + 2 * 4 + 2 * 3 + 2 * 2 * t + t + 2 * 3 * t);
+        // The defaults (no loop flags) on both rules at 1, 10 and 20 kHz, over iceoryx2.
+        assert_eq!(s.len(), 2 * 4 * t + 2 * 4 + 2 * 3 + 2 * 3 + 2 * 2 * t + t + 2 * 3 * t);
+        for rate in [1000, 10_000, 20_000] {
+            let d: Vec<_> = s.iter().filter(|x| x.defaults && x.rate_hz == rate).collect();
+            assert_eq!(d.len(), 2, "{rate} Hz");
+            assert!(
+                d.iter().all(|x| x.transport == BenchTransport::Iceoryx2 && x.sched_slug() == "defaults")
+            );
+            // What they resolve to: predictive up to 5 kHz, block on one CPU above.
+            let blocks = rate > 5000;
+            assert!(d.iter().all(|x| (x.wait == WaitStrategy::Block) == blocks), "{rate} Hz");
+            assert!(d.iter().all(|x| !blocks || x.placement == Placement::SameCore), "{rate} Hz");
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let args = common_args(
+            &s.iter().find(|x| x.defaults).unwrap().clone(),
+            "example1-static".into(),
+            dir.path(),
+        );
+        for flag in ["--wait", "--pin", "--rt-priority", "--idle-poll"] {
+            assert!(!args.iter().any(|a| a.starts_with(flag)), "a defaults run gets no {flag}: {args:?}");
+        }
         for rule in [Rule::EveryTick, Rule::Paper] {
             for wait in ["block", "spin-then-block", "busy-poll", "predictive"] {
                 assert!(

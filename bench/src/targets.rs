@@ -157,23 +157,93 @@ fn rare_event_targets(rows: &[Row], out: &mut Vec<Target>) {
             None => {}
         }
     }
+    // 10 and 20 kHz "with the best setting": the one the defaults pick at
+    // that rate (a row of its own, run with no flags), and the predictive
+    // wait with the privileged settings for reference.
     for rate in [10_000, 20_000] {
         for rule in ["every-tick", "paper"] {
+            let khz = rate / 1000;
+            if let Some(r) = defaults_row(rows, rule, rate) {
+                let t = format!(
+                    "iceoryx2 loop {rule} {khz} kHz, the defaults ({}, {}, {}): overruns ≤ 1 %, nothing lost",
+                    r.wait,
+                    r.placement.name(),
+                    r.sched
+                );
+                out.push(overrun_target(t, r));
+            }
             let t = format!(
-                "iceoryx2 loop {rule} {} kHz, predictive, SCHED_FIFO, idle CPUs polling: overruns ≤ 1 %, nothing lost",
-                rate / 1000
+                "iceoryx2 loop {rule} {khz} kHz, predictive, SCHED_FIFO, idle CPUs polling: overruns ≤ 1 %, nothing lost (reference)"
             );
             if let Some(r) =
                 loop_row_of(rows, "loop", rule, rate, "fifo-poll", "predictive", Placement::SplitCores)
             {
-                let pct = r.extra.get("overrun_percent").and_then(Value::as_f64).unwrap_or(f64::NAN);
-                let lost = r.extra.get("messages_lost").and_then(Value::as_u64).unwrap_or(u64::MAX);
-                out.push(Target {
-                    target: t,
-                    measured: format!("{pct:.2} % overruns, {lost} lost"),
-                    met: Some(pct <= 1.0 && lost == 0),
-                    row: Some(r.id()),
-                });
+                out.push(overrun_target(t, r));
+            }
+        }
+    }
+    defaults_targets(rows, out);
+}
+
+/// Overruns ≤ 1 % and nothing lost, read off loop row `r`.
+fn overrun_target(target: String, r: &Row) -> Target {
+    let pct = r.extra.get("overrun_percent").and_then(Value::as_f64).unwrap_or(f64::NAN);
+    let lost = r.extra.get("messages_lost").and_then(Value::as_u64).unwrap_or(u64::MAX);
+    Target {
+        target,
+        measured: format!("{pct:.2} % overruns, {lost} lost"),
+        met: Some(pct <= 1.0 && lost == 0),
+        row: Some(r.id()),
+    }
+}
+
+/// A measured iceoryx2 loop-latency row of `rule` at `rate`.
+fn is_loop_at(r: &Row, rule: &str, rate: u32) -> bool {
+    r.part == Part::Loop
+        && r.transport == BenchTransport::Iceoryx2
+        && r.metric == "loop"
+        && r.rule.as_deref() == Some(rule)
+        && r.rate_hz == Some(rate)
+        && r.error.is_none()
+        && !r.hist.is_empty()
+}
+
+fn is_defaults(r: &Row) -> bool {
+    r.extra.get("sched_slug").and_then(Value::as_str) == Some("defaults")
+}
+
+/// The row of `etcosim run` with no loop flags, `rule` at `rate`.
+fn defaults_row<'a>(rows: &'a [Row], rule: &str, rate: u32) -> Option<&'a Row> {
+    rows.iter().find(|r| is_loop_at(r, rule, rate) && is_defaults(r))
+}
+
+/// Issue 15, item 4: `etcosim run` with no flags against the best flag set,
+/// the fastest iceoryx2 row (by loop p50) of the same rate and rule in the
+/// same run, whichever wait, placement and priority it has.
+fn defaults_targets(rows: &[Row], out: &mut Vec<Target>) {
+    for rate in [1000, 10_000, 20_000] {
+        for rule in ["every-tick", "paper"] {
+            let t = format!(
+                "iceoryx2 loop {rule} {} kHz: the defaults' p50 ≤ 1.2 × the best flag set's p50",
+                rate / 1000
+            );
+            let best = rows
+                .iter()
+                .filter(|r| is_loop_at(r, rule, rate) && !is_defaults(r))
+                .min_by_key(|r| r.summary().p50);
+            match (defaults_row(rows, rule, rate), best) {
+                (Some(d), Some(b)) => {
+                    let (dp, bp) = (d.summary().p50, b.summary().p50);
+                    let ratio = dp as f64 / bp.max(1) as f64;
+                    out.push(Target {
+                        target: t,
+                        measured: format!("{} µs / {} µs ({}) = {ratio:.2}", us(dp), us(bp), b.id()),
+                        met: Some(ratio <= 1.2),
+                        row: Some(d.id()),
+                    });
+                }
+                _ if rate == 1000 => out.push(not_measured(t)),
+                _ => {}
             }
         }
     }
@@ -509,5 +579,56 @@ mod tests {
         let mut missing = row(1.0);
         missing.extra.remove("processes");
         assert_eq!(pick(evaluate(&[missing], |_| None)).met, None);
+    }
+
+    fn loop_row_with(rule: &str, rate: u32, wait: &str, slug: &str, p50: u64, overruns: f64) -> Row {
+        let mut r = Row::new(
+            Part::Loop,
+            "loop",
+            BenchTransport::Iceoryx2,
+            wait,
+            Placement::SameCore,
+            "SCHED_FIFO 50/51/52",
+            "state",
+            288,
+        );
+        r.rule = Some(rule.into());
+        r.rate_hz = Some(rate);
+        r.extra.insert("sched_slug".into(), serde_json::json!(slug));
+        r.extra.insert("overrun_percent".into(), serde_json::json!(overruns));
+        r.extra.insert("messages_lost".into(), serde_json::json!(0));
+        r.hist.record(p50);
+        r
+    }
+
+    #[test]
+    fn the_defaults_are_judged_against_the_fastest_row_of_their_rate_and_rule() {
+        let rows = [
+            loop_row_with("paper", 1000, "predictive", "defaults", 24_000, 0.0),
+            loop_row_with("paper", 1000, "block", "other", 100_000, 0.0),
+            loop_row_with("paper", 1000, "predictive", "fifo-poll", 22_000, 0.0),
+            // Another rule and another rate are not its competitors.
+            loop_row_with("every-tick", 1000, "block", "other", 5_000, 0.0),
+            loop_row_with("paper", 10_000, "block", "other", 1_000, 0.0),
+            loop_row_with("paper", 10_000, "block", "defaults", 2_000, 1.5),
+        ];
+        let t = evaluate(&rows, |_| None);
+        let pick = |prefix: &str| {
+            t.iter().find(|t| t.target.starts_with(prefix)).unwrap_or_else(|| panic!("no {prefix}: {t:#?}"))
+        };
+        let one = pick("iceoryx2 loop paper 1 kHz: the defaults' p50");
+        assert_eq!(one.met, Some(true), "{one:?}");
+        assert!(one.measured.ends_with("= 1.09"), "{}", one.measured);
+        assert!(one.measured.contains("fifo-poll"), "the best row is named: {}", one.measured);
+        let ten = pick("iceoryx2 loop paper 10 kHz: the defaults' p50");
+        assert_eq!(ten.met, Some(false), "{ten:?}");
+        assert!(ten.measured.ends_with("= 2.00"), "{}", ten.measured);
+        // No defaults row every tick at 1 kHz: not measured; none at 20 kHz: no line.
+        assert_eq!(pick("iceoryx2 loop every-tick 1 kHz: the defaults' p50").met, None);
+        assert!(!t.iter().any(|t| t.target.contains("20 kHz: the defaults'")));
+        // The overrun target reads the defaults' row at 10 kHz.
+        let over = pick("iceoryx2 loop paper 10 kHz, the defaults (block");
+        assert_eq!(over.met, Some(false), "{over:?}");
+        assert_eq!(over.measured, "1.50 % overruns, 0 lost");
     }
 }
