@@ -87,8 +87,8 @@ pub struct LoopFlags {
     /// same priority so that polls on a shared core yield to each other).
     /// The default is predictive for one realtime loop at up to 5000 ticks
     /// a wall-clock second (the fastest wait that needs no privilege there),
-    /// block with all three on one CPU above that rate (faster there, and
-    /// within 1 % overruns at 20 kHz under SCHED_FIFO), and block for
+    /// block with all three on one CPU above that rate (the faster wait
+    /// there, with fewer overruns at 10 and 20 kHz), and block for
     /// --loops > 1 (N polling loops would share two cores); see
     /// [`LoopFlags::wait_at`].
     #[arg(long = "wait", value_name = "WAIT", env = "ETCOSIM_WAIT", value_parser = NamedFlag::<WaitStrategy>::new())]
