@@ -40,11 +40,17 @@ fn a_predictive_realtime_loop_loses_nothing_and_reports_its_polls() {
         let polled = p["polled_s"].as_f64().unwrap();
         assert!((0.0..2.0).contains(&polled), "{role}: polled {polled} s in a 2 s run");
         assert!(p["lead_ns"].as_f64().unwrap() > 0.0, "{role}: {p}");
+        // The window is the configured one or one learnt from arrivals, never longer.
+        let window = p["window_ns"].as_u64().unwrap();
+        assert!((5_000..=50_000).contains(&window), "{role}: {p}");
     }
     // The detector gets a state every tick: once its first is seen, it polls for each.
     let det = &r["processes"]["detector"]["poll"];
     assert!(det["windows"].as_u64().unwrap() > 1000, "the detector polled for most ticks: {det}");
     assert!(det["hits"].as_u64().unwrap() > 0, "{det}");
+    // Most of its windows end with the state, so it keeps the configured length.
+    assert!(det["hits"].as_u64().unwrap() * 2 > det["windows"].as_u64().unwrap(), "{det}");
+    assert_eq!(det["window_ns"], 50_000, "{det}");
     assert!(run.leftovers().is_empty(), "leftovers {:?}", run.leftovers());
 }
 

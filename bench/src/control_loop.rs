@@ -1046,7 +1046,8 @@ pub fn print(out: &mut String, rows: &[Row], timers: &[TimerBaseline], machine: 
             "busy-poll" => "busy-poll (spin until data or the deadline; 100 ms cap without one)".to_string(),
             "predictive" => format!(
                 "predictive (ppoll until just before the message is due on the plant's grid, then poll \
-                 with sched_yield for {} µs after it; the plant polls {} µs after each publish)",
+                 with sched_yield for up to {} µs after it; the plant polls up to {} µs after each \
+                 publish; shorter windows learnt from recent arrivals where most pass empty)",
                 DEFAULT_PREDICTIVE_WINDOW_NS / 1000,
                 DEFAULT_PREDICTIVE_WINDOW_NS / 1000
             ),

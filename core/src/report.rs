@@ -266,16 +266,22 @@ pub struct PollFigures {
     /// (10 % of the wall time; it blocked through them instead).
     #[serde(default)]
     pub over_budget: u64,
+    /// Length of the last window after the due instant, ns: the configured
+    /// one, or the one learnt from recent arrivals where most windows
+    /// passed empty (rare events, and the plant's replies to them).
+    #[serde(default)]
+    pub window_ns: u64,
 }
 
 impl PollFigures {
-    /// Adds another incarnation's windows (the lead is the last one's).
+    /// Adds another incarnation's windows (the lead and window are the last one's).
     pub fn add(&mut self, other: &PollFigures) {
         self.windows += other.windows;
         self.hits += other.hits;
         self.polled_s += other.polled_s;
         self.lead_ns = other.lead_ns;
         self.over_budget += other.over_budget;
+        self.window_ns = other.window_ns;
     }
 }
 

@@ -553,6 +553,11 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
                 continue;
             }
             let shift = self.clock_shift;
+            if let Some(p) = &mut self.poller {
+                // How long after the state's publish its reply was sent: the
+                // reply window's length is learnt from it.
+                p.observe_reply(c.stamps.state_sent_ns, shifted(c.stamps.control_sent_ns, -shift));
+            }
             let read = on_sender_clock(recv, c.stamps.control_sent_ns, shift);
             self.stages.record(c.stage(), c.stamps.control_sent_ns, shifted(self.woken, shift), read);
             self.control_in.accept_from(c.header.incarnation, c.header.seq);

@@ -17,6 +17,17 @@
 //! minus the lead to the floor plus the window. The lead follows the 90th
 //! percentile of this process's own timer lateness, measured at every
 //! window it opened; lead and window are at most a quarter of the tick.
+//!
+//! A window that ends with its message costs only the wait for it; one that
+//! passes empty costs its whole length. Where messages are rare (events, and
+//! the plant's replies to them) most windows pass empty, so there the window
+//! is learnt: [`Reach`] keeps how far past its earliest instant each recent
+//! message came, and the window ends a margin after the upper quartile of
+//! the last [`REACH_SAMPLES`] (within the configured length). The quartile,
+//! not a high percentile: under SCHED_OTHER one reply in ten or more comes
+//! later than 50 µs (a wake-up or preemption on its way), past any window
+//! short enough to be cheap; waiting for those by polling would cost every
+//! quiet tick the longest window.
 
 use crate::config::{Mode, ProcessConfig};
 use etcosim_core::report::PollFigures;
@@ -49,6 +60,57 @@ pub const POLL_SHARE: f64 = 0.10;
 /// The most credit the budget saves up, ns of polling (100 ms of wall time at
 /// [`POLL_SHARE`]): a quiet stretch does not buy a long burst of polls.
 const MAX_CREDIT_NS: f64 = 10_000_000.0;
+
+/// How many recent messages a learnt window is read from.
+pub const REACH_SAMPLES: usize = 32;
+/// Messages seen before a window is learnt (until then: the configured length).
+const MIN_REACH_SAMPLES: usize = 8;
+/// Windows polled before the share of empty ones is judged.
+const MIN_JUDGED_WINDOWS: u64 = 20;
+/// A learnt window is never shorter than 5 µs.
+pub const MIN_LEARNT_WINDOW_NS: u64 = 5_000;
+/// Nor closer than 2 µs to the reach it covers.
+const REACH_MARGIN_NS: u64 = 2_000;
+
+/// How far past their earliest instant the last [`REACH_SAMPLES`] messages
+/// of a channel came (ns; from the sender's stamp, so a message caught late
+/// by a block counts with its true reach, and a window that was too short
+/// grows again). Pure bookkeeping: the caller passes the reaches in.
+#[derive(Clone, Debug, Default)]
+pub struct Reach {
+    recent: [u32; REACH_SAMPLES],
+    len: usize,
+    next: usize,
+}
+
+impl Reach {
+    /// One message came `reach_ns` after its earliest instant.
+    #[inline]
+    pub fn observe(&mut self, reach_ns: f64) {
+        self.recent[self.next] = reach_ns.clamp(0.0, f64::from(u32::MAX)) as u32;
+        self.next = (self.next + 1) % REACH_SAMPLES;
+        self.len = (self.len + 1).min(REACH_SAMPLES);
+    }
+
+    /// The upper quartile of the recent reaches (three in four recent
+    /// messages came within it), once [`MIN_REACH_SAMPLES`] were seen.
+    pub fn upper_quartile_ns(&self) -> Option<u64> {
+        if self.len < MIN_REACH_SAMPLES {
+            return None;
+        }
+        let mut recent = self.recent;
+        let recent = &mut recent[..self.len];
+        let rank = (self.len * 3).div_ceil(4) - 1;
+        Some(u64::from(*recent.select_nth_unstable(rank).1))
+    }
+
+    /// The window that covers it: a quarter more plus [`REACH_MARGIN_NS`],
+    /// within [[`MIN_LEARNT_WINDOW_NS`], `longest_ns`].
+    pub fn window_ns(&self, longest_ns: u64) -> Option<u64> {
+        let high = self.upper_quartile_ns()?;
+        Some((high + high / 4 + REACH_MARGIN_NS).clamp(MIN_LEARNT_WINDOW_NS.min(longest_ns), longest_ns))
+    }
+}
 
 /// A token bucket for polling time: it earns [`POLL_SHARE`] of the wall time
 /// that passes and pays what each window polled; a window is opened only
@@ -101,14 +163,17 @@ impl ArrivalPredictor {
         ArrivalPredictor { period_ns, floor_ns: None, late_ns: INITIAL_LEAD_NS, last_tick: None }
     }
 
-    /// A message of tick `tick` was sent at `sent_ns`.
-    pub fn observe(&mut self, tick: u64, sent_ns: u64) {
+    /// A message of tick `tick` was sent at `sent_ns`; returns how far past
+    /// the floor (after this message moved it) it came.
+    pub fn observe(&mut self, tick: u64, sent_ns: u64) -> f64 {
         let offset = sent_ns as f64 - tick as f64 * self.period_ns;
-        self.floor_ns = Some(match self.floor_ns {
+        let floor = match self.floor_ns {
             Some(f) => (f + CREEP * self.period_ns).min(offset),
             None => offset,
-        });
+        };
+        self.floor_ns = Some(floor);
         self.last_tick = Some(self.last_tick.map_or(tick, |t| t.max(tick)));
+        offset - floor
     }
 
     /// The block before a window ended by its timer `late_ns` after the
@@ -174,7 +239,9 @@ pub fn active() -> bool {
 #[derive(Clone, Debug)]
 pub struct Poller {
     predictor: ArrivalPredictor,
+    /// The configured window (cut to a quarter of the period): the longest.
     window_ns: u64,
+    reach: Reach,
     windows: u64,
     hits: u64,
     polled_ns: u64,
@@ -205,6 +272,7 @@ impl Poller {
         Poller {
             predictor: ArrivalPredictor::new(period_ns),
             window_ns,
+            reach: Reach::default(),
             windows: 0,
             hits: 0,
             polled_ns: 0,
@@ -216,12 +284,26 @@ impl Poller {
     /// A message of tick `tick` was sent at `sent_ns`.
     #[inline]
     pub fn observe(&mut self, tick: u64, sent_ns: u64) {
-        self.predictor.observe(tick, sent_ns);
+        let reach = self.predictor.observe(tick, sent_ns);
+        self.reach.observe(reach);
     }
 
-    /// The window's length after the due instant, ns.
+    /// A reply to a message this process published at `published_ns` was
+    /// sent at `sent_ns` (the plant's windows open at its own publish).
+    #[inline]
+    pub fn observe_reply(&mut self, published_ns: u64, sent_ns: u64) {
+        self.reach.observe(sent_ns.saturating_sub(published_ns) as f64);
+    }
+
+    /// The window's length after the due instant, ns: the configured one
+    /// while most windows end with their message, the learnt one (see the
+    /// module docs) once most pass empty.
     pub fn window_ns(&self) -> u64 {
-        self.window_ns
+        let mostly_empty = self.windows >= MIN_JUDGED_WINDOWS && self.hits * 2 < self.windows;
+        match self.reach.window_ns(self.window_ns) {
+            Some(learnt) if mostly_empty => learnt,
+            _ => self.window_ns,
+        }
     }
 
     /// Waits for the next message until `deadline_ns`, or until the end of
@@ -233,7 +315,7 @@ impl Poller {
         rx: &mut R,
         deadline_ns: Option<u64>,
     ) -> Result<(WaitResult, bool), IpcError> {
-        let Some(w) = self.predictor.next_window(now_ns(), self.window_ns) else {
+        let Some(w) = self.predictor.next_window(now_ns(), self.window_ns()) else {
             return Ok((rx.wait(deadline_ns, WaitStrategy::Block)?, false));
         };
         if deadline_ns.is_some_and(|d| d <= w.from_ns) {
@@ -281,6 +363,7 @@ impl Poller {
             polled_percent: 0.0,
             lead_ns: self.predictor.lead_ns(),
             over_budget: self.over_budget,
+            window_ns: self.window_ns(),
         }
     }
 }
@@ -301,6 +384,72 @@ mod tests {
         assert_eq!(a.lead_ns(), 12_500.0);
         // 1 kHz: the window as asked.
         assert_eq!(Poller::new(P, 50_000).window_ns(), 50_000);
+    }
+
+    #[test]
+    fn the_reach_is_the_upper_quartile_of_the_recent_messages() {
+        let mut r = Reach::default();
+        for _ in 0..MIN_REACH_SAMPLES - 1 {
+            r.observe(10_000.0);
+        }
+        assert_eq!(r.upper_quartile_ns(), None, "too few messages to learn from");
+        r.observe(300_000.0);
+        // One late message in eight does not move it.
+        assert_eq!(r.upper_quartile_ns(), Some(10_000));
+        assert_eq!(r.window_ns(50_000), Some(10_000 + 2_500 + REACH_MARGIN_NS));
+        // Late ones beyond a quarter of the recent ones do: the window
+        // grows, up to the configured length.
+        for _ in 0..3 {
+            r.observe(200_000.0);
+        }
+        assert_eq!(r.upper_quartile_ns(), Some(200_000));
+        assert_eq!(r.window_ns(50_000), Some(50_000));
+        // Only the last 32 count: once the late ones are older, it shrinks again.
+        for _ in 0..REACH_SAMPLES {
+            r.observe(1_000.0);
+        }
+        assert_eq!(r.upper_quartile_ns(), Some(1_000));
+        assert_eq!(r.window_ns(50_000), Some(MIN_LEARNT_WINDOW_NS));
+        // 32 spread evenly over 1..=32 µs: the 24th smallest.
+        for i in 1..=32 {
+            r.observe(f64::from(i) * 1_000.0);
+        }
+        assert_eq!(r.upper_quartile_ns(), Some(24_000));
+        // Negative reaches (a clock shift) count as none.
+        r.observe(-5_000.0);
+        assert_eq!(r.recent[(r.next + REACH_SAMPLES - 1) % REACH_SAMPLES], 0);
+    }
+
+    #[test]
+    fn a_window_is_learnt_only_where_most_windows_pass_empty() {
+        let mut p = Poller::new(P, 50_000);
+        // Replies sent 9–16 µs after the publish, with a slow one.
+        for i in 0..40u64 {
+            p.observe_reply(1_000_000 * i, 1_000_000 * i + 9_000 + (i % 8) * 1_000);
+        }
+        p.observe_reply(50_000_000, 50_000_000 + 400_000);
+        // The last 32: 9–16 µs four times each less one 16, and the slow one;
+        // the 24th smallest is 15 µs.
+        // Too few windows to judge, then most ending with their message:
+        // an empty window is rare, so its length costs little; keep it.
+        assert_eq!(p.window_ns(), 50_000);
+        (p.windows, p.hits) = (100, 95);
+        assert_eq!(p.window_ns(), 50_000);
+        // Most pass empty (an event every 250 ticks): the learnt window.
+        (p.windows, p.hits) = (1000, 4);
+        assert_eq!(p.window_ns(), 15_000 + 3_750 + REACH_MARGIN_NS);
+        assert_eq!(p.figures().window_ns, p.window_ns());
+        // The grid's windows learn from the floor: arrivals 100–130 µs
+        // after their tick's deadline reach 0–30 µs past it, and three in
+        // four within 20 µs. (The floor creeps up 100 ns a tick between the
+        // earliest ones.)
+        let mut g = Poller::new(P, 50_000);
+        for k in 0..40u64 {
+            g.observe(k, k * 1_000_000 + 100_000 + (k % 4) * 10_000);
+        }
+        (g.windows, g.hits) = (1000, 40);
+        let w = g.window_ns();
+        assert!((19_500 + 4_875 + REACH_MARGIN_NS..=20_000 + 5_000 + REACH_MARGIN_NS).contains(&w), "{w}");
     }
 
     #[test]
