@@ -34,6 +34,9 @@ fn a_run_with_no_flags_polls_predictively_and_takes_what_it_may() {
     assert_eq!(s["wait"], "predictive:50000", "{s:#}");
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.contains("setup: iceoryx2, wait predictive:50000"), "{stdout}");
+    // Under the predictive wait quiet ticks are rehearsed down the loop.
+    assert_eq!(s["rehearse"], true, "{s:#}");
+    assert!(stdout.contains(", rehearsing quiet ticks"), "{stdout}");
     let (fifo, idle) = privileged();
     if fifo {
         assert_eq!(s["rt_priority"], 50, "{s:#}");
@@ -62,6 +65,7 @@ fn a_fast_run_with_no_flags_blocks_on_one_cpu() {
     assert_eq!((&s["wait"], &s["pin"]), (&Value::from("block"), &Value::from("same")), "{s:#}");
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.contains("setup: iceoryx2, wait block, pin same"), "{stdout}");
+    assert_eq!(s["rehearse"], false, "a blocking wait rehearses nothing by default: {s:#}");
     for role in ["plant", "detector", "controller"] {
         let p = &r["processes"][role];
         assert!(p["poll"].is_null(), "{role} polled under a blocking wait: {p:#}");

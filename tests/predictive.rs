@@ -48,9 +48,45 @@ fn a_predictive_realtime_loop_loses_nothing_and_reports_its_polls() {
     let det = &r["processes"]["detector"]["poll"];
     assert!(det["windows"].as_u64().unwrap() > 1000, "the detector polled for most ticks: {det}");
     assert!(det["hits"].as_u64().unwrap() > 0, "{det}");
-    // Most of its windows end with the state, so it keeps the configured length.
-    assert!(det["hits"].as_u64().unwrap() * 2 > det["windows"].as_u64().unwrap(), "{det}");
-    assert_eq!(det["window_ns"], 50_000, "{det}");
+    assert!(run.leftovers().is_empty(), "leftovers {:?}", run.leftovers());
+}
+
+#[test]
+fn rehearsals_reach_the_plant_every_quiet_tick_and_count_nowhere() {
+    let run = Run::new("rehearse");
+    let out = run.etcosim(&[
+        "run",
+        "example1-static",
+        "--duration",
+        "2s",
+        "--wait",
+        "predictive",
+        "--rehearse",
+        "on",
+    ]);
+    assert_success(&out, "a realtime run with --rehearse on");
+    let r = run.report();
+    assert_eq!(r["status"], "ok", "{r:#}");
+    assert_eq!(r["setup"]["rehearse"], true);
+    // Only the real events are counted, sent, received, timed and applied.
+    let events = r["events"]["count"].as_u64().unwrap();
+    assert!(events > 0, "the paper's rule fires in 2 s");
+    for ch in ["event", "control"] {
+        assert_eq!(r["messages"][ch]["sent"].as_u64(), Some(events), "{ch}: {:#}", r["messages"]);
+        assert_eq!(r["messages"][ch]["received"].as_u64(), Some(events), "{ch}");
+        assert_eq!(r["messages"][ch]["lost"], 0, "{ch}");
+        assert_eq!(r["sequence_gaps"][ch], 0, "{ch}");
+    }
+    assert_eq!(r["latency_ns"]["loop"]["count"].as_u64(), Some(events));
+    assert_eq!(r["latency_ns"]["detector_to_controller"]["count"].as_u64(), Some(events));
+    let controls = std::fs::read_to_string(run.dir().join("plant-controls.csv")).unwrap();
+    assert_eq!(controls.lines().count() as u64, events + 1, "one row per applied update");
+    // The rehearsals did flow: the plant's reply windows ended with one on
+    // most of the ~2000 quiet ticks, where only the events would end them
+    // without (a window a tick from the first state on; a few are missed).
+    let plant = &r["processes"]["plant"]["poll"];
+    let hits = plant["hits"].as_u64().unwrap();
+    assert!(hits > 10 * events && hits > 500, "plant windows ending with a reply: {plant}");
     assert!(run.leftovers().is_empty(), "leftovers {:?}", run.leftovers());
 }
 

@@ -1047,7 +1047,8 @@ pub fn print(out: &mut String, rows: &[Row], timers: &[TimerBaseline], machine: 
             "predictive" => format!(
                 "predictive (ppoll until just before the message is due on the plant's grid, then poll \
                  with sched_yield for up to {} µs after it; the plant polls up to {} µs after each \
-                 publish; shorter windows learnt from recent arrivals where most pass empty)",
+                 publish; shorter windows learnt from recent arrivals where most pass empty; quiet \
+                 ticks rehearsed down the loop, --rehearse auto)",
                 DEFAULT_PREDICTIVE_WINDOW_NS / 1000,
                 DEFAULT_PREDICTIVE_WINDOW_NS / 1000
             ),

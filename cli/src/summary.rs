@@ -131,6 +131,9 @@ fn print_setup(s: &LauncherSetup) {
     if s.idle_poll {
         parts.push("idle CPUs polling".into());
     }
+    if s.rehearse {
+        parts.push("rehearsing quiet ticks".into());
+    }
     println!("setup: {}", parts.join(", "));
     for line in Privileges::fallback_lines(&s.fallbacks) {
         println!("fallback: {line}");

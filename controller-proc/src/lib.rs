@@ -43,6 +43,32 @@ struct ControllerStage<T: Transport> {
     queue_depth: SmallCounts,
 }
 
+/// Writes the answer `u` (of `m` inputs) to event `e`, received at `recv`,
+/// into `c`: the real update and the rehearsal's answer are written alike.
+/// The send stamp is the last field written.
+#[inline]
+fn write_answer(
+    c: &mut ControlUpdate,
+    e: &EventSample,
+    u: &etcosim_core::Input,
+    m: usize,
+    incarnation: u32,
+    seq: u64,
+    recv: u64,
+) {
+    c.header = e.header;
+    c.header.seq = seq;
+    c.header.incarnation = incarnation;
+    c.event_index = e.event_index;
+    c.detector_incarnation = e.header.incarnation;
+    c.state_seq = e.state_seq;
+    c.m = m as u32;
+    c.u = pack(u.as_slice(), m);
+    c.stamps = e.stamps;
+    c.stamps.event_received_ns = recv;
+    c.stamps.control_sent_ns = now_ns();
+}
+
 impl<T: Transport> Reactor<T> for ControllerStage<T> {
     const ROLE: Role = Role::Controller;
     const INPUT: Channel = Channel::Event;
@@ -86,17 +112,7 @@ impl<T: Transport> Reactor<T> for ControllerStage<T> {
         }
         let (m, incarnation) = (self.m, self.incarnation);
         self.control.publish(&ctx.live, |c: &mut ControlUpdate, seq| {
-            c.header = e.header;
-            c.header.seq = seq;
-            c.header.incarnation = incarnation;
-            c.event_index = e.event_index;
-            c.detector_incarnation = e.header.incarnation;
-            c.state_seq = e.state_seq;
-            c.m = m as u32;
-            c.u = pack(u.as_slice(), m);
-            c.stamps = e.stamps;
-            c.stamps.event_received_ns = recv;
-            c.stamps.control_sent_ns = now_ns();
+            write_answer(c, e, &u, m, incarnation, seq, recv);
         })?;
         Ok(())
     }
@@ -105,6 +121,17 @@ impl<T: Transport> Reactor<T> for ControllerStage<T> {
         // Updates are sparse: drop a killed plant's connection within a
         // second rather than at the next event (see the detector).
         self.control.refresh_connections();
+    }
+
+    fn rehearse(&mut self, e: &EventSample, recv: u64, _: &StageContext<'_>) -> Result<(), StageError> {
+        // As `process` does, without touching the state or the counts: the
+        // law on the rehearsal's state and its answer, marked a rehearsal.
+        let u = self.controller.on_event(&unpack(&e.x, e.n));
+        let (m, incarnation) = (self.m, self.incarnation);
+        self.control.rehearse(|c: &mut ControlUpdate| {
+            write_answer(c, e, &u, m, incarnation, e.header.seq, recv);
+        })?;
+        Ok(())
     }
 
     fn quiet(&mut self) -> Result<(), StageError> {

@@ -413,6 +413,10 @@ pub struct LauncherSetup {
     /// `--keep-warm`: the detector ran its event send on quiet ticks.
     #[serde(default)]
     pub keep_warm: bool,
+    /// `--rehearse`, where it applies (realtime, not Zenoh, no `--impair`):
+    /// the detector sent a rehearsal down the loop on quiet ticks.
+    #[serde(default)]
+    pub rehearse: bool,
     /// `--pin`.
     pub pin: Option<String>,
     /// `--restart`: `never` or `onfailure`.

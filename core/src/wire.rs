@@ -26,6 +26,11 @@ pub const FLAG_EVENT: u32 = 2;
 /// (the start-up handshake; also sent again by a restarted process). Not a
 /// data message: it carries no sequence number and is not counted.
 pub const FLAG_HELLO: u32 = 4;
+/// Header flag: a rehearsal (`--rehearse`), sent by the detector on a quiet
+/// tick and answered by the controller, so that the next real event finds
+/// the code and memory of the event path warm in every process. Not a data
+/// message: no sequence number, not counted, not recorded, not applied.
+pub const FLAG_REHEARSAL: u32 = 8;
 
 /// Fields every message starts with.
 #[repr(C)]
@@ -39,7 +44,7 @@ pub struct Header {
     pub tick: u64,
     /// Simulated time of that tick in s.
     pub t: f64,
-    /// [`FLAG_LAST`], [`FLAG_EVENT`], [`FLAG_HELLO`].
+    /// [`FLAG_LAST`], [`FLAG_EVENT`], [`FLAG_HELLO`], [`FLAG_REHEARSAL`].
     pub flags: u32,
     /// Restart count of the sending process: sequence numbers start again at
     /// 0 in each incarnation, so a receiver tracks them per incarnation.
@@ -176,9 +181,10 @@ pub trait Message {
     fn header(&self) -> &Header;
     /// The header, mutably.
     fn header_mut(&mut self) -> &mut Header;
-    /// Whether this is a data message (not a hello or end-of-run marker).
+    /// Whether this is a data message (not a hello, a rehearsal or an
+    /// end-of-run marker).
     fn is_data(&self) -> bool {
-        self.header().flags & (FLAG_HELLO | FLAG_LAST) == 0
+        self.header().flags & (FLAG_HELLO | FLAG_LAST | FLAG_REHEARSAL) == 0
     }
 }
 

@@ -37,6 +37,8 @@ struct DetectorStage<T: Transport> {
     lockstep: bool,
     /// `--keep-warm` in realtime: quiet ticks run the event send unsent.
     keep_warm: bool,
+    /// `--rehearse` ([`ProcessConfig::rehearses`]): quiet ticks send a rehearsal instead.
+    rehearse: bool,
     event: Port<T, EventSample>,
     verdict: Port<T, Verdict>,
     records: RecordWriter,
@@ -71,6 +73,7 @@ impl<T: Transport> Reactor<T> for DetectorStage<T> {
             config: config.clone(),
             lockstep: config.mode == Mode::Lockstep,
             keep_warm: config.keep_warm && config.mode == Mode::Realtime,
+            rehearse: config.rehearses(),
             event,
             verdict,
             records,
@@ -141,6 +144,21 @@ impl<T: Transport> Reactor<T> for DetectorStage<T> {
                 // delays the controller the send just woke.
                 self.pending = Some((*e, s.header.seq, stamps, n));
             }
+        } else if self.rehearse && !input.more_waiting()? {
+            // The event this state would make, marked a rehearsal: the
+            // controller answers it and the plant drops the answer. (Not
+            // for a state with more behind it: a backlog rehearses nothing.)
+            self.event.rehearse(|m: &mut EventSample| {
+                m.header = s.header;
+                m.header.incarnation = incarnation;
+                m.event_index = u64::MAX;
+                m.state_seq = s.header.seq;
+                m.n = n as u32;
+                m.x = s.x;
+                m.stamps = s.stamps;
+                m.stamps.state_received_ns = recv;
+                m.stamps.event_sent_ns = now_ns();
+            })?;
         } else if self.keep_warm {
             self.event.warm()?;
         }
@@ -233,6 +251,7 @@ mod tests {
             wait: WaitStrategy::Block,
             idle_poll: etcosim_runtime::flags::Toggle::Off,
             keep_warm: true,
+            rehearse: false,
             transport: TransportKind::InProcess,
             connect_timeout: Duration::from_secs(10),
             zenoh: Default::default(),

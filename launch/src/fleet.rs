@@ -180,6 +180,7 @@ pub fn launch_fleet(
         idle_poll_warning: privileges.idle_warning.clone(),
         fallbacks: privileges.fallbacks.clone(),
         keep_warm: flags.keep_warm,
+        rehearse: flags.rehearses(scenario),
         pin: flags.pin.as_ref().map(|p| p.to_string()),
         rt_priority: flags.rt_priority.wanted(),
         restart: format!("{:?}", args.restart).to_lowercase(),

@@ -161,6 +161,8 @@ pub fn replay_live(
         wait: flags.wait_at(scenario.timing.wall_rate_hz()),
         idle_poll: Toggle::Off,
         keep_warm: flags.keep_warm,
+        // A recording holds no rehearsals, and a replay sends none.
+        rehearse: false,
         transport: flags.transport,
         connect_timeout: Duration::from_secs_f64(flags.connect_timeout.0),
         zenoh: flags.zenoh.clone(),
@@ -297,6 +299,7 @@ fn loop_flags(
         wait_flag: Some(options.wait.or(recorded_wait).unwrap_or(WaitStrategy::Block)),
         idle_poll: Toggle::Off,
         keep_warm: setup.as_ref().is_none_or(|s| s.keep_warm),
+        rehearse: Toggle::Off,
         transport,
         zenoh: Default::default(),
         connect_timeout: etcosim_runtime::duration::Seconds(

@@ -142,6 +142,7 @@ pub fn launch(args: &RunArgs, on_poll: &mut dyn FnMut(&mut Supervisor)) -> Resul
         idle_poll_warning: idle_warning,
         fallbacks,
         keep_warm: flags.keep_warm,
+        rehearse: flags.rehearses(&scenario),
         pin: flags.effective_pin_at(scenario.timing.wall_rate_hz()).as_ref().map(|p| p.to_string()),
         rt_priority: flags.rt_priority.wanted(),
         restart: format!("{:?}", args.restart).to_lowercase(),

@@ -56,7 +56,9 @@ use crate::stage::{Port, StageError};
 use crate::usage;
 use etcosim_core::impair::{EventPath, HeldUpdates};
 use etcosim_core::report::Divergence;
-use etcosim_core::wire::{ControlUpdate, FLAG_EVENT, FLAG_HELLO, FLAG_LAST, Message, StateSample, Verdict};
+use etcosim_core::wire::{
+    ControlUpdate, FLAG_EVENT, FLAG_HELLO, FLAG_LAST, FLAG_REHEARSAL, Message, StateSample, Verdict,
+};
 use etcosim_core::{Input, MAX_INPUT};
 use etcosim_ipc::clock::now_ns;
 use etcosim_ipc::{Channel, IpcError, PollWindow, Receiver, Transport, WaitResult};
@@ -553,6 +555,16 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
                 continue;
             }
             let shift = self.clock_shift;
+            if c.header.flags & FLAG_REHEARSAL != 0 {
+                // `--rehearse`: the answer to a quiet tick, taken (so that the
+                // path of a real one stays warm) and dropped. It comes when a
+                // reply would: the reply window learns from it.
+                if let Some(p) = &mut self.poller {
+                    p.observe_reply(c.stamps.state_sent_ns, shifted(c.stamps.control_sent_ns, -shift));
+                }
+                self.woken = now_ns();
+                continue;
+            }
             if let Some(p) = &mut self.poller {
                 // How long after the state's publish its reply was sent: the
                 // reply window's length is learnt from it.

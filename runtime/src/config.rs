@@ -83,6 +83,8 @@ pub struct ProcessConfig {
     pub idle_poll: Toggle,
     /// Keep the event path warm on quiet ticks (`--keep-warm`).
     pub keep_warm: bool,
+    /// Rehearse the event path on quiet ticks (`--rehearse` resolved; see [`ProcessConfig::rehearses`]).
+    pub rehearse: bool,
     /// Transport.
     pub transport: TransportKind,
     /// Start-up timeout.
@@ -101,6 +103,20 @@ pub struct ProcessConfig {
     pub parent_pid: Option<u32>,
     /// Offset of the plant's grid on the fleet's shared grid, in ticks (`None`: its own grid).
     pub grid_phase: Option<f64>,
+}
+
+impl ProcessConfig {
+    /// Whether this process rehearses the event path on quiet ticks:
+    /// `--rehearse` resolved ([`LoopFlags::rehearses`]), in realtime, not over Zenoh (a rehearsal would be
+    /// network traffic) and not under `--impair` (rehearsals pass by the
+    /// impairment, so they would teach the predictive wait the wrong
+    /// arrival times).
+    pub fn rehearses(&self) -> bool {
+        self.rehearse
+            && self.mode == Mode::Realtime
+            && self.transport != TransportKind::Zenoh
+            && !self.impair.is_active()
+    }
 }
 
 /// A bad argument, naming it.
@@ -133,6 +149,7 @@ impl ProcessArgs {
             plan.check_available(&allowed).map_err(ConfigError::Argument)?;
         }
         let out_dir = self.out.unwrap_or_else(|| PathBuf::from("runs").join(run_id.as_str()));
+        let rehearse = flags.rehearses(&scenario);
         Ok(ProcessConfig {
             run_id,
             scenario,
@@ -143,6 +160,7 @@ impl ProcessArgs {
             wait: flags.wait_at(wall_rate_hz),
             idle_poll: flags.idle_poll,
             keep_warm: flags.keep_warm,
+            rehearse,
             transport: flags.transport,
             connect_timeout: Duration::from_secs_f64(flags.connect_timeout.0),
             zenoh: flags.zenoh.clone(),

@@ -119,6 +119,18 @@ pub struct LoopFlags {
     /// poll window that passed without an event.
     #[arg(long, default_value = "on", value_parser = clap::builder::BoolishValueParser::new(), action = clap::ArgAction::Set)]
     pub keep_warm: bool,
+    /// Rehearse the event path (auto|on|off; auto, the default, is on under
+    /// the predictive wait): on each quiet tick the detector sends a
+    /// rehearsal down the loop, which the controller answers as it would an
+    /// event and the plant takes and drops, so that a real event finds the
+    /// code and memory of all three processes warm (loop p50 at 1 kHz under
+    /// the paper's rule about half, near an event every tick's). Nothing is
+    /// applied or counted (events, messages and latencies are the real
+    /// ones'); the cost is one message per quiet tick on the event and
+    /// control channels. Realtime only, and not over Zenoh (where it would
+    /// be network traffic) or with --impair.
+    #[arg(long, default_value = "auto", value_parser = NamedFlag::<Toggle>::new())]
+    pub rehearse: Toggle,
     /// Transport between the processes: iceoryx2 (shared memory), uds (Unix
     /// domain sockets, the copying baseline) or zenoh (TCP or Unix sockets,
     /// across hosts; see --zenoh-listen, --zenoh-connect, --zenoh-config).
@@ -148,6 +160,22 @@ pub struct LoopFlags {
 }
 
 impl LoopFlags {
+    /// Whether the processes rehearse the event path on quiet ticks:
+    /// `--rehearse on`, or `auto` where the wait is predictive; in realtime,
+    /// not over Zenoh and without `--impair` (see
+    /// [`crate::config::ProcessConfig::rehearses`]).
+    pub fn rehearses(&self, scenario: &Scenario) -> bool {
+        let asked = match self.rehearse {
+            Toggle::On => true,
+            Toggle::Off => false,
+            Toggle::Auto => self.wait_at(scenario.timing.wall_rate_hz()).predictive_window_ns().is_some(),
+        };
+        asked
+            && self.mode == Mode::Realtime
+            && self.transport != TransportKind::Zenoh
+            && self.impairment(scenario, self.mode).is_ok_and(|i| !i.is_active())
+    }
+
     /// The wait of one loop when `--wait` is not given, at up to
     /// [`Self::PREDICTIVE_MAX_RATE_HZ`].
     pub const DEFAULT_WAIT: WaitStrategy =
@@ -229,6 +257,7 @@ impl LoopFlags {
         }
         v.push(format!("--idle-poll={}", self.idle_poll));
         v.extend(["--keep-warm".into(), if self.keep_warm { "on" } else { "off" }.into()]);
+        v.extend(["--rehearse".into(), self.rehearse.to_string()]);
         v.extend(["--transport".into(), self.transport.to_string()]);
         v.extend(self.zenoh.to_args());
         v.extend(["--connect-timeout".into(), seconds_arg(self.connect_timeout)]);
@@ -522,6 +551,38 @@ mod tests {
             assert_eq!(e.exit_code(), 2, "{args:?}");
             assert!(e.to_string().starts_with(start), "{args:?}: {e}");
         }
+    }
+
+    #[test]
+    fn rehearsals_are_off_by_default_and_only_where_they_stay_local_and_unimpaired() {
+        let s = Scenario::load("example1-static").unwrap();
+        let flags = |args: &[&str]| parse(&strings(args)).unwrap().flags;
+        // auto: on where the wait is predictive (the default at 1 kHz).
+        assert_eq!(flags(&[]).rehearse, Toggle::Auto);
+        assert!(flags(&[]).rehearses(&s));
+        assert!(flags(&["--rehearse", "on"]).rehearses(&s));
+        assert!(flags(&["--rehearse", "on", "--wait", "block"]).rehearses(&s));
+        assert!(flags(&["--rehearse", "on", "--transport", "uds"]).rehearses(&s));
+        let mut fast = s.clone();
+        fast.set_rate(20_000.0).unwrap();
+        assert!(!flags(&[]).rehearses(&fast), "above 5 kHz the default blocks: no rehearsals");
+        for args in [
+            &["--wait", "block"][..],
+            &["--rehearse", "off"],
+            &["--rehearse", "on", "--mode", "lockstep"],
+            &["--rehearse", "on", "--transport", "zenoh"],
+            &["--transport", "zenoh", "--wait", "predictive"],
+            &["--rehearse", "on", "--impair", "event=loss:1%"],
+        ] {
+            assert!(!flags(args).rehearses(&s), "{args:?}");
+        }
+        // Handed to the children as given.
+        for t in [Toggle::Auto, Toggle::On, Toggle::Off] {
+            let f = flags(&["--rehearse", &t.to_string()]);
+            assert_eq!(parse(&f.to_args()).unwrap().flags.rehearse, t);
+        }
+        let e = parse(&strings(&["--rehearse", "maybe"])).unwrap_err();
+        assert!(e.to_string().contains("--rehearse") && e.to_string().contains("auto, on or off"), "{e}");
     }
 
     #[test]

@@ -42,7 +42,7 @@ use crate::part::{ChannelCounts, Histogram, ProcessPart, RoleFigures, StoredHist
 use crate::predict::Poller;
 use crate::recorder::{self, Direction, Recordable};
 use crate::session::{Inbox, Outbox, RssSampler, counts, greet, send_end, stopping};
-use etcosim_core::wire::{FLAG_HELLO, FLAG_LAST, Message, run_id_hash};
+use etcosim_core::wire::{FLAG_HELLO, FLAG_LAST, FLAG_REHEARSAL, Message, run_id_hash};
 use etcosim_ipc::clock::now_ns;
 use etcosim_ipc::{Channel, IpcError, Payload, Receiver, Sender, Transport, WaitResult};
 use std::time::Duration;
@@ -132,6 +132,24 @@ impl<T: Transport, M: Payload + Message + Recordable + Stamped> Port<T, M> {
     #[inline]
     pub fn warm(&mut self) -> Result<(), IpcError> {
         self.tx.warm()
+    }
+
+    /// Sends a rehearsal (`--rehearse`): `fill` writes the message as for a
+    /// real one, the port marks it [`FLAG_REHEARSAL`] and sends it through
+    /// the same transport call, with the same yield after it, as
+    /// [`Port::publish`]. It gets no sequence number, is not counted, not
+    /// recorded and not timed, and passes by `--impair` (which
+    /// [`ProcessConfig::rehearses`] excludes).
+    #[inline]
+    pub fn rehearse(&mut self, fill: impl FnOnce(&mut M)) -> Result<(), IpcError> {
+        let reached = self.tx.inner_mut().send_with(|m| {
+            fill(m);
+            m.header_mut().flags = FLAG_REHEARSAL;
+        })?;
+        if reached > 0 && self.yields && !etcosim_ipc::rt::yield_on_send() {
+            etcosim_ipc::rt::yield_cpu();
+        }
+        Ok(())
     }
 
     /// Sends the start-up greeting once a receiver is connected.
@@ -288,6 +306,13 @@ pub trait Reactor<T: Transport>: Sized {
         Ok(())
     }
 
+    /// A rehearsal (`--rehearse`) came in: a stage that passes it on answers
+    /// it as it would a real message, through [`Port::rehearse`], changing
+    /// none of its state. The runtime neither counts nor records it.
+    fn rehearse(&mut self, _m: &Self::In, _recv: u64, _ctx: &StageContext<'_>) -> Result<(), StageError> {
+        Ok(())
+    }
+
     /// Sends what its ports hold back on purpose (`--impair`) and is due at
     /// `now_ns` ([`Port::pump`]); returns when the next is due. The runtime
     /// calls it before every wait and ends the wait by then. A role with
@@ -366,6 +391,22 @@ fn react<T: Transport, R: Reactor<T>>(
             if h.flags & FLAG_LAST != 0 {
                 ended = true;
                 break 'run;
+            }
+            if h.flags & FLAG_REHEARSAL != 0 {
+                // Answered, and its arrival taught to the poller (it comes when
+                // an event would); nothing else: it is not data. One with
+                // messages queued behind it is stale (a backlog after a
+                // stall): dropped unanswered, so the backlog drains at once.
+                if !rx.poll_ready()? {
+                    stage.rehearse(&m, recv, &ctx)?;
+                }
+                if let Some(p) = &mut poller {
+                    p.observe(h.tick, shifted(R::sent_ns(&m), -shift));
+                }
+                // Its handling stays out of the next message's usage window.
+                used = ThreadUsage::now();
+                woken = now_ns();
+                continue;
             }
             inbox.accept_from(h.incarnation, h.seq);
             breakdown::begin_handling(recv);
