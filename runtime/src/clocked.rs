@@ -555,20 +555,17 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
                 continue;
             }
             let shift = self.clock_shift;
+            if let Some(p) = &mut self.poller {
+                // How long after the state's publish its reply (or a
+                // rehearsal's answer, which comes when a reply would) was
+                // sent: the reply window's length is learnt from it.
+                p.observe_reply(c.stamps.state_sent_ns, shifted(c.stamps.control_sent_ns, -shift));
+            }
             if c.header.flags & FLAG_REHEARSAL != 0 {
                 // `--rehearse`: the answer to a quiet tick, taken (so that the
-                // path of a real one stays warm) and dropped. It comes when a
-                // reply would: the reply window learns from it.
-                if let Some(p) = &mut self.poller {
-                    p.observe_reply(c.stamps.state_sent_ns, shifted(c.stamps.control_sent_ns, -shift));
-                }
+                // path of a real one stays warm) and dropped.
                 self.woken = now_ns();
                 continue;
-            }
-            if let Some(p) = &mut self.poller {
-                // How long after the state's publish its reply was sent: the
-                // reply window's length is learnt from it.
-                p.observe_reply(c.stamps.state_sent_ns, shifted(c.stamps.control_sent_ns, -shift));
             }
             let read = on_sender_clock(recv, c.stamps.control_sent_ns, shift);
             self.stages.record(c.stage(), c.stamps.control_sent_ns, shifted(self.woken, shift), read);
