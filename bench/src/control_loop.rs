@@ -126,12 +126,15 @@ pub struct LoopSpec {
     /// user: the other fields say what the defaults resolve to on this
     /// machine ([`defaults_spec`]), and the run's report confirms it.
     pub defaults: bool,
+    /// `--rehearse off`: the predictive wait without its rehearsals of
+    /// quiet ticks (a reference row: the default rehearses).
+    pub rehearse_off: bool,
 }
 
 impl LoopSpec {
     /// `SCHED_OTHER` or `SCHED_FIFO 50/51/52` (`50/50/50` under the
     /// predictive wait, which gives all three one priority), plus `, core
-    /// kept awake` with the spinner.
+    /// kept awake` with the spinner and `, not rehearsed` under `--rehearse off`.
     pub fn sched(&self) -> String {
         let step = if self.wait.predictive_window_ns().is_some() { 0 } else { 1 };
         let mut base = match self.rt_priority {
@@ -141,29 +144,32 @@ impl LoopSpec {
         if self.defaults {
             base = format!("defaults: {base}");
         }
-        if self.awake_cpu.is_some() {
+        let base = if self.awake_cpu.is_some() {
             format!("{base}, core kept awake")
         } else if self.idle_poll {
             format!("{base}, idle poll")
         } else {
             base
-        }
+        };
+        if self.rehearse_off { format!("{base}, not rehearsed") } else { base }
     }
 
     /// Short form for ids: `other`, `fifo`, `fifo-awake`, `other-poll`,
-    /// `fifo-poll`, or `defaults` for a run with no loop flags.
+    /// `fifo-poll` (each with `-unrehearsed` under `--rehearse off`), or
+    /// `defaults` for a run with no loop flags.
     pub fn sched_slug(&self) -> String {
         if self.defaults {
             return "defaults".to_string();
         }
         let base = if self.rt_priority.is_some() { "fifo" } else { "other" };
-        if self.awake_cpu.is_some() {
+        let slug = if self.awake_cpu.is_some() {
             format!("{base}-awake")
         } else if self.idle_poll {
             format!("{base}-poll")
         } else {
             base.to_string()
-        }
+        };
+        if self.rehearse_off { format!("{slug}-unrehearsed") } else { slug }
     }
 }
 
@@ -205,6 +211,7 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
                     idle_poll: false,
                     wait: WaitStrategy::Block,
                     defaults: false,
+                    rehearse_off: false,
                 });
             }
         }
@@ -233,8 +240,14 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
                     idle_poll: false,
                     wait,
                     defaults: false,
+                    rehearse_off: false,
                 });
             }
+        }
+        // The predictive wait under the paper's rule without its rehearsals:
+        // what they gain (an event every tick has no quiet tick to rehearse).
+        if let Some(predictive) = v.last().cloned() {
+            v.push(LoopSpec { rehearse_off: true, ..predictive });
         }
     }
     if plan.variants {
@@ -255,7 +268,13 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
                     idle_poll: true,
                     wait: WaitStrategy::Predictive { window_ns: DEFAULT_PREDICTIVE_WINDOW_NS },
                     defaults: false,
+                    rehearse_off: false,
                 });
+            }
+            if rate_hz == 1000
+                && let Some(paper) = v.last().cloned()
+            {
+                v.push(LoopSpec { rehearse_off: true, ..paper });
             }
         }
         // `etcosim run` with no flags, at the same rates: what a new user gets.
@@ -279,6 +298,7 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
                         idle_poll: false,
                         wait: WaitStrategy::Block,
                         defaults: false,
+                        rehearse_off: false,
                     });
                 }
             }
@@ -297,6 +317,7 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
                     idle_poll: false,
                     wait: WaitStrategy::Block,
                     defaults: false,
+                    rehearse_off: false,
                 });
             }
         }
@@ -320,6 +341,7 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
                         idle_poll: true,
                         wait: WaitStrategy::Block,
                         defaults: false,
+                        rehearse_off: false,
                     });
                 }
             }
@@ -358,6 +380,7 @@ pub fn defaults_spec(rule: Rule, rate_hz: u32, duration_s: f64) -> LoopSpec {
         idle_poll,
         wait,
         defaults: true,
+        rehearse_off: false,
     }
 }
 
@@ -699,6 +722,9 @@ fn common_args(spec: &LoopSpec, scenario: String, dir: &Path) -> Vec<String> {
     // choice (the bench holds the idle-poll request itself, see `run_loop`).
     let rt = spec.rt_priority.map_or_else(|| "off".to_string(), |p| p.to_string());
     a.extend(["--rt-priority".into(), rt, "--idle-poll=off".into()]);
+    if spec.rehearse_off {
+        a.extend(["--rehearse".into(), "off".into()]);
+    }
     a
 }
 
@@ -1202,7 +1228,14 @@ mod tests {
         // Every transport (iceoryx2, uds, crossbeam, zenoh) where the plan loops over them.
         let t = BenchTransport::ALL.len();
         // The defaults (no loop flags) on both rules at 1, 10 and 20 kHz, over iceoryx2.
-        assert_eq!(s.len(), 2 * 4 * t + 2 * 4 + 2 * 3 + 2 * 3 + 2 * 2 * t + t + 2 * 3 * t);
+        // The predictive paper's-rule rows at 1 kHz once more with --rehearse off.
+        assert_eq!(s.len(), 2 * 4 * t + 2 * 4 + 1 + 2 * 3 + 1 + 2 * 3 + 2 * 2 * t + t + 2 * 3 * t);
+        let unrehearsed: Vec<_> = s.iter().filter(|x| x.rehearse_off).collect();
+        assert_eq!(unrehearsed.len(), 2);
+        assert!(unrehearsed.iter().all(|x| x.rule == Rule::Paper
+            && x.rate_hz == 1000
+            && x.wait.predictive_window_ns().is_some()
+            && x.sched_slug().ends_with("-unrehearsed")));
         for rate in [1000, 10_000, 20_000] {
             let d: Vec<_> = s.iter().filter(|x| x.defaults && x.rate_hz == rate).collect();
             assert_eq!(d.len(), 2, "{rate} Hz");

@@ -102,6 +102,23 @@ fn rare_event_targets(rows: &[Row], out: &mut Vec<Target>) {
             _ => {}
         }
     }
+    // What the rehearsals of quiet ticks gain the predictive wait under the
+    // paper's rule: the same row with `--rehearse off` (no target of its own).
+    for (sched, what) in [("other", "split cores"), ("fifo-poll", "SCHED_FIFO, idle CPUs polling")] {
+        let get =
+            |slug: &str| loop_row_of(rows, "loop", "paper", 1000, slug, "predictive", Placement::SplitCores);
+        if let (Some(on), Some(off)) = (get(sched), get(&format!("{sched}-unrehearsed"))) {
+            let (a, b) = (on.summary().p50, off.summary().p50);
+            out.push(Target {
+                target: format!(
+                    "iceoryx2 loop paper 1 kHz, predictive ({what}): p50 rehearsed / with --rehearse off (reference)"
+                ),
+                measured: format!("{} µs / {} µs = {:.2}", us(a), us(b), a as f64 / b.max(1) as f64),
+                met: None,
+                row: Some(on.id()),
+            });
+        }
+    }
     // The loop against three hops paced at the same rate (one ping per
     // tick, same core, blocking): what the loop would be if each hop cost
     // only its transport.
@@ -599,6 +616,26 @@ mod tests {
         r.extra.insert("messages_lost".into(), serde_json::json!(0));
         r.hist.record(p50);
         r
+    }
+
+    #[test]
+    fn the_rehearsals_gain_is_a_reference_line_beside_its_unrehearsed_row() {
+        let split = |slug: &str, p50: u64| {
+            let mut r = loop_row_with("paper", 1000, "predictive", slug, p50, 0.0);
+            r.placement = Placement::SplitCores;
+            r
+        };
+        let t = evaluate(&[split("other", 8_000), split("other-unrehearsed", 16_000)], |_| None);
+        let line = t.iter().find(|t| t.target.contains("rehearsed / with --rehearse off")).unwrap();
+        assert_eq!(line.met, None, "a reference, not a target: {line:?}");
+        assert!(line.target.contains("(split cores)"), "{}", line.target);
+        assert!(line.measured.ends_with("= 0.50"), "{}", line.measured);
+        // The unrehearsed row is not taken for the target rows of its setting.
+        let p50 = t.iter().find(|t| t.target.contains("p50 ≤ 10 µs") && !t.target.contains("FIFO")).unwrap();
+        assert!(p50.measured.starts_with("p50 8.0 µs"), "{}", p50.measured);
+        // Without the unrehearsed row: no line.
+        let t = evaluate(&[split("other", 8_000)], |_| None);
+        assert!(!t.iter().any(|t| t.target.contains("rehearsed /")));
     }
 
     #[test]
