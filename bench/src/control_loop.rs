@@ -1066,6 +1066,9 @@ pub fn print(out: &mut String, rows: &[Row], timers: &[TimerBaseline], machine: 
             },
             Placement::Unpinned => "unpinned".to_string(),
         };
+        // `, not rehearsed` (`--rehearse off`) ends the scheduler text: it is said with the wait.
+        let unrehearsed = sched.ends_with(", not rehearsed");
+        let sched = sched.trim_end_matches(", not rehearsed");
         let wait_text = match wait.as_str() {
             "block" => "block (ppoll until data)".to_string(),
             "spin-then-block" => format!("spin-then-block ({} µs spin, then ppoll)", plan.spin_ns / 1000),
@@ -1073,10 +1076,14 @@ pub fn print(out: &mut String, rows: &[Row], timers: &[TimerBaseline], machine: 
             "predictive" => format!(
                 "predictive (ppoll until just before the message is due on the plant's grid, then poll \
                  with sched_yield for up to {} µs after it; the plant polls up to {} µs after each \
-                 publish; shorter windows learnt from recent arrivals where most pass empty; quiet \
-                 ticks rehearsed down the loop, --rehearse auto)",
+                 publish; shorter windows learnt from recent arrivals where most pass empty; {})",
                 DEFAULT_PREDICTIVE_WINDOW_NS / 1000,
-                DEFAULT_PREDICTIVE_WINDOW_NS / 1000
+                DEFAULT_PREDICTIVE_WINDOW_NS / 1000,
+                if unrehearsed {
+                    "quiet ticks not rehearsed, --rehearse off"
+                } else {
+                    "quiet ticks rehearsed down the loop, --rehearse auto"
+                }
             ),
             other => other.to_string(),
         };

@@ -189,7 +189,9 @@ fn run_parts(o: &Options, parts: &[Part]) -> Result<ExitCode> {
         timers.iter().find(|t| t.rate_hz == 1000 && t.sched == sched).map(|t| t.cpu_percent)
     })
     .into_iter()
-    .filter(|t| t.met.is_some() || parts.len() == 3)
+    // "Not measured" lines only when every part ran; a reference line (no
+    // target of its own, but a row) always.
+    .filter(|t| t.met.is_some() || t.row.is_some() || parts.len() == 3)
     .collect();
     let mut section = String::new();
     targets::print(&mut section, &targets);
