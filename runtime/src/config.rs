@@ -107,10 +107,10 @@ pub struct ProcessConfig {
 
 impl ProcessConfig {
     /// Whether this process rehearses the event path on quiet ticks:
-    /// `--rehearse` resolved ([`LoopFlags::rehearses`]), in realtime, not over Zenoh (a rehearsal would be
-    /// network traffic) and not under `--impair` (rehearsals pass by the
-    /// impairment, so they would teach the predictive wait the wrong
-    /// arrival times).
+    /// `--rehearse` resolved ([`LoopFlags::rehearses`]), in realtime, not
+    /// over Zenoh (a rehearsal would be network traffic) and not under
+    /// `--impair` (rehearsals pass by the impairment, so they would teach
+    /// the predictive wait the wrong arrival times).
     pub fn rehearses(&self) -> bool {
         self.rehearse
             && self.mode == Mode::Realtime
