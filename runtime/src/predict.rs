@@ -64,13 +64,13 @@ const MAX_CREDIT_NS: f64 = 10_000_000.0;
 /// How many recent messages a learnt window is read from.
 pub const REACH_SAMPLES: usize = 32;
 /// Messages seen before a window is learnt (until then: the configured length).
-const MIN_REACH_SAMPLES: usize = 8;
+pub const MIN_REACH_SAMPLES: usize = 8;
 /// Windows polled before the share of empty ones is judged.
 const MIN_JUDGED_WINDOWS: u64 = 20;
 /// A learnt window is never shorter than 5 µs.
 pub const MIN_LEARNT_WINDOW_NS: u64 = 5_000;
 /// Nor closer than 2 µs to the reach it covers.
-const REACH_MARGIN_NS: u64 = 2_000;
+pub const REACH_MARGIN_NS: u64 = 2_000;
 
 /// How far past their earliest instant the last [`REACH_SAMPLES`] messages
 /// of a channel came (ns; from the sender's stamp, so a message caught late
