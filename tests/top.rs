@@ -122,7 +122,10 @@ fn once_json_has_every_key_and_the_events_grow_while_the_run_goes_on() {
     assert!((200..=2000).contains(&states), "{states} states in the last second");
     for ch in ["state", "event", "control"] {
         let m = &a["messages"][ch];
-        assert!(m["sent"].as_u64().unwrap() >= m["received"].as_u64().unwrap(), "{ch}: {m}");
+        // A live reading: the sender sets its counter right after its send
+        // returns, so a receiver on the other CPU may have counted that one
+        // message already (seen in CI: state sent 1142, received 1143).
+        assert!(m["sent"].as_u64().unwrap() + 1 >= m["received"].as_u64().unwrap(), "{ch}: {m}");
         assert!(m["lost"].is_u64(), "{ch}");
     }
     assert_eq!(a["restarts"], 0);
