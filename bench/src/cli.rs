@@ -78,6 +78,12 @@ pub struct Options {
     /// Length of each loop variant run (SCHED_FIFO, unpinned) [default: 5s].
     #[arg(long, value_parser = parse_duration)]
     pub variant_duration: Option<Seconds>,
+    /// Length of the predictive runs under the paper's rule at 1 kHz, the
+    /// rows whose p99 has a target: an event comes every ~250 ms, so a 10 s
+    /// run holds 40 and its p99 is its largest, the cold first event
+    /// [default: 60s, 240 events; --quick: the loop duration].
+    #[arg(long, value_parser = parse_duration)]
+    pub paper_duration: Option<Seconds>,
     /// Loop tick rates in Hz, comma-separated [default: 1000,5000,10000,20000; --quick 1000,10000].
     #[arg(long, value_delimiter = ',', value_parser = clap::value_parser!(u32).range(1..=100_000))]
     pub rates: Option<Vec<u32>>,
@@ -161,6 +167,8 @@ pub struct Plan {
     pub loop_duration_s: f64,
     /// Loop variant runs, s.
     pub variant_duration_s: f64,
+    /// The predictive runs under the paper's rule at 1 kHz, s.
+    pub paper_duration_s: f64,
     /// Loop rates, Hz.
     pub rates: Vec<u32>,
     /// Whether the loop variants run.
@@ -194,6 +202,10 @@ impl Plan {
             busy_poll_bound_ns: ((o.busy_poll_bound.0 * 1e9).round() as u64).max(1),
             loop_duration_s: o.loop_duration.map_or(if q { 1.0 } else { 10.0 }, |s| s.0),
             variant_duration_s: o.variant_duration.map_or(if q { 1.0 } else { 5.0 }, |s| s.0),
+            paper_duration_s: o.paper_duration.map_or_else(
+                || if q { o.loop_duration.map_or(1.0, |s| s.0) } else { 60.0 },
+                |s| s.0,
+            ),
             rates: o
                 .rates
                 .clone()
@@ -242,6 +254,7 @@ mod tests {
         let p = Plan::from_options(&o);
         assert_eq!(p.rates, vec![2000, 4000]);
         assert_eq!(p.loop_duration_s, 2.0);
+        assert_eq!(p.paper_duration_s, 60.0);
         assert_eq!(p.variant_rates(), vec![2000]);
         assert!(p.variants);
     }

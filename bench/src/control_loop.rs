@@ -194,6 +194,13 @@ pub struct TimerBaseline {
     pub hgrm: String,
 }
 
+/// How long a row runs: `otherwise`, except for the predictive wait under
+/// the paper's rule at 1 kHz, whose p99 has a target and needs events for it.
+fn paper_predictive_duration(plan: &Plan, rule: Rule, rate_hz: u32, wait: WaitStrategy, otherwise: f64) -> f64 {
+    let predictive = wait.predictive_window_ns().is_some();
+    if rule == Rule::Paper && rate_hz == 1000 && predictive { plan.paper_duration_s } else { otherwise }
+}
+
 /// The loop runs the plan asks for: headline first, then variants.
 pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
     let mut v = Vec::new();
@@ -233,7 +240,7 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
                     transport: BenchTransport::Iceoryx2,
                     rule,
                     rate_hz,
-                    duration_s: plan.loop_duration_s,
+                    duration_s: paper_predictive_duration(plan, rule, rate_hz, wait, plan.loop_duration_s),
                     placement,
                     rt_priority: None,
                     awake_cpu: None,
@@ -257,11 +264,12 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
             plan.rates.iter().copied().filter(|r| plan.variant_rates().contains(r) || *r == 20_000).collect();
         for rate_hz in best_rates {
             for rule in [Rule::EveryTick, Rule::Paper] {
+                let wait = WaitStrategy::Predictive { window_ns: DEFAULT_PREDICTIVE_WINDOW_NS };
                 v.push(LoopSpec {
                     transport: BenchTransport::Iceoryx2,
                     rule,
                     rate_hz,
-                    duration_s: plan.variant_duration_s,
+                    duration_s: paper_predictive_duration(plan, rule, rate_hz, wait, plan.variant_duration_s),
                     placement: Placement::SplitCores,
                     rt_priority: Some(plan.rt_priority),
                     awake_cpu: None,
@@ -282,7 +290,9 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
         {
             // The paper's rule as long as the headline rows: 40 events, not 20.
             v.push(defaults_spec(Rule::EveryTick, rate_hz, plan.variant_duration_s));
-            v.push(defaults_spec(Rule::Paper, rate_hz, plan.loop_duration_s));
+            let mut paper = defaults_spec(Rule::Paper, rate_hz, plan.loop_duration_s);
+            paper.duration_s = paper_predictive_duration(plan, paper.rule, rate_hz, paper.wait, paper.duration_s);
+            v.push(paper);
         }
         for (placement, rt) in [(Placement::SameCore, Some(plan.rt_priority)), (Placement::Unpinned, None)] {
             for rate_hz in plan.variant_rates() {
@@ -1239,6 +1249,10 @@ mod tests {
         assert_eq!(s.len(), 2 * 4 * t + 2 * 4 + 1 + 2 * 3 + 1 + 2 * 3 + 2 * 2 * t + t + 2 * 3 * t);
         let unrehearsed: Vec<_> = s.iter().filter(|x| x.rehearse_off).collect();
         assert_eq!(unrehearsed.len(), 2);
+        // Every predictive row of the paper's rule at 1 kHz runs for a p99.
+        let long: Vec<_> = s.iter().filter(|x| x.duration_s == plan.paper_duration_s).collect();
+        assert_eq!(long.len(), 5);
+        assert!(long.iter().all(|x| x.rule == Rule::Paper && x.rate_hz == 1000 && x.wait.name() == "predictive"));
         assert!(unrehearsed.iter().all(|x| x.rule == Rule::Paper
             && x.rate_hz == 1000
             && x.wait.predictive_window_ns().is_some()

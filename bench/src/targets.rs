@@ -159,9 +159,10 @@ fn rare_event_targets(rows: &[Row], out: &mut Vec<Target>) {
                 out.push(Target {
                     target: t,
                     measured: format!(
-                        "p50 {} µs, p99 {} µs, CPU {:.1}/{:.1}/{:.1} %",
+                        "p50 {} µs, p99 {} µs ({}), CPU {:.1}/{:.1}/{:.1} %",
                         us(s.p50),
                         us(s.p99),
+                        p99_rank(s.count),
                         cpus[0],
                         cpus[1],
                         cpus[2]
@@ -263,6 +264,27 @@ fn defaults_targets(rows: &[Row], out: &mut Vec<Target>) {
                 _ => {}
             }
         }
+    }
+}
+
+/// Which sample a p99 of `count` samples is, said for the reader: of 40
+/// events it is the largest, so one stall (or the cold first event) sets it.
+fn p99_rank(count: u64) -> String {
+    // HdrHistogram's rank: the ceiling of q·n, counted from the smallest.
+    let rank = count.saturating_sub(((0.99 * count as f64).ceil() as u64).max(1)) + 1;
+    match rank {
+        _ if count == 0 => "no samples".into(),
+        1 => format!("of {count}: the largest"),
+        k => format!("of {count}: the {k}{} largest", ordinal_suffix(k)),
+    }
+}
+
+fn ordinal_suffix(k: u64) -> &'static str {
+    match (k % 10, k % 100) {
+        (1, r) if r != 11 => "st",
+        (2, r) if r != 12 => "nd",
+        (3, r) if r != 13 => "rd",
+        _ => "th",
     }
 }
 
@@ -479,6 +501,14 @@ pub fn print(out: &mut String, targets: &[Target]) {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn a_p99_names_the_sample_it_is() {
+        assert_eq!(super::p99_rank(40), "of 40: the largest");
+        assert_eq!(super::p99_rank(240), "of 240: the 3rd largest");
+        assert_eq!(super::p99_rank(1000), "of 1000: the 11th largest");
+        assert_eq!(super::p99_rank(0), "no samples");
+    }
+
     use super::*;
 
     #[test]

@@ -300,10 +300,11 @@ impl Poller {
     /// module docs) once most pass empty.
     pub fn window_ns(&self) -> u64 {
         let mostly_empty = self.windows >= MIN_JUDGED_WINDOWS && self.hits * 2 < self.windows;
-        match self.reach.window_ns(self.window_ns) {
-            Some(learnt) if mostly_empty => learnt,
-            _ => self.window_ns,
+        // The quartile costs a copy and a selection: only where it is used.
+        if !mostly_empty {
+            return self.window_ns;
         }
+        self.reach.window_ns(self.window_ns).unwrap_or(self.window_ns)
     }
 
     /// Waits for the next message until `deadline_ns`, or until the end of
