@@ -65,7 +65,7 @@ fn a_fast_run_with_no_flags_blocks_on_one_cpu() {
     assert_eq!((&s["wait"], &s["pin"]), (&Value::from("block"), &Value::from("same")), "{s:#}");
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(stdout.contains("setup: iceoryx2, wait block, pin same"), "{stdout}");
-    assert_eq!(s["rehearse"], false, "a blocking wait rehearses nothing by default: {s:#}");
+    assert_eq!(s["rehearse"], false, "above 5 kHz nothing is rehearsed by default: {s:#}");
     for role in ["plant", "detector", "controller"] {
         let p = &r["processes"][role];
         assert!(p["poll"].is_null(), "{role} polled under a blocking wait: {p:#}");

@@ -119,16 +119,20 @@ pub struct LoopFlags {
     /// poll window that passed without an event.
     #[arg(long, default_value = "on", value_parser = clap::builder::BoolishValueParser::new(), action = clap::ArgAction::Set)]
     pub keep_warm: bool,
-    /// Rehearse the event path (auto|on|off; auto, the default, is on under
-    /// the predictive wait): on each quiet tick the detector sends a
+    /// Rehearse the event path (auto|on|off; auto, the default, is on at up
+    /// to 5000 ticks a second under any wait, and under the predictive wait
+    /// at any rate): on each quiet tick the detector sends a
     /// rehearsal down the loop, which the controller answers as it would an
     /// event and the plant takes and drops, so that a real event finds the
     /// code and memory of all three processes warm (loop p50 at 1 kHz under
     /// the paper's rule about half, near an event every tick's). Nothing is
     /// applied or counted (events, messages and latencies are the real
     /// ones'); the cost is one message per quiet tick on the event and
-    /// control channels. Realtime only, and not over Zenoh (where it would
-    /// be network traffic) or with --impair.
+    /// control channels (under --wait block at 1 kHz here: 0.3–0.6 % of a
+    /// core more for the plant and detector and 1.6 % for the controller,
+    /// and the loop p50 of the paper's rule 105 → 54–58 µs, against 48 µs
+    /// every tick). Realtime only, and not over Zenoh (where it would be
+    /// network traffic) or with --impair.
     #[arg(long, default_value = "auto", value_parser = NamedFlag::<Toggle>::new())]
     pub rehearse: Toggle,
     /// Transport between the processes: iceoryx2 (shared memory), uds (Unix
@@ -161,14 +165,19 @@ pub struct LoopFlags {
 
 impl LoopFlags {
     /// Whether the processes rehearse the event path on quiet ticks:
-    /// `--rehearse on`, or `auto` where the wait is predictive; in realtime,
-    /// not over Zenoh and without `--impair` (see
+    /// `--rehearse on`, or `auto` at up to [`Self::PREDICTIVE_MAX_RATE_HZ`]
+    /// (above it a rehearsal a tick is the load of an event every tick,
+    /// which at 20 kHz is what overruns first) or where the wait is
+    /// predictive; in realtime, not over Zenoh and without `--impair` (see
     /// [`crate::config::ProcessConfig::rehearses`]).
     pub fn rehearses(&self, scenario: &Scenario) -> bool {
+        let rate = scenario.timing.wall_rate_hz();
         let asked = match self.rehearse {
             Toggle::On => true,
             Toggle::Off => false,
-            Toggle::Auto => self.wait_at(scenario.timing.wall_rate_hz()).predictive_window_ns().is_some(),
+            Toggle::Auto => {
+                rate <= Self::PREDICTIVE_MAX_RATE_HZ || self.wait_at(rate).predictive_window_ns().is_some()
+            }
         };
         asked
             && self.mode == Mode::Realtime
@@ -554,21 +563,29 @@ mod tests {
     }
 
     #[test]
-    fn rehearsals_are_off_by_default_and_only_where_they_stay_local_and_unimpaired() {
+    fn rehearsals_are_on_by_default_up_to_5_khz_and_only_where_they_stay_local_and_unimpaired() {
         let s = Scenario::load("example1-static").unwrap();
         let flags = |args: &[&str]| parse(&strings(args)).unwrap().flags;
-        // auto: on where the wait is predictive (the default at 1 kHz).
+        // auto: on at up to 5 kHz under any wait, and wherever the wait is predictive.
         assert_eq!(flags(&[]).rehearse, Toggle::Auto);
         assert!(flags(&[]).rehearses(&s));
+        for wait in ["block", "spin-then-block", "busy-poll", "predictive"] {
+            assert!(flags(&["--wait", wait]).rehearses(&s), "{wait} at 1 kHz");
+        }
         assert!(flags(&["--rehearse", "on"]).rehearses(&s));
         assert!(flags(&["--rehearse", "on", "--wait", "block"]).rehearses(&s));
         assert!(flags(&["--rehearse", "on", "--transport", "uds"]).rehearses(&s));
         let mut fast = s.clone();
         fast.set_rate(20_000.0).unwrap();
         assert!(!flags(&[]).rehearses(&fast), "above 5 kHz the default blocks: no rehearsals");
+        assert!(!flags(&["--wait", "block"]).rehearses(&fast));
+        assert!(flags(&["--wait", "predictive"]).rehearses(&fast), "predictive at any rate");
+        assert!(flags(&["--rehearse", "on"]).rehearses(&fast));
+        let mut five = s.clone();
+        five.set_rate(5_000.0).unwrap();
+        assert!(flags(&["--wait", "block"]).rehearses(&five), "5 kHz is still rehearsed");
         for args in [
-            &["--wait", "block"][..],
-            &["--rehearse", "off"],
+            &["--rehearse", "off"][..],
             &["--rehearse", "on", "--mode", "lockstep"],
             &["--rehearse", "on", "--transport", "zenoh"],
             &["--transport", "zenoh", "--wait", "predictive"],
