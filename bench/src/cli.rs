@@ -202,10 +202,9 @@ impl Plan {
             busy_poll_bound_ns: ((o.busy_poll_bound.0 * 1e9).round() as u64).max(1),
             loop_duration_s: o.loop_duration.map_or(if q { 1.0 } else { 10.0 }, |s| s.0),
             variant_duration_s: o.variant_duration.map_or(if q { 1.0 } else { 5.0 }, |s| s.0),
-            paper_duration_s: o.paper_duration.map_or_else(
-                || if q { o.loop_duration.map_or(1.0, |s| s.0) } else { 60.0 },
-                |s| s.0,
-            ),
+            paper_duration_s: o
+                .paper_duration
+                .map_or_else(|| if q { o.loop_duration.map_or(1.0, |s| s.0) } else { 60.0 }, |s| s.0),
             rates: o
                 .rates
                 .clone()

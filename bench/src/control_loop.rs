@@ -196,7 +196,13 @@ pub struct TimerBaseline {
 
 /// How long a row runs: `otherwise`, except for the predictive wait under
 /// the paper's rule at 1 kHz, whose p99 has a target and needs events for it.
-fn paper_predictive_duration(plan: &Plan, rule: Rule, rate_hz: u32, wait: WaitStrategy, otherwise: f64) -> f64 {
+fn paper_predictive_duration(
+    plan: &Plan,
+    rule: Rule,
+    rate_hz: u32,
+    wait: WaitStrategy,
+    otherwise: f64,
+) -> f64 {
     let predictive = wait.predictive_window_ns().is_some();
     if rule == Rule::Paper && rate_hz == 1000 && predictive { plan.paper_duration_s } else { otherwise }
 }
@@ -222,6 +228,14 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
                 });
             }
         }
+    }
+    // The blocking headline row of the paper's rule over iceoryx2 at 1 kHz
+    // once more without its rehearsals (on by default at up to 5 kHz).
+    if let Some(paper) = v
+        .iter()
+        .find(|x| x.rule == Rule::Paper && x.rate_hz == 1000 && x.transport == BenchTransport::Iceoryx2)
+    {
+        v.push(LoopSpec { rehearse_off: true, ..paper.clone() });
     }
     // Each wait strategy on both rules, over iceoryx2 at the first rate:
     // blocking and predictive on split cores (plant alone on one, detector
@@ -291,7 +305,8 @@ pub fn specs(plan: &Plan) -> Vec<LoopSpec> {
             // The paper's rule as long as the headline rows: 40 events, not 20.
             v.push(defaults_spec(Rule::EveryTick, rate_hz, plan.variant_duration_s));
             let mut paper = defaults_spec(Rule::Paper, rate_hz, plan.loop_duration_s);
-            paper.duration_s = paper_predictive_duration(plan, paper.rule, rate_hz, paper.wait, paper.duration_s);
+            paper.duration_s =
+                paper_predictive_duration(plan, paper.rule, rate_hz, paper.wait, paper.duration_s);
             v.push(paper);
         }
         for (placement, rt) in [(Placement::SameCore, Some(plan.rt_priority)), (Placement::Unpinned, None)] {
@@ -456,6 +471,10 @@ pub fn run(plan: &Plan, machine: &Machine, out: &OutputDir) -> Result<(Vec<Row>,
         }
         if plan.variants && plan.variant_rates().contains(&rate) {
             polices.push((None, true));
+        }
+        // The best setting's floor where its overruns have a target.
+        if plan.variants && rate >= 10_000 {
+            polices.push((Some(plan.rt_priority), true));
         }
         for (fifo, idle_poll) in polices {
             let held = idle_poll.then(etcosim_ipc::rt::PollIdle::hold).transpose();
@@ -1079,21 +1098,26 @@ pub fn print(out: &mut String, rows: &[Row], timers: &[TimerBaseline], machine: 
         // `, not rehearsed` (`--rehearse off`) ends the scheduler text: it is said with the wait.
         let unrehearsed = sched.ends_with(", not rehearsed");
         let sched = sched.trim_end_matches(", not rehearsed");
+        let rehearsed = match (unrehearsed, wait.as_str()) {
+            (true, _) => "quiet ticks not rehearsed, --rehearse off",
+            (false, "predictive") => "quiet ticks rehearsed down the loop, --rehearse auto",
+            (false, _) => "quiet ticks rehearsed down the loop at up to 5 kHz, --rehearse auto",
+        };
         let wait_text = match wait.as_str() {
-            "block" => "block (ppoll until data)".to_string(),
-            "spin-then-block" => format!("spin-then-block ({} µs spin, then ppoll)", plan.spin_ns / 1000),
-            "busy-poll" => "busy-poll (spin until data or the deadline; 100 ms cap without one)".to_string(),
+            "block" => format!("block (ppoll until data; {rehearsed})"),
+            "spin-then-block" => {
+                format!("spin-then-block ({} µs spin, then ppoll; {rehearsed})", plan.spin_ns / 1000)
+            }
+            "busy-poll" => {
+                format!("busy-poll (spin until data or the deadline; 100 ms cap without one; {rehearsed})")
+            }
             "predictive" => format!(
                 "predictive (ppoll until just before the message is due on the plant's grid, then poll \
                  with sched_yield for up to {} µs after it; the plant polls up to {} µs after each \
                  publish; shorter windows learnt from recent arrivals where most pass empty; {})",
                 DEFAULT_PREDICTIVE_WINDOW_NS / 1000,
                 DEFAULT_PREDICTIVE_WINDOW_NS / 1000,
-                if unrehearsed {
-                    "quiet ticks not rehearsed, --rehearse off"
-                } else {
-                    "quiet ticks rehearsed down the loop, --rehearse auto"
-                }
+                rehearsed
             ),
             other => other.to_string(),
         };
@@ -1246,16 +1270,20 @@ mod tests {
         let t = BenchTransport::ALL.len();
         // The defaults (no loop flags) on both rules at 1, 10 and 20 kHz, over iceoryx2.
         // The predictive paper's-rule rows at 1 kHz once more with --rehearse off.
-        assert_eq!(s.len(), 2 * 4 * t + 2 * 4 + 1 + 2 * 3 + 1 + 2 * 3 + 2 * 2 * t + t + 2 * 3 * t);
+        // And the blocking iceoryx2 headline row of the paper's rule at 1 kHz.
+        assert_eq!(s.len(), 2 * 4 * t + 1 + 2 * 4 + 1 + 2 * 3 + 1 + 2 * 3 + 2 * 2 * t + t + 2 * 3 * t);
         let unrehearsed: Vec<_> = s.iter().filter(|x| x.rehearse_off).collect();
-        assert_eq!(unrehearsed.len(), 2);
+        assert_eq!(unrehearsed.len(), 3);
+        assert_eq!(unrehearsed.iter().filter(|x| x.wait.predictive_window_ns().is_some()).count(), 2);
         // Every predictive row of the paper's rule at 1 kHz runs for a p99.
         let long: Vec<_> = s.iter().filter(|x| x.duration_s == plan.paper_duration_s).collect();
         assert_eq!(long.len(), 5);
-        assert!(long.iter().all(|x| x.rule == Rule::Paper && x.rate_hz == 1000 && x.wait.name() == "predictive"));
+        assert!(
+            long.iter().all(|x| x.rule == Rule::Paper && x.rate_hz == 1000 && x.wait.name() == "predictive")
+        );
         assert!(unrehearsed.iter().all(|x| x.rule == Rule::Paper
             && x.rate_hz == 1000
-            && x.wait.predictive_window_ns().is_some()
+            && x.transport == BenchTransport::Iceoryx2
             && x.sched_slug().ends_with("-unrehearsed")));
         for rate in [1000, 10_000, 20_000] {
             let d: Vec<_> = s.iter().filter(|x| x.defaults && x.rate_hz == rate).collect();

@@ -192,6 +192,7 @@ fn run_parts(o: &Options, parts: &[Part]) -> Result<ExitCode> {
     // "Not measured" lines only when every part ran; a reference line (no
     // target of its own, but a row) always.
     .filter(|t| t.met.is_some() || t.row.is_some() || parts.len() == 3)
+    .chain(timers.iter().filter(|t| t.rate_hz >= 10_000).map(targets::timer_floor))
     .collect();
     let mut section = String::new();
     targets::print(&mut section, &targets);

@@ -104,14 +104,17 @@ fn rare_event_targets(rows: &[Row], out: &mut Vec<Target>) {
     }
     // What the rehearsals of quiet ticks gain the predictive wait under the
     // paper's rule: the same row with `--rehearse off` (no target of its own).
-    for (sched, what) in [("other", "split cores"), ("fifo-poll", "SCHED_FIFO, idle CPUs polling")] {
-        let get =
-            |slug: &str| loop_row_of(rows, "loop", "paper", 1000, slug, "predictive", Placement::SplitCores);
+    for (sched, wait, placement, what) in [
+        ("other", "block", Placement::SameCore, "pinned"),
+        ("other", "predictive", Placement::SplitCores, "split cores"),
+        ("fifo-poll", "predictive", Placement::SplitCores, "SCHED_FIFO, idle CPUs polling"),
+    ] {
+        let get = |slug: &str| loop_row_of(rows, "loop", "paper", 1000, slug, wait, placement);
         if let (Some(on), Some(off)) = (get(sched), get(&format!("{sched}-unrehearsed"))) {
             let (a, b) = (on.summary().p50, off.summary().p50);
             out.push(Target {
                 target: format!(
-                    "iceoryx2 loop paper 1 kHz, predictive ({what}): p50 rehearsed / with --rehearse off (reference)"
+                    "iceoryx2 loop paper 1 kHz, {wait} ({what}): p50 rehearsed / with --rehearse off (reference)"
                 ),
                 measured: format!("{} µs / {} µs = {:.2}", us(a), us(b), a as f64 / b.max(1) as f64),
                 met: None,
@@ -264,6 +267,22 @@ fn defaults_targets(rows: &[Row], out: &mut Vec<Target>) {
                 _ => {}
             }
         }
+    }
+}
+
+/// The bare timer's overruns at a rate whose loop has an overrun target:
+/// what the host alone gives (a reference line, no target of its own).
+pub fn timer_floor(t: &crate::control_loop::TimerBaseline) -> Target {
+    let pct = if t.ticks > 0 { 100.0 * t.overruns as f64 / t.ticks as f64 } else { 0.0 };
+    Target {
+        target: format!(
+            "bare timer {} kHz, {}, no IPC: overruns (reference: the floor under the loop's ≤ 1 %)",
+            t.rate_hz / 1000,
+            t.sched
+        ),
+        measured: format!("{pct:.2} % of {} ticks, lateness p99 {} µs", t.ticks, us(t.lateness_ns.p99)),
+        met: None,
+        row: None,
     }
 }
 
@@ -663,6 +682,11 @@ mod tests {
         // The unrehearsed row is not taken for the target rows of its setting.
         let p50 = t.iter().find(|t| t.target.contains("p50 ≤ 10 µs") && !t.target.contains("FIFO")).unwrap();
         assert!(p50.measured.starts_with("p50 8.0 µs"), "{}", p50.measured);
+        // The blocking row on one CPU has its line too.
+        let pinned = |slug: &str, p50: u64| loop_row_with("paper", 1000, "block", slug, p50, 0.0);
+        let t = evaluate(&[pinned("other", 54_000), pinned("other-unrehearsed", 108_000)], |_| None);
+        let line = t.iter().find(|t| t.target.contains("block (pinned): p50 rehearsed")).unwrap();
+        assert!(line.measured.ends_with("= 0.50"), "{}", line.measured);
         // Without the unrehearsed row: no line.
         let t = evaluate(&[split("other", 8_000)], |_| None);
         assert!(!t.iter().any(|t| t.target.contains("rehearsed /")));
