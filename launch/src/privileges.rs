@@ -70,8 +70,17 @@ pub fn take(flags: &LoopFlags, loops: usize, wall_rate_hz: f64) -> Privileges {
     } else {
         flags.pin.clone()
     };
-    let flags =
-        LoopFlags { rt_priority, idle_poll: Toggle::Off, wait_flag: Some(wait), pin, ..flags.clone() };
+    // Rehearsals are a message a quiet tick on two channels per loop: N
+    // loops share two cores, so a fleet rehearses only when asked.
+    let rehearse = if loops > 1 && flags.rehearse == Toggle::Auto { Toggle::Off } else { flags.rehearse };
+    let flags = LoopFlags {
+        rt_priority,
+        idle_poll: Toggle::Off,
+        wait_flag: Some(wait),
+        pin,
+        rehearse,
+        ..flags.clone()
+    };
     Privileges { flags, idle, idle_warning, fallbacks }
 }
 
@@ -119,6 +128,18 @@ fn off_form(setting: &str) -> &'static str {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_fleet_rehearses_only_when_asked() {
+        let flags = |extra: &[&str]| {
+            let mut args = vec!["example1-static", "--rt-priority", "off", "--idle-poll=off"];
+            args.extend_from_slice(extra);
+            crate::run::RunArgs::from_args(args).unwrap().flags
+        };
+        assert_eq!(take(&flags(&[]), 1, 1000.0).flags.rehearse, Toggle::Auto);
+        assert_eq!(take(&flags(&[]), 3, 1000.0).flags.rehearse, Toggle::Off);
+        assert_eq!(take(&flags(&["--rehearse", "on"]), 3, 1000.0).flags.rehearse, Toggle::On);
+    }
 
     #[test]
     fn auto_takes_fifo_where_permitted_and_says_why_not_where_not() {

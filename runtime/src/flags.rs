@@ -121,7 +121,8 @@ pub struct LoopFlags {
     pub keep_warm: bool,
     /// Rehearse the event path (auto|on|off; auto, the default, is on at up
     /// to 5000 ticks a second under any wait, and under the predictive wait
-    /// at any rate): on each quiet tick the detector sends a
+    /// at any rate, for one loop: a fleet rehearses only with on): on each
+    /// quiet tick the detector sends a
     /// rehearsal down the loop, which the controller answers as it would an
     /// event and the plant takes and drops, so that a real event finds the
     /// code and memory of all three processes warm (loop p50 at 1 kHz under
