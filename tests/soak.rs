@@ -50,7 +50,15 @@ fn a_one_minute_soak_with_a_kill_every_10_s_passes() {
     }
     assert!(v["memory"]["plant"]["incarnations"].as_u64().unwrap() >= 2, "{v:#}");
     let rss = std::fs::read_to_string(run.dir().join("rss.csv")).unwrap();
-    assert!(rss.starts_with("t_s,process,incarnation,pid,age_s,rss_kib\n") && rss.lines().count() > 20);
+    assert!(
+        rss.starts_with("t_s,process,incarnation,pid,age_s,rss_kib,anon_shmem_kib\n")
+            && rss.lines().count() > 20
+    );
+    // Every sample has both measures, the judged one no larger than VmRSS.
+    for line in rss.lines().skip(1) {
+        let f: Vec<u64> = line.split(',').skip(5).map(|v| v.parse().unwrap()).collect();
+        assert!(f.len() == 2 && f[1] > 0 && f[1] <= f[0], "{line}");
+    }
     assert_eq!(v["iceoryx2_files"]["checked"], true, "{v:#}");
     // The loop kept working after the restarts, and loop.hlog holds all of it:
     // one interval per 10 s, restarted plants appending to the same log.

@@ -11,7 +11,11 @@
 //! - the resident memory of each role (every incarnation of it) and of the
 //!   launcher grew by less than the limit (1 MB) after the warm-up (the
 //!   first minute): the launcher samples `/proc/<pid>/status` of every live
-//!   process every 2 s, so killed incarnations are measured too,
+//!   process every 2 s, so killed incarnations are measured too. What is
+//!   judged is the anonymous and shared memory (`RssAnon` + `RssShmem`):
+//!   the file-backed rest of `VmRSS` is code and mapped files paged in as
+//!   they are first used (the launcher's first restart pages in 1.2 MB of
+//!   its binary), which is no leak. `VmRSS` is reported beside it,
 //! - the run's iceoryx2 files did not pile up over the restarts,
 //! - the loop kept carrying updates after the warm-up (a soak of a loop that
 //!   went quiet tests nothing; the default scenario keeps events coming).
@@ -106,7 +110,10 @@ struct RssSample {
     pid: u32,
     /// Seconds since this incarnation was first seen alive.
     age_s: f64,
+    /// `VmRSS`.
     kib: u64,
+    /// `RssAnon` + `RssShmem`: what the memory verdict judges.
+    judged_kib: u64,
 }
 
 /// How often the launcher samples memory and the run's iceoryx2 files.
@@ -125,40 +132,72 @@ struct MemoryTrack {
     samples: usize,
     incarnations: usize,
     last_incarnation: Option<u32>,
-    /// Highest settled RSS in the warm-up.
+    /// `VmRSS`, reported.
+    rss: Levels,
+    /// `RssAnon` + `RssShmem`, judged.
+    judged: Levels,
+}
+
+/// One measure of a process's memory over the soak.
+#[derive(Clone, Copy, Debug, Default)]
+struct Levels {
+    /// Highest settled value in the warm-up.
     warmup_max: Option<u64>,
-    /// First and highest settled RSS after the warm-up, and how many.
+    /// First and highest settled value after the warm-up, and how many.
     after_first: Option<u64>,
     after_max: Option<u64>,
     after_count: usize,
     end: Option<u64>,
 }
 
-impl MemoryTrack {
-    fn add(&mut self, s: &RssSample, warmup_s: f64) {
-        self.samples += 1;
-        self.end = Some(s.kib);
-        if self.last_incarnation != Some(s.incarnation) {
-            self.incarnations += 1;
-            self.last_incarnation = Some(s.incarnation);
-        }
-        if s.age_s < SETTLE_S {
+impl Levels {
+    fn add(&mut self, kib: u64, settled: bool, in_warmup: bool) {
+        self.end = Some(kib);
+        if !settled {
             return;
         }
-        if s.t_s <= warmup_s {
-            self.warmup_max = self.warmup_max.max(Some(s.kib));
+        if in_warmup {
+            self.warmup_max = self.warmup_max.max(Some(kib));
         } else {
-            self.after_first.get_or_insert(s.kib);
-            self.after_max = self.after_max.max(Some(s.kib));
+            self.after_first.get_or_insert(kib);
+            self.after_max = self.after_max.max(Some(kib));
             self.after_count += 1;
+        }
+    }
+
+    /// The baseline (the warm-up's most, else the first value after it).
+    fn baseline(&self) -> Option<u64> {
+        self.warmup_max.or(self.after_first)
+    }
+
+    /// The peak after the warm-up less the baseline, given two values after it.
+    fn growth(&self) -> Option<i64> {
+        match (self.baseline(), self.after_max) {
+            (Some(b), Some(p)) if self.after_count >= 2 => Some(p as i64 - b as i64),
+            _ => None,
         }
     }
 }
 
-/// Resident set size of `pid` in KiB.
-fn rss_of(pid: u32) -> Option<u64> {
-    let text = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    etcosim_runtime::usage::parse_status_kib(&text, "VmRSS:")
+impl MemoryTrack {
+    fn add(&mut self, s: &RssSample, warmup_s: f64) {
+        self.samples += 1;
+        if self.last_incarnation != Some(s.incarnation) {
+            self.incarnations += 1;
+            self.last_incarnation = Some(s.incarnation);
+        }
+        let (settled, in_warmup) = (s.age_s >= SETTLE_S, s.t_s <= warmup_s);
+        self.rss.add(s.kib, settled, in_warmup);
+        self.judged.add(s.judged_kib, settled, in_warmup);
+    }
+}
+
+/// `VmRSS` and `RssAnon` + `RssShmem` of `pid` (`None`: `self`) in KiB.
+fn memory_of(pid: Option<u32>) -> Option<(u64, u64)> {
+    let path = pid.map_or_else(|| "/proc/self/status".to_string(), |p| format!("/proc/{p}/status"));
+    let text = std::fs::read_to_string(path).ok()?;
+    let field = |f| etcosim_runtime::usage::parse_status_kib(&text, f);
+    Some((field("VmRSS:")?, field("RssAnon:")? + field("RssShmem:")?))
 }
 
 /// Runs `etcosim soak`.
@@ -192,7 +231,7 @@ pub fn run(args: SoakArgs) -> CmdResult {
     let mut rss_csv = std::io::BufWriter::new(
         std::fs::File::create(&rss_path).map_err(|e| anyhow!("creating {}: {e}", rss_path.display()))?,
     );
-    writeln!(rss_csv, "t_s,process,incarnation,pid,age_s,rss_kib")?;
+    writeln!(rss_csv, "t_s,process,incarnation,pid,age_s,rss_kib,anon_shmem_kib")?;
     let run = RunArgs {
         scenario: Some(scenario.clone()),
         overrides: ScenarioOverrides { duration: Some(args.duration), rate: Some(args.rate) },
@@ -221,8 +260,8 @@ pub fn run(args: SoakArgs) -> CmdResult {
         // memory); the summary says so at the end.
         csv_failed |= writeln!(
             rss_csv,
-            "{:.3},{},{},{},{:.3},{}",
-            s.t_s, s.process, s.incarnation, s.pid, s.age_s, s.kib
+            "{:.3},{},{},{},{:.3},{},{}",
+            s.t_s, s.process, s.incarnation, s.pid, s.age_s, s.kib, s.judged_kib
         )
         .is_err();
     };
@@ -239,11 +278,20 @@ pub fn run(args: SoakArgs) -> CmdResult {
         if now >= next_sample {
             next_sample = now + SAMPLE_EVERY_S;
             let me = std::process::id();
-            if let Some(kib) = etcosim_runtime::usage::rss_kib() {
-                record(RssSample { t_s: now, process: "launcher", incarnation: 0, pid: me, age_s: now, kib });
+            if let Some((kib, judged_kib)) = memory_of(None) {
+                let s = RssSample {
+                    t_s: now,
+                    process: "launcher",
+                    incarnation: 0,
+                    pid: me,
+                    age_s: now,
+                    kib,
+                    judged_kib,
+                };
+                record(s);
             }
             for (role, pid, inc) in &live {
-                if let Some(kib) = rss_of(*pid) {
+                if let Some((kib, judged_kib)) = memory_of(Some(*pid)) {
                     let age_s = now - first_seen[&(role.name(), *inc)];
                     record(RssSample {
                         t_s: now,
@@ -252,6 +300,7 @@ pub fn run(args: SoakArgs) -> CmdResult {
                         pid: *pid,
                         age_s,
                         kib,
+                        judged_kib,
                     });
                 }
             }
@@ -300,27 +349,31 @@ pub fn run(args: SoakArgs) -> CmdResult {
 }
 
 /// Per process (the launcher and each role over all its incarnations): the
-/// highest settled RSS in the warm-up against the highest after it. A leak
-/// inside an incarnation and a leak across restarts both raise the second.
+/// highest settled anonymous and shared memory in the warm-up against the
+/// highest after it. A leak inside an incarnation and a leak across
+/// restarts both raise the second. `VmRSS` is reported beside it.
 fn judge_memory(tracks: &[MemoryTrack; 4], limit_kib: u64, reasons: &mut Vec<String>) -> Value {
     let mut memory = serde_json::Map::new();
     for (process, m) in PROCESSES.iter().zip(tracks) {
-        let baseline = m.warmup_max.or(m.after_first);
-        let growth = match (baseline, m.after_max) {
-            (Some(b), Some(p)) if m.after_count >= 2 => Some(p as i64 - b as i64),
-            _ => None,
-        };
+        let growth = m.judged.growth();
         if let Some(g) = growth
             && g >= limit_kib as i64
         {
-            reasons.push(format!("{process} grew by {g} KiB after the warm-up (limit {limit_kib} KiB)"));
+            reasons.push(format!(
+                "{process} grew by {g} KiB of anonymous and shared memory after the warm-up (limit {limit_kib} KiB)"
+            ));
         }
         memory.insert(
             process.to_string(),
             json!({
-                "rss_baseline_kib": baseline,
-                "rss_peak_after_warmup_kib": m.after_max,
-                "rss_end_kib": m.end,
+                "judged_on": "RssAnon+RssShmem",
+                "anon_shmem_baseline_kib": m.judged.baseline(),
+                "anon_shmem_peak_after_warmup_kib": m.judged.after_max,
+                "anon_shmem_end_kib": m.judged.end,
+                "rss_baseline_kib": m.rss.baseline(),
+                "rss_peak_after_warmup_kib": m.rss.after_max,
+                "rss_end_kib": m.rss.end,
+                "rss_growth_kib": m.rss.growth(),
                 "growth_kib": growth,
                 "samples": m.samples,
                 "incarnations": m.incarnations,
@@ -457,11 +510,14 @@ fn print_verdict(v: &Value) {
         for (role, m) in mem {
             let kib = |v: &Value| v.as_i64().map_or("–".to_string(), |k| format!("{k} KiB"));
             println!(
-                "  {role:<10} RSS {} in the warm-up, at most {} after it, {} in the last sample: growth {} ({} incarnation{}, {} samples{})",
+                "  {role:<10} anonymous + shared {} in the warm-up, at most {} after it, {} in the last sample: growth {} (RSS {} → {}, growth {}; {} incarnation{}, {} samples{})",
+                kib(&m["anon_shmem_baseline_kib"]),
+                kib(&m["anon_shmem_peak_after_warmup_kib"]),
+                kib(&m["anon_shmem_end_kib"]),
+                kib(&m["growth_kib"]),
                 kib(&m["rss_baseline_kib"]),
                 kib(&m["rss_peak_after_warmup_kib"]),
-                kib(&m["rss_end_kib"]),
-                kib(&m["growth_kib"]),
+                kib(&m["rss_growth_kib"]),
                 m["incarnations"],
                 if m["incarnations"] == 1 { "" } else { "s" },
                 m["samples"],
@@ -509,7 +565,36 @@ mod tests {
     }
 
     fn sample(t_s: f64, process: &'static str, incarnation: u32, age_s: f64, kib: u64) -> RssSample {
-        RssSample { t_s, process, incarnation, pid: 1, age_s, kib }
+        RssSample { t_s, process, incarnation, pid: 1, age_s, kib, judged_kib: kib }
+    }
+
+    #[test]
+    fn code_paged_in_after_the_warm_up_passes_and_a_heap_that_grows_fails() {
+        // The launcher's first restart at 7 s pages in 1.3 MB of its binary
+        // (VmRSS up, anonymous and shared memory flat)...
+        let paged: Vec<RssSample> = (0..10)
+            .map(|k| {
+                let t = 2.0 * k as f64 + 4.0;
+                let kib = if t < 8.0 { 9000 } else { 10_300 };
+                RssSample { judged_kib: 2000, ..sample(t, "launcher", 0, t, kib) }
+            })
+            .collect();
+        let mut reasons = Vec::new();
+        let m = judge_memory(&tracks(&paged, 6.0), 1024, &mut reasons);
+        assert!(reasons.is_empty(), "{reasons:?}");
+        assert_eq!(
+            (m["launcher"]["growth_kib"].as_i64(), m["launcher"]["rss_growth_kib"].as_i64()),
+            (Some(0), Some(1300))
+        );
+        // ...while a heap that grows by the same fails.
+        let leak: Vec<RssSample> =
+            paged.iter().map(|s| RssSample { judged_kib: s.kib - 7000, ..s.clone() }).collect();
+        let m = judge_memory(&tracks(&leak, 6.0), 1024, &mut reasons);
+        assert_eq!(m["launcher"]["growth_kib"].as_i64(), Some(1300));
+        assert!(
+            reasons.len() == 1 && reasons[0].starts_with("launcher grew by 1300 KiB of anonymous"),
+            "{reasons:?}"
+        );
     }
 
     #[test]
@@ -534,7 +619,10 @@ mod tests {
         assert_eq!(m["plant"]["incarnations"], 10);
         // Baseline: incarnation 2 (the last one settled in the first minute); peak: incarnation 9.
         assert_eq!(m["plant"]["growth_kib"], 7 * 600);
-        assert!(reasons.len() == 1 && reasons[0].starts_with("plant grew by 4200 KiB"), "{reasons:?}");
+        assert!(
+            reasons.len() == 1 && reasons[0].starts_with("plant grew by 4200 KiB of anonymous"),
+            "{reasons:?}"
+        );
         assert_eq!(m["detector"]["checked"], false, "no samples, nothing judged");
     }
 
