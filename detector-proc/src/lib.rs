@@ -100,6 +100,8 @@ impl<T: Transport> Reactor<T> for DetectorStage<T> {
         if let Some((e, seq, st, n)) = self.pending.take() {
             write_event_record(&mut self.records, &e, seq, &st, n)?;
         }
+        // Every sample, so a row waits at most about a millisecond.
+        self.records.flush_due(recv)?;
         let incarnation = self.config.incarnation;
         if incarnation > 0 && self.detector.last().is_none() {
             // A replacement detector's first sample is an event (it has no
@@ -139,6 +141,7 @@ impl<T: Transport> Reactor<T> for DetectorStage<T> {
                 // The publish yielded to the controller polling on this core,
                 // which has the event by now: the record costs nobody a wait.
                 write_event_record(&mut self.records, e, s.header.seq, &stamps, n)?;
+                self.records.flush_due(now_ns())?;
             } else {
                 // Written at the next sample: on one core, work after the send
                 // delays the controller the send just woke.
@@ -185,6 +188,7 @@ impl<T: Transport> Reactor<T> for DetectorStage<T> {
             self.verdict.refresh_connections();
         }
         self.event.refresh_connections();
+        let _ = self.records.flush();
     }
 
     fn pump(&mut self, now_ns: u64) -> Result<Option<u64>, etcosim_ipc::IpcError> {
@@ -212,8 +216,8 @@ impl<T: Transport> Reactor<T> for DetectorStage<T> {
     }
 }
 
-/// One row of `detector-events-<incarnation>.csv`, flushed at once (a kill -9
-/// loses no event that was written).
+/// One row of `detector-events-<incarnation>.csv`, into the buffer that
+/// [`RecordWriter::flush_due`] writes out within about a millisecond.
 fn write_event_record(
     records: &mut RecordWriter,
     e: &Event,
@@ -228,8 +232,7 @@ fn write_event_record(
         e.index, e.tick, e.t, state_seq, st.state_sent_ns, st.state_received_ns, st.event_sent_ns
     )?;
     write_vector(w, &e.x.as_slice()[..n])?;
-    writeln!(w)?;
-    records.flush()
+    writeln!(w)
 }
 
 #[cfg(test)]

@@ -294,6 +294,8 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
             }
             let tick_start = now_ns();
             breakdown::begin_handling(tick_start);
+            // The control rows a burst left buffered wait at most a tick more.
+            self.controls.flush_due(tick_start)?;
             if k > first_tick {
                 self.model.advance(&self.switches);
                 self.switches.clear();
@@ -607,8 +609,10 @@ impl<'c, 'p, T: Transport, C: Clocked> Clock<'c, 'p, T, C> {
         )?;
         write_vector(w, &c.u[..(c.m as usize).min(MAX_INPUT)])?;
         writeln!(w)?;
-        // Events are rare: flush each one so a kill -9 loses none.
-        self.controls.flush()
+        // Written out at once after a quiet stretch; a burst (an event every
+        // tick at 20 kHz) shares one write a millisecond. A kill -9 loses
+        // at most the rows of about the last millisecond.
+        self.controls.flush_due(recv)
     }
 
     /// Sends the end marker round the loop, drains what is still in flight,
