@@ -7,9 +7,10 @@
 //!
 //! A kill -9 loses what is still in the buffer. [`RecordWriter::flush_due`]
 //! writes it out once the last write is [`FLUSH_INTERVAL_NS`] old, and the
-//! processes call it on every tick or sample, so at most the rows of about
-//! the last millisecond are lost: at 1 kHz that is the last event's row, as
-//! when every row was written at once, and at 20 kHz with an event every
+//! processes call it on every tick or sample, so at most the rows of the
+//! last millisecond and one tick are lost: with rare events that is the
+//! last event's row, as when every row was written at once (at 1 kHz with
+//! an event every tick, the last two), and at 20 kHz with an event every
 //! tick one `write` carries about 20 rows instead of one each (measured:
 //! the system call was 3–4 µs of the detector's 4 µs from receive to
 //! publish, every tick).
