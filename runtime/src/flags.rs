@@ -166,7 +166,7 @@ pub struct LoopFlags {
 
 impl LoopFlags {
     /// Whether the processes rehearse the event path on quiet ticks:
-    /// `--rehearse on`, or `auto` at up to [`Self::PREDICTIVE_MAX_RATE_HZ`]
+    /// `--rehearse on`, or `auto` at up to [`Self::REHEARSE_MAX_RATE_HZ`]
     /// (above it a rehearsal a tick is the load of an event every tick,
     /// which at 20 kHz is what overruns first) or where the wait is
     /// predictive; in realtime, not over Zenoh and without `--impair` (see
@@ -177,7 +177,7 @@ impl LoopFlags {
             Toggle::On => true,
             Toggle::Off => false,
             Toggle::Auto => {
-                rate <= Self::PREDICTIVE_MAX_RATE_HZ || self.wait_at(rate).predictive_window_ns().is_some()
+                rate <= Self::REHEARSE_MAX_RATE_HZ || self.wait_at(rate).predictive_window_ns().is_some()
             }
         };
         asked
@@ -201,6 +201,14 @@ impl LoopFlags {
     /// 67–111 against 67–69 µs under the paper's rule; at 10 kHz 40–55
     /// against 23 µs and 98–100 against 72–74 µs.
     pub const PREDICTIVE_MAX_RATE_HZ: f64 = 5_000.0;
+
+    /// Highest rate at which `--rehearse auto` rehearses under any wait:
+    /// 5000 ticks a second. Above it a rehearsal a quiet tick is nearly the
+    /// load of an event every tick, and at 20 kHz an event every tick is
+    /// what overruns first (1.19 % against 0.75 % under the paper's rule,
+    /// `bench all`, 2026-12-25 10:16). Its own constant: it happens to equal
+    /// [`Self::PREDICTIVE_MAX_RATE_HZ`], for a different reason.
+    pub const REHEARSE_MAX_RATE_HZ: f64 = 5_000.0;
 
     /// The wait strategy of a loop whose plant ticks `wall_rate_hz` times a
     /// wall-clock second ([`etcosim_core::scenario::Timing::wall_rate_hz`]):
